@@ -1,0 +1,64 @@
+"""`pushlab bench`: per-tick costs measured in one run, reported with their ratios.
+
+The machine is shared and noisy, so absolute numbers drift between runs; ratios of things
+measured back to back (full tick / bare physics) are what to compare.
+"""
+
+from __future__ import annotations
+
+import time
+
+import mujoco
+import numpy as np
+
+from app.sim import Sim
+from controller.robot import Robot
+from controller.standing import StandingController
+
+
+def _percentiles_us(samples_s: np.ndarray) -> tuple[float, float]:
+    return float(np.percentile(samples_s, 50) * 1e6), float(np.percentile(samples_s, 99) * 1e6)
+
+
+def bench_physics(seconds: float) -> np.ndarray:
+    """Bare `mj_step` with a fixed PD-free torque (the stand pose under gravity comp)."""
+    sim = Sim()
+    robot = Robot()
+    ctrl = StandingController(robot, sim.data.qpos[7:].copy())
+    torque = ctrl.step(sim.measure()).torque
+    n = int(seconds / sim.dt_s)
+    out = np.empty(n)
+    sim.data.ctrl[:] = torque
+    for i in range(n):
+        t0 = time.perf_counter()
+        mujoco.mj_step(sim.model, sim.data)
+        out[i] = time.perf_counter() - t0
+    return out
+
+
+def bench_standing_tick(seconds: float) -> np.ndarray:
+    sim = Sim()
+    robot = Robot()
+    ctrl = StandingController(robot, sim.data.qpos[7:].copy())
+    n = int(seconds / sim.dt_s)
+    out = np.empty(n)
+    for i in range(n):
+        t0 = time.perf_counter()
+        sim.step(ctrl.step(sim.measure()).torque)
+        out[i] = time.perf_counter() - t0
+    return out
+
+
+def run_bench(seconds: float = 2.0) -> str:
+    physics = bench_physics(seconds)
+    standing = bench_standing_tick(seconds)
+    p50_phys, p99_phys = _percentiles_us(physics)
+    p50_stand, p99_stand = _percentiles_us(standing)
+    lines = [
+        f"{'item':<34}{'p50 [us]':>10}{'p99 [us]':>10}",
+        f"{'physics step (mj_step)':<34}{p50_phys:>10.1f}{p99_phys:>10.1f}",
+        f"{'standing tick (measure+ctrl+step)':<34}{p50_stand:>10.1f}{p99_stand:>10.1f}",
+        f"ratio standing tick / physics step (p50): {p50_stand / p50_phys:.2f}",
+        f"standing real-time factor at 2 kHz (mean): {5e-4 / standing.mean():.2f}",
+    ]
+    return "\n".join(lines)

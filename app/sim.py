@@ -1,0 +1,150 @@
+"""MuJoCo side of pushlab: load the scene, step with torques, measure, push, detect falls."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from app.pushes import Push
+from controller.types import Measurement
+
+SCENE_PATH = Path(__file__).resolve().parents[1] / "models" / "scene.xml"
+
+# A fall: the pelvis origin below this height (it stands at ~0.93 m and walks at ~0.90 m),
+# or anything but a foot touching the floor.
+FALL_PELVIS_HEIGHT_M = 0.55
+CONTACT_LEFT, CONTACT_RIGHT, CONTACT_OTHER = 1, 2, 4
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    scene_path: str = str(SCENE_PATH)
+    keyframe: str = "stand"
+    # noslip doubles the cost of a step and changed nothing in the walk (models/README.md).
+    noslip_iterations: int = 0
+
+
+class Sim:
+    """One MuJoCo model and data; the only code that writes to them."""
+
+    def __init__(self, config: SimConfig | None = None) -> None:
+        self.config = config or SimConfig()
+        self.model = mujoco.MjModel.from_xml_path(self.config.scene_path)
+        self.model.opt.noslip_iterations = self.config.noslip_iterations
+        self.data = mujoco.MjData(self.model)
+        self.dt_s = float(self.model.opt.timestep)
+        self.pelvis_id = self.model.body("pelvis").id
+        self.floor_geom = self.model.geom("floor").id
+        self.foot_body = {s: self.model.body(f"{s}_foot").id for s in ("l", "r")}
+        self._sensor = {
+            name: (self.model.sensor(name).adr[0], self.model.sensor(name).dim[0])
+            for name in ("l_foot_force", "l_foot_torque", "r_foot_force", "r_foot_torque")
+        }
+        # Robot geoms never collide with each other (contype/conaffinity), so every contact is
+        # geom-vs-floor: a bit per geom (floor 0, left foot 1, right foot 2, rest 4) OR-ed
+        # over the contact list says who touches the floor in a few µs.
+        self._geom_bit = np.full(self.model.ngeom, CONTACT_OTHER, dtype=np.int64)
+        self._geom_bit[self.floor_geom] = 0
+        for bit, side in ((CONTACT_LEFT, "l"), (CONTACT_RIGHT, "r")):
+            self._geom_bit[self.model.geom_bodyid == self.foot_body[side]] = bit
+        self._contact_bits = 0
+        self.ctrl_low = self.model.actuator_ctrlrange[:, 0].copy()
+        self.ctrl_high = self.model.actuator_ctrlrange[:, 1].copy()
+        self.pushes: list[Push] = []
+        self.fall_reason: str | None = None
+        self.fell_at_s: float | None = None
+        self.reset()
+
+    # -- state -------------------------------------------------------------------------------
+    def reset(self, keyframe: str | None = None) -> None:
+        key = self.model.key(keyframe or self.config.keyframe).id
+        mujoco.mj_resetDataKeyframe(self.model, self.data, key)
+        mujoco.mj_forward(self.model, self.data)
+        self._update_contacts()
+        self.pushes = []
+        self.fall_reason = None
+        self.fell_at_s = None
+
+    @property
+    def time_s(self) -> float:
+        return float(self.data.time)
+
+    def add_push(self, push: Push) -> None:
+        """Schedule a validated push (a :class:`Push` validates itself on construction)."""
+        self.pushes.append(push)
+
+    def push_force(self, t_s: float) -> np.ndarray:
+        force = np.zeros(3)
+        for push in self.pushes:
+            if push.active(t_s):
+                force += push.force_vector()
+        return force
+
+    # -- stepping ----------------------------------------------------------------------------
+    def step(self, torque: np.ndarray) -> None:
+        """Apply joint torques [N m] (clipped to the motors' limits) for one timestep."""
+        ctrl = self.data.ctrl
+        np.minimum(torque, self.ctrl_high, out=ctrl)
+        np.maximum(ctrl, self.ctrl_low, out=ctrl)
+        if self.pushes:
+            # xfrc_applied acts at the body's CoM, in world coordinates: the paper's push.
+            self.data.xfrc_applied[self.pelvis_id, :3] = self.push_force(self.time_s)
+        mujoco.mj_step(self.model, self.data)
+        self._update_contacts()
+        if self.fall_reason is None:
+            reason = self._fall_check()
+            if reason is not None:
+                self.fall_reason = reason
+                self.fell_at_s = self.time_s
+
+    def _update_contacts(self) -> None:
+        pairs = self.data.contact.geom[: self.data.ncon]
+        self._contact_bits = int(np.bitwise_or.reduce(self._geom_bit[pairs].ravel())) if len(
+            pairs
+        ) else 0
+
+    def _fall_check(self) -> str | None:
+        z = float(self.data.xpos[self.pelvis_id, 2])
+        if z < FALL_PELVIS_HEIGHT_M:
+            return f"pelvis at {z:.3f} m, below {FALL_PELVIS_HEIGHT_M} m"
+        if self._contact_bits & CONTACT_OTHER:
+            pairs = self.data.contact.geom[: self.data.ncon]
+            robot_geoms = pairs[pairs != self.floor_geom]
+            culprit = robot_geoms[self._geom_bit[robot_geoms] == CONTACT_OTHER][0]
+            body = self.model.body(int(self.model.geom_bodyid[culprit])).name
+            return f"{body} touched the floor"
+        return None
+
+    @property
+    def fallen(self) -> bool:
+        return self.fall_reason is not None
+
+    # -- sensing -----------------------------------------------------------------------------
+    def _read(self, name: str) -> np.ndarray:
+        adr, dim = self._sensor[name]
+        return self.data.sensordata[adr : adr + dim]
+
+    def foot_contacts(self) -> tuple[bool, bool]:
+        return bool(self._contact_bits & CONTACT_LEFT), bool(self._contact_bits & CONTACT_RIGHT)
+
+    def measure(self) -> Measurement:
+        contact_l, contact_r = self.foot_contacts()
+        # MuJoCo's force/torque sensors give the force the parent exerts on the foot body;
+        # negate so standing on a foot reads fz > 0 (the foot pushing up on the leg).
+        wrench_l = -np.concatenate([self._read("l_foot_force"), self._read("l_foot_torque")])
+        wrench_r = -np.concatenate([self._read("r_foot_force"), self._read("r_foot_torque")])
+        return Measurement(
+            time_s=self.time_s,
+            qpos=self.data.qpos.copy(),
+            qvel=self.data.qvel.copy(),
+            wrench_left=wrench_l,
+            wrench_right=wrench_r,
+            contact_left=contact_l,
+            contact_right=contact_r,
+        )
+
+    def pelvis_position(self) -> np.ndarray:
+        return self.data.xpos[self.pelvis_id].copy()

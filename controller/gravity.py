@@ -1,0 +1,44 @@
+"""Contact-consistent gravity compensation for a floating-base robot standing on its feet.
+
+Joint torques alone cannot hold the floating base: the weight goes through the contacts. We
+find the foot wrenches λ closest to a nominal load split that balance the base rows of the
+gravity vector exactly, then τ = g_joints − J_c,jointsᵀ λ. With one foot in contact λ is
+unique; with two, the split α (from the ZMP reference, ramped over the weight transfer)
+chooses among the solutions.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from controller.robot import Robot
+
+
+def contact_gravity_torque(
+    robot: Robot, load_left: float, contact_left: bool, contact_right: bool
+) -> np.ndarray:
+    """Gravity-compensating joint torques (33,) [N m] on the robot's last updated state.
+
+    load_left ∈ [0, 1] is the nominal share of the weight on the left foot; a foot not in
+    contact carries nothing whatever the share says.
+    """
+    g = robot.gravity()
+    frames = []
+    shares = []
+    if contact_left:
+        frames.append("l_sole_site")
+        shares.append(load_left if contact_right else 1.0)
+    if contact_right:
+        frames.append("r_sole_site")
+        shares.append(1.0 - load_left if contact_left else 1.0)
+    if not frames:
+        return g[6:].copy()
+    jac = np.vstack([robot.frame_jacobian(f) for f in frames])  # (6k, 39)
+    weight = robot.mass_kg * 9.81
+    lam_nom = np.zeros(jac.shape[0])
+    for i, share in enumerate(shares):
+        lam_nom[6 * i + 2] = share * weight
+    a = jac[:, :6].T  # (6, 6k): base rows of Jcᵀ
+    residual = g[:6] - a @ lam_nom
+    lam = lam_nom + a.T @ np.linalg.solve(a @ a.T, residual)
+    return g[6:] - jac[:, 6:].T @ lam

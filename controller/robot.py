@@ -1,0 +1,105 @@
+"""TOCABI in pinocchio, built from the very MJCF file that MuJoCo simulates.
+
+One description, two engines: masses, CoMs, axes and armature come from ``models/tocabi.xml``
+so kinematics and gravity agree with the simulation to rounding error (tests pin 1e-8).
+Pinocchio's quaternion is (x, y, z, w) and its free-flyer velocity is in the base frame; the
+conversions from the MuJoCo layout of :mod:`controller.types` live here and nowhere else.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+MODEL_PATH = Path(__file__).resolve().parents[1] / "models" / "tocabi.xml"
+
+LEG_JOINTS = ("hip_yaw", "hip_roll", "hip_pitch", "knee", "ankle_pitch", "ankle_roll")
+SIDES = ("l", "r")
+
+
+def quat_to_rotation(wxyz: np.ndarray) -> np.ndarray:
+    """Rotation matrix of a unit quaternion (w, x, y, z); plain numpy, ~3x faster than a
+    pinocchio Quaternion round trip in the 2 kHz loop."""
+    w, x, y, z = wxyz
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+class Robot:
+    """Kinematics and dynamics queries on the measured state.
+
+    Call :meth:`update` once per control tick with the MuJoCo-layout state; the other methods
+    then read pinocchio's cached data (so the tick does forward kinematics once).
+    """
+
+    def __init__(self, model_path: Path | str = MODEL_PATH) -> None:
+        self.model = pin.buildModelFromMJCF(str(model_path))
+        self.data = self.model.createData()
+        self.mass_kg = float(sum(inertia.mass for inertia in self.model.inertias))
+        self.joint_names = [self.model.names[i] for i in range(2, self.model.njoints)]
+        self.n_joints = len(self.joint_names)
+        self.frame_ids = {
+            name: self.model.getFrameId(name)
+            for name in ("pelvis", "l_sole_site", "r_sole_site", "l_foot", "r_foot")
+        }
+        for side in SIDES:
+            self.frame_ids[f"{side}_ankle"] = self.model.getFrameId(f"{side}_ankle_roll_link")
+        self.q = pin.neutral(self.model)
+        self.v = np.zeros(self.model.nv)
+
+    def joint_index(self, name: str) -> int:
+        """Index of a joint in the 33-joint vector."""
+        return self.joint_names.index(name)
+
+    @staticmethod
+    def to_pinocchio(qpos: np.ndarray, qvel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """MuJoCo layout -> pinocchio layout (quaternion order, base velocity frame)."""
+        q = np.array(qpos, dtype=float, copy=True)
+        q[3:7] = qpos[[4, 5, 6, 3]]
+        v = np.array(qvel, dtype=float, copy=True)
+        v[0:3] = quat_to_rotation(qpos[3:7]).T @ qvel[0:3]
+        return q, v
+
+    def update(self, qpos: np.ndarray, qvel: np.ndarray) -> None:
+        """Forward kinematics, frame placements and CoM on the measured state."""
+        self.q, self.v = self.to_pinocchio(qpos, qvel)
+        pin.forwardKinematics(self.model, self.data, self.q, self.v)
+        pin.updateFramePlacements(self.model, self.data)
+        pin.centerOfMass(self.model, self.data, self.q, self.v, False)
+        # All joint Jacobians once; frame Jacobians are then cheap look-ups.
+        pin.computeJointJacobians(self.model, self.data, self.q)
+
+    def com(self) -> np.ndarray:
+        """CoM position [m] in world (3,), after :meth:`update`."""
+        return np.array(self.data.com[0])
+
+    def com_velocity(self) -> np.ndarray:
+        """CoM velocity [m/s] in world (3,), after :meth:`update`."""
+        return np.array(self.data.vcom[0])
+
+    def frame_pose(self, name: str) -> pin.SE3:
+        """Placement of a frame in world, after :meth:`update`."""
+        return self.data.oMf[self.frame_ids[name]]
+
+    def gravity(self) -> np.ndarray:
+        """Generalized gravity (39,) on the last updated configuration [N, N m]."""
+        return np.array(pin.computeGeneralizedGravity(self.model, self.data, self.q))
+
+    def frame_jacobian(self, name: str) -> np.ndarray:
+        """6x39 Jacobian of a frame, world-aligned at the frame origin (linear; angular)."""
+        return np.array(
+            pin.getFrameJacobian(
+                self.model, self.data, self.frame_ids[name], pin.LOCAL_WORLD_ALIGNED
+            )
+        )
+
+    def com_jacobian(self) -> np.ndarray:
+        """3x39 CoM Jacobian on the last updated configuration."""
+        return np.array(pin.jacobianCenterOfMass(self.model, self.data, self.q, False))
