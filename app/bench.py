@@ -11,7 +11,7 @@ import time
 import mujoco
 import numpy as np
 
-from app.sim import Sim
+from app.sim import Sim, SimConfig
 from controller.robot import Robot
 from controller.standing import StandingController
 
@@ -20,9 +20,9 @@ def _percentiles_us(samples_s: np.ndarray) -> tuple[float, float]:
     return float(np.percentile(samples_s, 50) * 1e6), float(np.percentile(samples_s, 99) * 1e6)
 
 
-def bench_physics(seconds: float) -> np.ndarray:
-    """Bare `mj_step` with a fixed PD-free torque (the stand pose under gravity comp)."""
-    sim = Sim()
+def bench_physics(seconds: float, noslip_iterations: int = 0) -> np.ndarray:
+    """Bare `mj_step` with a fixed torque (the stand pose's gravity compensation)."""
+    sim = Sim(SimConfig(noslip_iterations=noslip_iterations))
     robot = Robot()
     ctrl = StandingController(robot, sim.data.qpos[7:].copy())
     torque = ctrl.step(sim.measure()).torque
@@ -51,13 +51,17 @@ def bench_standing_tick(seconds: float) -> np.ndarray:
 
 def run_bench(seconds: float = 2.0) -> str:
     physics = bench_physics(seconds)
+    physics_noslip = bench_physics(seconds, noslip_iterations=30)
     standing = bench_standing_tick(seconds)
     p50_phys, p99_phys = _percentiles_us(physics)
     p50_stand, p99_stand = _percentiles_us(standing)
+    p50_ns, p99_ns = _percentiles_us(physics_noslip)
     lines = [
         f"{'item':<34}{'p50 [us]':>10}{'p99 [us]':>10}",
         f"{'physics step (mj_step)':<34}{p50_phys:>10.1f}{p99_phys:>10.1f}",
+        f"{'physics step, noslip 30':<34}{p50_ns:>10.1f}{p99_ns:>10.1f}",
         f"{'standing tick (measure+ctrl+step)':<34}{p50_stand:>10.1f}{p99_stand:>10.1f}",
+        f"ratio noslip 30 / no noslip (p50): {p50_ns / p50_phys:.2f}",
         f"ratio standing tick / physics step (p50): {p50_stand / p50_phys:.2f}",
         f"standing real-time factor at 2 kHz (mean): {5e-4 / standing.mean():.2f}",
     ]

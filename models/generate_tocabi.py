@@ -298,7 +298,13 @@ def build_xml(facts: dict, pelvis_z: float | None = None) -> str:
     ET.SubElement(
         sole_cls,
         "geom",
-        {"contype": "2", "conaffinity": "1", "group": "1", "density": "0", "friction": "1 0.005 0.0001"},
+        {
+            "contype": "2",
+            "conaffinity": "1",
+            "group": "1",
+            "density": "0",
+            "friction": "1 0.005 0.0001",
+        },
     )
 
     worldbody, _armatures, actuated = build_tree(facts)
@@ -339,8 +345,8 @@ def build_xml(facts: dict, pelvis_z: float | None = None) -> str:
 
     ET.indent(root, space="  ")
     header = (
-        "<!-- TOCABI for pushlab: written by models/generate_tocabi.py from models/tocabi_facts.json."
-        " Do not edit by hand. -->\n"
+        "<!-- TOCABI for pushlab: written by models/generate_tocabi.py"
+        " from models/tocabi_facts.json. Do not edit by hand. -->\n"
     )
     return header + ET.tostring(root, encoding="unicode") + "\n"
 
