@@ -1,0 +1,473 @@
+"""CP-MPC with footstep displacement variables (paper Sec. IV, eq. 4-6).
+
+Per axis the decision variables are the ZMP samples P = p[0..N-1] and the footstep
+displacements dF = [dF1, dF2] (next step, the step after). Cost (eq. 5-6)::
+
+    sum_k  w_xi[k] (xi[k+1] - xi_ref[k+1])^2 + w_p[k] (p[k] - p[k-1])^2  +  w_f ||dF||^2
+
+Index convention: xi[0] is the measured CP and cannot be changed by any p, so the tracking term
+of stage k penalises the *predicted* xi[k+1] (the sample that p[k] drives); p[-1] is the first
+ZMP of the previous solution. The ZMP rows lb <= p - S_f dF <= ub are turned into plain bounds
+by the change of variable r = P - S_f dF (decision vector z = [r; dF]): a box-only QP is 2-2.5x
+faster in piqp than the same QP with general rows.
+
+Without footstep variables (``use_footstep_variables=False``) this is Krause et al. 2012's
+CP-MPC: z = P, dF is identically zero.
+
+Sign convention: p = r + S_f dF, so a positive dF1 shifts the ZMP bounds of the next step's
+SSP samples (and the step itself) toward +x / +y.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+import piqp
+
+from controller.lipm import FloatArray, cp_prediction_matrices, natural_frequency
+
+_LOG = logging.getLogger(__name__)
+
+N_STEPS = 2  # footstep variables per axis: next step, the step after
+
+
+@dataclass(frozen=True)
+class CpMpcConfig:
+    """CP-MPC parameters; weights by stage k follow the authors' TOCABI controller.
+
+    Stage k in [0, 1): (w_xi_first, w_p_first); [1, last_start): (w_xi_mid, w_p_mid);
+    [last_start, N): (w_xi_last, w_p_last) -- the heavy terminal block drives the CP home.
+    """
+
+    n_samples: int = 75
+    ts_s: float = 0.02
+    omega_per_s: float = natural_frequency(0.73)
+    w_xi_first: float = 1.0
+    w_xi_mid: float = 1.0
+    w_xi_last: float = 100.0
+    w_p_first: float = 0.2
+    w_p_mid: float = 10.0
+    w_p_last: float = 0.1
+    last_start: int = 50
+    w_f: float = 0.01  # 0.001 on the real robot
+    use_footstep_variables: bool = True
+    # piqp tolerances on the unscaled QP. eps_rel = 0 on purpose: under a large push the
+    # gradient is ~1e5, and any relative tolerance then stops the solver cm away from the
+    # optimum (measured: eps_rel 1e-7 -> 1.4 cm ZMP error, eps_rel 0 -> 1e-5 m).
+    eps_abs: float = 1e-6
+    eps_rel: float = 0.0
+    max_iter: int = 60
+
+    def __post_init__(self) -> None:
+        if self.n_samples < 2:
+            raise ValueError(f"n_samples={self.n_samples} must be >= 2")
+        if not 1 <= self.last_start <= self.n_samples:
+            raise ValueError(f"last_start={self.last_start} must be in [1, {self.n_samples}]")
+        for name in ("ts_s", "omega_per_s", "eps_abs"):
+            value = getattr(self, name)
+            if not np.isfinite(value) or value <= 0.0:
+                raise ValueError(f"{name}={value!r} must be finite and > 0")
+        if not 0.0 <= self.eps_rel < 1.0:
+            raise ValueError(f"eps_rel={self.eps_rel!r} must be in [0, 1)")
+        for name in ("w_xi_first", "w_xi_mid", "w_xi_last", "w_p_first", "w_p_mid", "w_p_last"):
+            value = getattr(self, name)
+            if not np.isfinite(value) or value <= 0.0:
+                raise ValueError(f"{name}={value!r} must be finite and > 0")
+        if not np.isfinite(self.w_f) or self.w_f <= 0.0:
+            raise ValueError(f"w_f={self.w_f!r} must be finite and > 0 (keeps the QP convex)")
+
+    @property
+    def n_vars(self) -> int:
+        """Decision variables per axis: N (+ 2 footstep displacements)."""
+        return self.n_samples + (N_STEPS if self.use_footstep_variables else 0)
+
+    def stage_weights(self) -> tuple[FloatArray, FloatArray]:
+        """(w_xi, w_p), each (N,): weights of stage k (w_xi applies to xi[k+1])."""
+        n = self.n_samples
+        w_xi = np.full(n, self.w_xi_mid)
+        w_p = np.full(n, self.w_p_mid)
+        w_xi[0], w_p[0] = self.w_xi_first, self.w_p_first
+        w_xi[self.last_start :] = self.w_xi_last
+        w_p[self.last_start :] = self.w_p_last
+        return w_xi, w_p
+
+
+class CpMpcModel(NamedTuple):
+    """Quantities of the QP that only depend on the config (computed once).
+
+    phi (N,), gamma (N, N): CP prediction xi[1..N] = phi xi0 + gamma P.
+    w_xi, w_p (N,): stage weights. hess_p (N, N): Hessian of the cost in P (without dF).
+    gamma_t_wxi (N, N): gamma^T diag(w_xi), used by the gradient.
+    """
+
+    phi: FloatArray
+    gamma: FloatArray
+    w_xi: FloatArray
+    w_p: FloatArray
+    hess_p: FloatArray
+    gamma_t_wxi: FloatArray
+
+
+def cp_mpc_model(config: CpMpcConfig) -> CpMpcModel:
+    """Precompute the config-only parts of the CP-MPC QP."""
+    n = config.n_samples
+    pred = cp_prediction_matrices(config.omega_per_s, config.ts_s, n)
+    w_xi, w_p = config.stage_weights()
+    diff = np.eye(n) - np.eye(n, k=-1)  # (D P)[k] = p[k] - p[k-1]; p[-1] enters the gradient
+    gamma_t_wxi = pred.gamma.T * w_xi[None, :]
+    hess_p = 2.0 * (gamma_t_wxi @ pred.gamma + diff.T @ (w_p[:, None] * diff))
+    hess_p = 0.5 * (hess_p + hess_p.T)
+    return CpMpcModel(pred.phi, pred.gamma, w_xi, w_p, hess_p, gamma_t_wxi)
+
+
+class CpMpcQp(NamedTuple):
+    """Box-constrained QP  min 1/2 z^T H z + g_a^T z,  z_lb_a <= z <= z_ub_a, per axis a.
+
+    hessian: (n, n), shared by x and y. gradient, z_lb, z_ub: (n, 2), column a = axis x/y.
+    z = [r; dF] (n = N + 2) with r = P - S_f dF, or z = P (n = N) without footstep variables.
+    """
+
+    hessian: FloatArray
+    gradient: FloatArray
+    z_lb: FloatArray
+    z_ub: FloatArray
+
+
+def cp_mpc_hessian(config: CpMpcConfig, model: CpMpcModel, s_f: FloatArray) -> FloatArray:
+    """Hessian in z = [r; dF]: T^T H_P T + 2 w_f on dF, with P = T z, T = [I, S_f]."""
+    if not config.use_footstep_variables:
+        return model.hess_p.copy()
+    n = config.n_samples
+    hp_s = model.hess_p @ s_f
+    hess = np.empty((n + N_STEPS, n + N_STEPS))
+    hess[:n, :n] = model.hess_p
+    hess[:n, n:] = hp_s
+    hess[n:, :n] = hp_s.T
+    hess[n:, n:] = s_f.T @ hp_s + 2.0 * config.w_f * np.eye(N_STEPS)
+    return hess
+
+
+def cp_mpc_gradient(
+    config: CpMpcConfig,
+    model: CpMpcModel,
+    s_f: FloatArray,
+    xi0_xy: FloatArray,
+    xi_ref_xy: FloatArray,
+    zmp_prev_xy: FloatArray,
+) -> FloatArray:
+    """Linear term (n, 2) in z; the constant part of the cost is dropped."""
+    free = model.phi[:, None] * xi0_xy[None, :] - xi_ref_xy[1:]  # (N, 2) error with P = 0
+    grad_p = 2.0 * (model.gamma_t_wxi @ free)
+    grad_p[0] -= 2.0 * model.w_p[0] * zmp_prev_xy
+    if not config.use_footstep_variables:
+        return grad_p
+    return np.vstack([grad_p, s_f.T @ grad_p])
+
+
+def build_cp_mpc_qp(
+    config: CpMpcConfig,
+    xi0_xy: FloatArray,
+    xi_ref_xy: FloatArray,
+    zmp_lb_xy: FloatArray,
+    zmp_ub_xy: FloatArray,
+    s_f: FloatArray,
+    zmp_prev_xy: FloatArray,
+    df_lb_xy: FloatArray,
+    df_ub_xy: FloatArray,
+    model: CpMpcModel | None = None,
+) -> CpMpcQp:
+    """Build the box-only QP of eq. 6 for both axes (argument shapes as in ``CpMpc.solve``)."""
+    model = cp_mpc_model(config) if model is None else model
+    hess = cp_mpc_hessian(config, model, s_f)
+    grad = cp_mpc_gradient(config, model, s_f, xi0_xy, xi_ref_xy, zmp_prev_xy)
+    if config.use_footstep_variables:
+        z_lb = np.vstack([zmp_lb_xy, df_lb_xy])
+        z_ub = np.vstack([zmp_ub_xy, df_ub_xy])
+    else:
+        z_lb, z_ub = np.array(zmp_lb_xy, dtype=float), np.array(zmp_ub_xy, dtype=float)
+    return CpMpcQp(hess, grad, z_lb, z_ub)
+
+
+def zmp_from_z(config: CpMpcConfig, s_f: FloatArray, z_xy: FloatArray) -> FloatArray:
+    """ZMP samples P (N, 2) from z (n, 2): P = r + S_f dF."""
+    n = config.n_samples
+    if not config.use_footstep_variables:
+        return np.asarray(z_xy[:n], dtype=float)
+    return np.asarray(z_xy[:n] + s_f @ z_xy[n:], dtype=float)
+
+
+def selection_matrix(
+    sample_step_index: np.ndarray,
+    sample_in_ssp: np.ndarray,
+    current_step: int,
+    first_adjustable_step: int,
+    last_adjustable_step: int,
+    min_samples: int = 1,
+) -> FloatArray:
+    """S_f (N, 2) of eq. 6 from each horizon sample's step index and phase.
+
+    Column j (0: next step, 1: the step after) is 1 on the samples of step current_step+1+j
+    that are in that step's SSP (its DSP samples stay on the planned feet). All zero when
+    ``current_step`` is outside [first_adjustable_step, last_adjustable_step] (the first and
+    last steps are not adjusted); column j is zero when its step is beyond
+    last_adjustable_step + 1, or when fewer than ``min_samples`` of its samples are in the
+    horizon (a step barely inside the horizon is poorly determined).
+    """
+    steps = np.asarray(sample_step_index)
+    in_ssp = np.asarray(sample_in_ssp, dtype=bool)
+    if steps.ndim != 1 or in_ssp.shape != steps.shape:
+        raise ValueError(
+            f"sample_step_index {steps.shape} and sample_in_ssp {in_ssp.shape} must both be (N,)"
+        )
+    s_f = np.zeros((steps.shape[0], N_STEPS))
+    if not first_adjustable_step <= current_step <= last_adjustable_step:
+        return s_f
+    for j in range(N_STEPS):
+        step = current_step + 1 + j
+        if step > last_adjustable_step + 1:
+            continue
+        col = (steps == step) & in_ssp
+        if np.count_nonzero(col) >= min_samples:
+            s_f[:, j] = col
+    return s_f
+
+
+class MpcSolution(NamedTuple):
+    """Result of one MPC solve (both axes). Never contains NaN.
+
+    found: True when the solver reported an optimum; False means the fields hold a fallback.
+    status: solver status name (e.g. "PIQP_SOLVED") or the reason of the fallback.
+    zmp_xy: (N, 2) [m] ZMP samples P; row 0 goes to the ZMP controller.
+    df_xy: (2, 2) [m] footstep displacements; rows = step 1/2, columns = x/y.
+    cp_pred_xy: (N+1, 2) [m] predicted CP, row 0 = the measured CP.
+    solve_time_s: wall time of the solve call [s].
+    """
+
+    found: bool
+    status: str
+    zmp_xy: FloatArray
+    df_xy: FloatArray
+    cp_pred_xy: FloatArray
+    solve_time_s: float
+
+
+def _check_shape(name: str, value: np.ndarray, shape: tuple[int, ...]) -> None:
+    if value.shape != shape:
+        raise ValueError(f"{name} has shape {value.shape}, expected {shape}")
+
+
+class CpMpc:
+    """Solves the CP-MPC of eq. 6 with one native piqp workspace (set up on the first call).
+
+    x and y share the Hessian, so one workspace solves both in turn: only the gradient and the
+    bounds change between the axes. H is re-sent only when S_f changes. piqp is an
+    interior-point solver and has no primal warm start; what is reused is the workspace
+    (allocations, problem data). Measured: two 77-variable solves take ~0.85 ms, one
+    154-variable block-diagonal QP ~2 ms (dense Cholesky is cubic in size).
+    """
+
+    def __init__(self, config: CpMpcConfig | None = None) -> None:
+        self.config = config if config is not None else CpMpcConfig()
+        self.model = cp_mpc_model(self.config)
+        self._solver: piqp.DenseSolver | None = None
+        self._s_f: FloatArray | None = None
+        self._hess_f: FloatArray | None = None
+        self._last: MpcSolution | None = None
+
+    @property
+    def last_solution(self) -> MpcSolution | None:
+        """The previous result (solved or fallback), None before the first call."""
+        return self._last
+
+    def reset(self) -> None:
+        """Forget the previous solution (the workspace is kept)."""
+        self._last = None
+
+    def _new_solver(
+        self, hess_f: FloatArray, grad: FloatArray, lb: FloatArray, ub: FloatArray
+    ) -> piqp.DenseSolver:
+        solver = piqp.DenseSolver()
+        st = solver.settings
+        st.verbose = False
+        st.num_threads = 1  # threading only adds overhead at this size (measured)
+        st.eps_abs = self.config.eps_abs
+        st.eps_rel = self.config.eps_rel
+        st.eps_duality_gap_abs = self.config.eps_abs
+        st.eps_duality_gap_rel = self.config.eps_rel
+        st.max_iter = self.config.max_iter
+        solver.setup(hess_f, grad, None, None, None, None, None, lb, ub)
+        return solver
+
+    def _validate(self, *arrays: FloatArray) -> None:
+        """Wrong shapes are programming errors: raise, unlike numerical failures."""
+        n = self.config.n_samples
+        xi0, xi_ref, zmp_lb, zmp_ub, s_f, zmp_prev, df_lb, df_ub = arrays
+        _check_shape("xi0_xy", xi0, (2,))
+        _check_shape("xi_ref_xy", xi_ref, (n + 1, 2))
+        _check_shape("zmp_lb_xy", zmp_lb, (n, 2))
+        _check_shape("zmp_ub_xy", zmp_ub, (n, 2))
+        _check_shape("s_f", s_f, (n, N_STEPS))
+        _check_shape("zmp_prev_xy", zmp_prev, (2,))
+        _check_shape("df_lb_xy", df_lb, (N_STEPS, 2))
+        _check_shape("df_ub_xy", df_ub, (N_STEPS, 2))
+
+    def solve(
+        self,
+        xi0_xy: np.ndarray,
+        xi_ref_xy: np.ndarray,
+        zmp_lb_xy: np.ndarray,
+        zmp_ub_xy: np.ndarray,
+        s_f: np.ndarray,
+        zmp_prev_xy: np.ndarray,
+        df_lb_xy: np.ndarray,
+        df_ub_xy: np.ndarray,
+    ) -> MpcSolution:
+        """One MPC update for both axes.
+
+        xi0_xy (2,) [m] measured CP; xi_ref_xy (N+1, 2) [m] reference CP, row 0 = now;
+        zmp_lb_xy / zmp_ub_xy (N, 2) [m] bounds on p[k] - S_f[k] dF; s_f (N, 2) selection
+        matrix (see ``selection_matrix``); zmp_prev_xy (2,) [m] p[-1] for the rate term;
+        df_lb_xy / df_ub_xy (2, 2) [m] bounds on dF (rows step 1/2, columns x/y).
+        Raises ValueError only for wrong shapes; a failed solve returns found=False.
+        """
+        t0 = time.perf_counter()
+        arrays = [
+            np.asarray(a, dtype=float)
+            for a in (xi0_xy, xi_ref_xy, zmp_lb_xy, zmp_ub_xy, s_f, zmp_prev_xy, df_lb_xy, df_ub_xy)
+        ]
+        self._validate(*arrays)
+        xi0, xi_ref, lb, ub, sel, prev, df_lb, df_ub = arrays
+        cfg = self.config
+        if cfg.use_footstep_variables:
+            z_lb, z_ub = np.vstack([lb, df_lb]), np.vstack([ub, df_ub])
+        else:
+            z_lb, z_ub = lb, ub
+        # NaN or inf in the data, or NaN in the bounds, cannot be solved (+-inf bounds mean
+        # "no limit" and are allowed). One reduction per array: each numpy call costs ~us.
+        data_ok = np.isfinite(xi0.sum() + xi_ref.sum() + sel.sum() + prev.sum())
+        if not data_ok or np.isnan(z_lb).any() or np.isnan(z_ub).any():
+            return self._fallback("non-finite input", t0, *arrays)
+        try:
+            sol = self._solve_qp(xi0, xi_ref, sel, prev, z_lb, z_ub, t0)
+        except Exception as exc:  # the hot path must never raise: log and fall back
+            _LOG.warning("CP-MPC solver raised %r; using fallback", exc)
+            sol = None
+        if sol is None or not sol.found:
+            status = "solver exception" if sol is None else sol.status
+            return self._fallback(status, t0, *arrays)
+        self._last = sol
+        return sol
+
+    def _solve_qp(
+        self,
+        xi0: FloatArray,
+        xi_ref: FloatArray,
+        sel: FloatArray,
+        prev: FloatArray,
+        z_lb: FloatArray,
+        z_ub: FloatArray,
+        t0: float,
+    ) -> MpcSolution:
+        cfg = self.config
+        new_hess = self._s_f is None or not np.array_equal(sel, self._s_f)
+        if new_hess:
+            self._hess_f = np.asfortranarray(cp_mpc_hessian(cfg, self.model, sel))
+            self._s_f = sel.copy()
+        assert self._hess_f is not None
+        grad = cp_mpc_gradient(cfg, self.model, sel, xi0, xi_ref, prev)
+        z_lb_f = np.asfortranarray(z_lb)  # columns contiguous: one copy for both axes
+        z_ub_f = np.asfortranarray(z_ub)
+        grad_f = np.asfortranarray(grad)
+        z = np.empty((cfg.n_vars, 2), order="F")
+        statuses = []
+        for axis in range(2):
+            g, zl, zu = grad_f[:, axis], z_lb_f[:, axis], z_ub_f[:, axis]
+            if self._solver is None:
+                self._solver = self._new_solver(self._hess_f, g, zl, zu)
+            elif new_hess and axis == 0:
+                self._solver.update(P=self._hess_f, c=g, x_l=zl, x_u=zu)
+            else:
+                self._solver.update(c=g, x_l=zl, x_u=zu)
+            statuses.append(self._solver.solve())
+            z[:, axis] = self._solver.result.x
+        zmp = zmp_from_z(cfg, sel, z)
+        if cfg.use_footstep_variables:
+            df = np.ascontiguousarray(z[cfg.n_samples :])
+        else:
+            df = np.zeros((N_STEPS, 2))
+        cp_pred = self._predict(xi0, zmp)
+        bad = [s for s in statuses if s != piqp.PIQP_SOLVED]
+        status_name = (bad[0] if bad else statuses[0]).name
+        ok = not bad
+        if ok and not np.isfinite(cp_pred.sum() + df.sum()):
+            ok, status_name = False, "non-finite solution"
+        return MpcSolution(ok, status_name, zmp, df, cp_pred, time.perf_counter() - t0)
+
+    def _predict(self, xi0: FloatArray, zmp: FloatArray) -> FloatArray:
+        """xi[0..N] (N+1, 2) by the stacked model (a Python loop over eq. 4 costs ~0.4 ms)."""
+        out = np.empty((self.config.n_samples + 1, 2))
+        out[0] = xi0
+        out[1:] = self.model.phi[:, None] * xi0[None, :] + self.model.gamma @ zmp
+        return out
+
+    def _fallback(self, reason: str, t0: float, *arrays: FloatArray) -> MpcSolution:
+        """Finite stand-in: the previous ZMP plan shifted by one sample, or the middle of the
+        bounds, clipped to the bounds with dF = 0 (clipped to its own bounds)."""
+        xi0, _, lb, ub, sel, _, df_lb, df_ub = arrays
+        cfg = self.config
+        df = np.clip(np.zeros((N_STEPS, 2)), np.nan_to_num(df_lb), np.nan_to_num(df_ub))
+        df = df if cfg.use_footstep_variables else np.zeros((N_STEPS, 2))
+        lo = np.nan_to_num(lb, nan=0.0, posinf=1e3, neginf=-1e3)
+        hi = np.nan_to_num(ub, nan=0.0, posinf=1e3, neginf=-1e3)
+        if self._last is not None:
+            zmp = np.vstack([self._last.zmp_xy[1:], self._last.zmp_xy[-1:]])
+        else:
+            zmp = 0.5 * (lo + hi)
+        shift = np.nan_to_num(sel) @ df
+        zmp = np.minimum(np.maximum(zmp, lo + shift), hi + shift)  # an empty box yields hi
+        zmp = np.nan_to_num(zmp)
+        xi0_safe = np.where(np.isfinite(xi0), xi0, zmp[0])
+        cp_pred = np.nan_to_num(self._predict(xi0_safe, zmp))
+        _LOG.debug("CP-MPC fallback: %s", reason)
+        sol = MpcSolution(False, reason, zmp, df, cp_pred, time.perf_counter() - t0)
+        self._last = sol
+        return sol
+
+
+def benchmark_cp_mpc(
+    n_solves: int = 200, seed: int = 0, cp_error_std_m: float = 0.1
+) -> dict[str, float]:
+    """Time ``n_solves`` full solves (both axes) on walking-like random instances.
+
+    Each call shifts the S_f pattern by one sample, as the horizon does while walking, so
+    the Hessian is re-sent on every call (the worst case); the CP error is normal with
+    ``cp_error_std_m`` per axis (0.1 m: most instances saturate the ZMP, like a push).
+    Returns n_solves and p50/p99/max in us.
+    """
+    cfg = CpMpcConfig()
+    mpc = CpMpc(cfg)
+    rng = np.random.default_rng(seed)
+    n = cfg.n_samples
+    k = np.arange(n)
+    times = []
+    for i in range(n_solves):
+        ssp = ((k + i) % 45 >= 8) & ((k + i) % 45 < 38)  # 0.9 s steps, 0.6 s SSP
+        steps = (k + i) // 45
+        s_f = selection_matrix(steps, ssp, int(steps[0]), 0, 100)
+        ref = np.zeros((n + 1, 2))
+        xi0 = rng.normal(0.0, cp_error_std_m, 2)
+        lb = np.tile([-0.10, -0.07], (n, 1))
+        df_b = np.array([[0.15, 0.08], [0.15, 0.08]])
+        sol = mpc.solve(xi0, ref, lb, -lb, s_f, np.zeros(2), -df_b, df_b)
+        times.append(sol.solve_time_s)
+    t_us = np.asarray(times) * 1e6
+    return {
+        "n_solves": float(n_solves),
+        "p50_us": float(np.percentile(t_us, 50)),
+        "p99_us": float(np.percentile(t_us, 99)),
+        "max_us": float(np.max(t_us)),
+    }
