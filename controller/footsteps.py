@@ -288,9 +288,12 @@ class StepSchedule:
         """End of the last step [s]; the robot stands from then on."""
         return self._starts_through(self.n_steps)[-1]
 
-    def starts_s(self) -> np.ndarray:
-        """(n_steps + 1,) start times [s]; the last entry is the end of the last step."""
-        return np.array(self._starts_through(self.n_steps))
+    def starts_s(self, k_lo: int = 0, k_hi: int | None = None) -> tuple[float, ...]:
+        """Start times [s] of steps k_lo..k_hi and the end of step k_hi, length
+        k_hi - k_lo + 2; by default all steps, the last entry being the walk's end."""
+        k_hi = self.n_steps - 1 if k_hi is None else self._check_k(k_hi)
+        k_lo = self._check_k(k_lo, hi=k_hi)
+        return tuple(self._starts_through(k_hi + 1)[k_lo : k_hi + 2])
 
     def locate(self, t_s: float) -> Phase:
         """The step and phase that contain time ``t_s`` [s] (intervals are half-open)."""

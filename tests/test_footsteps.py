@@ -60,9 +60,9 @@ def test_locate_phases_and_boundaries() -> None:
 
 def test_set_current_ssp_shifts_all_later_steps() -> None:
     s = plan_in_place()
-    before = s.starts_s()
+    before = np.array(s.starts_s())
     s.set_current_ssp(4, 0.5)
-    after = s.starts_s()
+    after = np.array(s.starts_s())
     np.testing.assert_allclose(after[:5], before[:5], atol=1e-12)
     np.testing.assert_allclose(after[5:], before[5:] - 0.1, atol=1e-12)
     assert s.t_ssp_end_s(4) == pytest.approx(5.75 + 0.5)
