@@ -1,0 +1,129 @@
+"""DSP scaler of eq. 8: shorten the next double support after a late disturbance.
+
+    dS/dt = K_s |F_opt - F_fix| - D_s S      (elementwise; error counted only in the fix window)
+    s = ||S||^2 clamped to [0, s_max],       T_dsp_opt = T_dsp (1 - s)
+
+Integrated by explicit Euler at the control period. s_max < 1 keeps T_dsp_opt > 0: a zero or
+negative DSP would make the next step start before the swing foot has landed (and the weight
+transfer inside the DSP needs time); 0.95 leaves 15 ms of a 0.3 s DSP.
+
+Gains. With s = ||S||^2 the authors' K_s = diag(250, 100), D_s = 50 give S ~ K/D e = 0.1 for a
+2 cm error, i.e. s = 0.01 -- nothing like the paper's 0.3 -> 0.14 s DSP (s ~ 0.53, Fig. 4a),
+which their code reached by a different law (||S|| in seconds, removed from each DSP half).
+For the paper's law, ``gain_for_target_scale(0.5333, 0.02, 0.1, 50)`` = 1838: the defaults
+K_s = (1840, 740) (the authors' x:y ratio 2.5), D_s = 50 give s = 0.534 (T_dsp 0.140 s) for a
+constant 2 cm x error over the whole 0.1 s fix window. The real error grows during the window,
+so the integrator should re-tune K_s against the simulated Fig. 4(a) case.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from controller.lipm import FloatArray
+
+
+@dataclass(frozen=True)
+class DspScalerConfig:
+    """Gains of eq. 8. k_s [1/(m s)], d_s [1/s] per axis (x, y); s_max dimensionless < 1."""
+
+    k_s: tuple[float, float] = (1840.0, 740.0)
+    d_s: tuple[float, float] = (50.0, 50.0)
+    s_max: float = 0.95
+    enabled: bool = True
+
+    def __post_init__(self) -> None:
+        if len(self.k_s) != 2 or min(self.k_s) < 0.0 or not all(map(math.isfinite, self.k_s)):
+            raise ValueError(f"k_s={self.k_s!r} must be two finite gains >= 0")
+        if len(self.d_s) != 2 or min(self.d_s) <= 0.0 or not all(map(math.isfinite, self.d_s)):
+            raise ValueError(f"d_s={self.d_s!r} must be two finite dampings > 0 1/s")
+        if not 0.0 <= self.s_max < 1.0:
+            raise ValueError(f"s_max={self.s_max!r} must be in [0, 1): T_dsp must stay > 0")
+
+    @classmethod
+    def authors_fig4(cls) -> DspScalerConfig:
+        """The gains of the authors' simulation (Fig. 4), used with the paper's law s = ||S||^2."""
+        return cls(k_s=(250.0, 100.0), d_s=(50.0, 50.0))
+
+
+def scale_after_constant_error(
+    k_s: tuple[float, float],
+    d_s: tuple[float, float],
+    error_xy_m: tuple[float, float],
+    t_fix_s: float,
+    s0_xy: tuple[float, float] = (0.0, 0.0),
+) -> float:
+    """s = ||S(T_fix)||^2 (unclamped) for a constant |error| over a fix window of T_fix [s].
+
+    Closed form of eq. 8: S(T) = S0 e^{-D T} + (K |e| / D)(1 - e^{-D T}) per axis.
+    """
+    total = 0.0
+    for k, d, e, s0 in zip(k_s, d_s, error_xy_m, s0_xy, strict=True):
+        decay = math.exp(-d * t_fix_s)
+        total += (s0 * decay + k * abs(e) / d * (1.0 - decay)) ** 2
+    return total
+
+
+def gain_for_target_scale(target_s: float, error_m: float, t_fix_s: float, d_s: float) -> float:
+    """K_s of one axis that makes s = target_s after a constant |error_m| over t_fix_s."""
+    if not 0.0 <= target_s < 1.0:
+        raise ValueError(f"target_s={target_s!r} must be in [0, 1)")
+    if error_m == 0.0 or t_fix_s <= 0.0 or d_s <= 0.0:
+        raise ValueError(
+            f"error_m={error_m!r} must be != 0, t_fix_s={t_fix_s!r} and d_s={d_s!r} > 0"
+        )
+    return math.sqrt(target_s) * d_s / (abs(error_m) * (1.0 - math.exp(-d_s * t_fix_s)))
+
+
+class DspScaler:
+    """State S of eq. 8 (explicit Euler) and the resulting DSP scale s.
+
+    The caller latches ``t_dsp_scaled`` at the end of the SSP and uses it for the next DSP.
+    """
+
+    def __init__(self, config: DspScalerConfig | None = None) -> None:
+        self.config = config if config is not None else DspScalerConfig()
+        self._k = np.asarray(self.config.k_s, dtype=float)
+        self._d = np.asarray(self.config.d_s, dtype=float)
+        self._state = np.zeros(2)
+
+    @property
+    def S(self) -> FloatArray:  # noqa: N802 -- the paper's symbol
+        """State S (2,) (a copy)."""
+        return self._state.copy()
+
+    @property
+    def s(self) -> float:
+        """Scale factor ||S||^2 clamped to [0, s_max]; 0 when disabled."""
+        if not self.config.enabled:
+            return 0.0
+        return min(float(self._state @ self._state), self.config.s_max)
+
+    def reset(self) -> None:
+        self._state[:] = 0.0
+
+    def update(
+        self, dt_s: float, in_fix_window: bool, f_opt_xy: FloatArray, f_fix_xy: FloatArray
+    ) -> None:
+        """One Euler step of eq. 8 over dt_s [s]; the error term only inside the fix window.
+
+        A non-finite step location counts as zero error (the state stays finite).
+        """
+        max_dt = 1.0 / float(np.max(self._d))
+        if not 0.0 < dt_s < max_dt:
+            # beyond 1/D explicit Euler overshoots zero and S changes sign
+            raise ValueError(f"dt_s={dt_s!r} must be in (0, {max_dt:.4g}) s for stable Euler")
+        if not self.config.enabled:
+            return
+        rate = -self._d * self._state
+        if in_fix_window:
+            err = np.abs(np.asarray(f_opt_xy, dtype=float) - np.asarray(f_fix_xy, dtype=float))
+            rate += self._k * np.where(np.isfinite(err), err, 0.0)
+        self._state += dt_s * rate
+
+    def t_dsp_scaled(self, t_dsp_nominal_s: float) -> float:
+        """T_dsp_opt = T_dsp (1 - s) [s]."""
+        return t_dsp_nominal_s * (1.0 - self.s)

@@ -1,0 +1,124 @@
+"""DSP scaler of eq. 8: fix-window gating, decay, clamping, closed form, tuned gains."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from controller.dsp_scaler import (
+    DspScaler,
+    DspScalerConfig,
+    gain_for_target_scale,
+    scale_after_constant_error,
+)
+
+DT = 0.0005  # 2 kHz control
+F_FIX = np.array([-0.10, -0.1225])
+F_OPT = F_FIX + np.array([-0.02, 0.0])  # 2 cm further back than the frozen step
+
+
+def _run(scaler: DspScaler, duration_s: float, in_fix: bool, f_opt=F_OPT) -> None:
+    for _ in range(round(duration_s / DT)):
+        scaler.update(DT, in_fix, f_opt, F_FIX)
+
+
+def test_error_outside_the_fix_window_is_ignored() -> None:
+    scaler = DspScaler()
+    _run(scaler, 0.5, in_fix=False)
+    assert np.all(scaler.S == 0.0) and scaler.s == 0.0
+
+
+def test_error_inside_the_fix_window_grows_S_on_that_axis_only() -> None:
+    scaler = DspScaler()
+    _run(scaler, 0.05, in_fix=True)
+    assert scaler.S[0] > 0.3 and scaler.S[1] == 0.0
+    assert scaler.s == pytest.approx(scaler.S[0] ** 2)
+
+
+def test_sign_of_the_error_does_not_matter() -> None:
+    a, b = DspScaler(), DspScaler()
+    _run(a, 0.05, True, F_FIX + np.array([-0.02, 0.01]))
+    _run(b, 0.05, True, F_FIX + np.array([0.02, -0.01]))
+    np.testing.assert_allclose(a.S, b.S, rtol=0, atol=1e-12)
+
+
+def test_state_decays_with_D_outside_the_window() -> None:
+    scaler = DspScaler()
+    _run(scaler, 0.1, in_fix=True)
+    s_end = scaler.S
+    _run(scaler, 0.02, in_fix=False)
+    # explicit Euler: (1 - D dt)^n, within 0.1 % of e^{-D t}
+    np.testing.assert_allclose(scaler.S, s_end * (1 - 50.0 * DT) ** 40, rtol=1e-12)
+    assert scaler.S[0] == pytest.approx(s_end[0] * math.exp(-50.0 * 0.02), rel=1e-3)
+
+
+def test_scale_is_clamped_below_one_and_dsp_stays_positive() -> None:
+    scaler = DspScaler(DspScalerConfig(s_max=0.95))
+    _run(scaler, 0.1, True, F_FIX + np.array([-0.3, 0.2]))  # absurd 30 cm error
+    assert float(scaler.S @ scaler.S) > 1.0
+    assert scaler.s == 0.95
+    assert scaler.t_dsp_scaled(0.3) == pytest.approx(0.015)
+    assert scaler.t_dsp_scaled(0.3) > 0.0
+
+
+def test_s_max_of_one_or_more_is_rejected() -> None:
+    with pytest.raises(ValueError, match=r"s_max=1.0 must be in \[0, 1\)"):
+        DspScalerConfig(s_max=1.0)
+
+
+def test_disabled_scaler_keeps_s_zero_and_dsp_unchanged() -> None:
+    scaler = DspScaler(DspScalerConfig(enabled=False))
+    _run(scaler, 0.1, True)
+    assert scaler.s == 0.0 and np.all(scaler.S == 0.0)
+    assert scaler.t_dsp_scaled(0.3) == 0.3
+
+
+def test_closed_form_matches_euler_integration() -> None:
+    cfg = DspScalerConfig()
+    scaler = DspScaler(cfg)
+    error = (0.015, 0.004)
+    _run(scaler, 0.1, True, F_FIX + np.array([error[0], -error[1]]))
+    closed = scale_after_constant_error(cfg.k_s, cfg.d_s, error, 0.1)
+    assert float(scaler.S @ scaler.S) == pytest.approx(closed, rel=2e-3)  # Euler error, D dt
+    # with an initial state and a decay-only window (error 0)
+    s0 = tuple(scaler.S)
+    _run(scaler, 0.05, False)
+    assert float(scaler.S @ scaler.S) == pytest.approx(
+        scale_after_constant_error(cfg.k_s, cfg.d_s, (0.0, 0.0), 0.05, s0), rel=5e-3
+    )
+
+
+def test_authors_gains_give_a_tiny_scale_with_the_papers_law() -> None:
+    cfg = DspScalerConfig.authors_fig4()
+    s = scale_after_constant_error(cfg.k_s, cfg.d_s, (0.02, 0.0), 0.1)
+    assert s == pytest.approx(0.00987, abs=1e-4)  # DSP 0.3 s -> 0.297 s only
+
+
+def test_tuned_default_gains_reproduce_fig4a_dsp_of_0_14_s() -> None:
+    cfg = DspScalerConfig()
+    k = gain_for_target_scale(1.0 - 0.14 / 0.3, 0.02, 0.1, 50.0)
+    assert k == pytest.approx(1838.1, abs=0.1)
+    assert cfg.k_s[0] == pytest.approx(k, rel=0.005)
+    scaler = DspScaler(cfg)
+    _run(scaler, 0.1, True)  # 2 cm x error over the whole 0.1 s fix window
+    assert scaler.t_dsp_scaled(0.3) == pytest.approx(0.14, abs=0.002)
+
+
+def test_non_finite_step_counts_as_zero_error() -> None:
+    scaler = DspScaler()
+    _run(scaler, 0.01, True, np.array([np.nan, np.inf]))
+    assert np.all(np.isfinite(scaler.S)) and scaler.s == 0.0
+
+
+def test_unstable_time_step_is_rejected_with_the_range() -> None:
+    with pytest.raises(ValueError, match=r"dt_s=0.05 must be in \(0, 0.02\)"):
+        DspScaler().update(0.05, True, F_OPT, F_FIX)
+
+
+def test_reset_clears_the_state() -> None:
+    scaler = DspScaler()
+    _run(scaler, 0.05, True)
+    scaler.reset()
+    assert scaler.s == 0.0 and np.all(scaler.S == 0.0)
