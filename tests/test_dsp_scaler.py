@@ -49,9 +49,10 @@ def test_state_decays_with_D_outside_the_window() -> None:
     _run(scaler, 0.1, in_fix=True)
     s_end = scaler.S
     _run(scaler, 0.02, in_fix=False)
-    # explicit Euler: (1 - D dt)^n, within 0.1 % of e^{-D t}
+    # explicit Euler: exactly (1 - D dt)^n; that is e^{-D t} up to D t * D dt / 2 = 1.25 %
     np.testing.assert_allclose(scaler.S, s_end * (1 - 50.0 * DT) ** 40, rtol=1e-12)
-    assert scaler.S[0] == pytest.approx(s_end[0] * math.exp(-50.0 * 0.02), rel=1e-3)
+    assert scaler.S[0] == pytest.approx(s_end[0] * math.exp(-50.0 * 0.02), rel=0.015)
+    assert scaler.S[0] < 0.4 * s_end[0]
 
 
 def test_scale_is_clamped_below_one_and_dsp_stays_positive() -> None:
@@ -81,12 +82,14 @@ def test_closed_form_matches_euler_integration() -> None:
     error = (0.015, 0.004)
     _run(scaler, 0.1, True, F_FIX + np.array([error[0], -error[1]]))
     closed = scale_after_constant_error(cfg.k_s, cfg.d_s, error, 0.1)
-    assert float(scaler.S @ scaler.S) == pytest.approx(closed, rel=2e-3)  # Euler error, D dt
-    # with an initial state and a decay-only window (error 0)
+    # growth to ~K e / D: Euler's error is 0.08 % after D T = 5
+    assert float(scaler.S @ scaler.S) == pytest.approx(closed, rel=2e-3)
+    # with an initial state and a decay-only window (error 0); Euler's error on s is
+    # 2 * D t * D dt / 2 = 1.25 % after 10 ms
     s0 = tuple(scaler.S)
-    _run(scaler, 0.05, False)
+    _run(scaler, 0.01, False)
     assert float(scaler.S @ scaler.S) == pytest.approx(
-        scale_after_constant_error(cfg.k_s, cfg.d_s, (0.0, 0.0), 0.05, s0), rel=5e-3
+        scale_after_constant_error(cfg.k_s, cfg.d_s, (0.0, 0.0), 0.01, s0), rel=0.015
     )
 
 
