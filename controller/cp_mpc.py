@@ -23,7 +23,7 @@ from __future__ import annotations
 import logging
 import time
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import NamedTuple, Protocol
 
 import numpy as np
 import piqp
@@ -260,9 +260,27 @@ def _check_shape(name: str, value: np.ndarray, shape: tuple[int, ...]) -> None:
         raise ValueError(f"{name} has shape {value.shape}, expected {shape}")
 
 
-class CpMpc:
-    """Solves the CP-MPC of eq. 6 with one native piqp workspace (set up on the first call).
+class MpcConfigLike(Protocol):
+    """What ``DenseBoxMpc`` needs from an MPC config (read-only)."""
 
+    @property
+    def n_samples(self) -> int: ...
+    @property
+    def use_footstep_variables(self) -> bool: ...
+    @property
+    def eps_abs(self) -> float: ...
+    @property
+    def eps_rel(self) -> float: ...
+    @property
+    def max_iter(self) -> int: ...
+    @property
+    def n_vars(self) -> int: ...
+
+
+class DenseBoxMpc:
+    """A per-axis box-only MPC QP in z = [r; dF] (P = r + S_f dF) on one native piqp workspace.
+
+    Subclasses give the Hessian (shared by x and y, depends on S_f only) and the gradient.
     x and y share the Hessian, so one workspace solves both in turn: only the gradient and the
     bounds change between the axes. H is re-sent only when S_f changes. piqp is an
     interior-point solver and has no primal warm start; what is reused is the workspace
@@ -270,13 +288,21 @@ class CpMpc:
     154-variable block-diagonal QP ~2 ms (dense Cholesky is cubic in size).
     """
 
-    def __init__(self, config: CpMpcConfig | None = None) -> None:
-        self.config = config if config is not None else CpMpcConfig()
-        self.model = cp_mpc_model(self.config)
+    def __init__(self, config: MpcConfigLike, phi: FloatArray, gamma: FloatArray) -> None:
+        self.config = config
+        self._phi, self._gamma = phi, gamma
         self._solver: piqp.DenseSolver | None = None
         self._s_f: FloatArray | None = None
         self._hess_f: FloatArray | None = None
         self._last: MpcSolution | None = None
+
+    def _hessian(self, s_f: FloatArray) -> FloatArray:
+        raise NotImplementedError
+
+    def _gradient(
+        self, s_f: FloatArray, xi0: FloatArray, xi_ref: FloatArray, prev: FloatArray
+    ) -> FloatArray:
+        raise NotImplementedError
 
     @property
     def last_solution(self) -> MpcSolution | None:
@@ -375,10 +401,10 @@ class CpMpc:
         cfg = self.config
         new_hess = self._s_f is None or not np.array_equal(sel, self._s_f)
         if new_hess:
-            self._hess_f = np.asfortranarray(cp_mpc_hessian(cfg, self.model, sel))
+            self._hess_f = np.asfortranarray(self._hessian(sel))
             self._s_f = sel.copy()
         assert self._hess_f is not None
-        grad = cp_mpc_gradient(cfg, self.model, sel, xi0, xi_ref, prev)
+        grad = self._gradient(sel, xi0, xi_ref, prev)
         z_lb_f = np.asfortranarray(z_lb)  # columns contiguous: one copy for both axes
         z_ub_f = np.asfortranarray(z_ub)
         grad_f = np.asfortranarray(grad)
@@ -394,7 +420,8 @@ class CpMpc:
                 self._solver.update(c=g, x_l=zl, x_u=zu)
             statuses.append(self._solver.solve())
             z[:, axis] = self._solver.result.x
-        zmp = zmp_from_z(cfg, sel, z)
+        n = cfg.n_samples
+        zmp = z[:n] + sel @ z[n:] if cfg.use_footstep_variables else z[:n].copy()
         if cfg.use_footstep_variables:
             df = np.ascontiguousarray(z[cfg.n_samples :])
         else:
@@ -411,7 +438,7 @@ class CpMpc:
         """xi[0..N] (N+1, 2) by the stacked model (a Python loop over eq. 4 costs ~0.4 ms)."""
         out = np.empty((self.config.n_samples + 1, 2))
         out[0] = xi0
-        out[1:] = self.model.phi[:, None] * xi0[None, :] + self.model.gamma @ zmp
+        out[1:] = self._phi[:, None] * xi0[None, :] + self._gamma @ zmp
         return out
 
     def _fallback(self, reason: str, t0: float, *arrays: FloatArray) -> MpcSolution:
@@ -436,6 +463,23 @@ class CpMpc:
         sol = MpcSolution(False, reason, zmp, df, cp_pred, time.perf_counter() - t0)
         self._last = sol
         return sol
+
+
+class CpMpc(DenseBoxMpc):
+    """The CP-MPC of eq. 6 (or Krause et al. 2012's without footstep variables)."""
+
+    def __init__(self, config: CpMpcConfig | None = None) -> None:
+        self.cp_config = config if config is not None else CpMpcConfig()
+        self.model = cp_mpc_model(self.cp_config)
+        super().__init__(self.cp_config, self.model.phi, self.model.gamma)
+
+    def _hessian(self, s_f: FloatArray) -> FloatArray:
+        return cp_mpc_hessian(self.cp_config, self.model, s_f)
+
+    def _gradient(
+        self, s_f: FloatArray, xi0: FloatArray, xi_ref: FloatArray, prev: FloatArray
+    ) -> FloatArray:
+        return cp_mpc_gradient(self.cp_config, self.model, s_f, xi0, xi_ref, prev)
 
 
 def benchmark_cp_mpc(
