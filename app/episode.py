@@ -6,82 +6,107 @@ sweep workers all run the identical code.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
 
-from app.pushes import Push
-from app.sim import Sim, SimConfig
-from controller.robot import Robot
-from controller.standing import StandingController
+from app.session import SCENARIOS, ScenarioError, Session, SessionConfig
 
-SCENARIOS = ("stand",)
+__all__ = ["SCENARIOS", "EpisodeConfig", "EpisodeResult", "ScenarioError", "run_episode"]
 
-
-class ScenarioError(ValueError):
-    """An unknown scenario or bad episode setting; the message lists what is allowed."""
+# After the walk (or the last push) the robot must keep standing this long to count as survived.
+SETTLE_S = 2.0
 
 
 @dataclass(frozen=True)
 class EpisodeConfig:
-    scenario: str = "stand"
-    duration_s: float = 10.0
-    push: Push | None = None
-    sim: SimConfig = field(default_factory=SimConfig)
+    session: SessionConfig = field(default_factory=SessionConfig)
+    # None: until the walk ends (+ SETTLE_S), or 10 s for standing / 20 s for 'walk'.
+    duration_s: float | None = None
 
     def __post_init__(self) -> None:
-        if self.scenario not in SCENARIOS:
-            raise ScenarioError(
-                f"scenario={self.scenario!r} is unknown; valid scenarios: {', '.join(SCENARIOS)}"
-            )
-        if not (0.0 < self.duration_s <= 3600.0):
+        if self.duration_s is not None and not (0.0 < self.duration_s <= 3600.0):
             raise ScenarioError(f"duration_s={self.duration_s} is outside (0, 3600] s")
 
 
 @dataclass
 class EpisodeResult:
     scenario: str
+    method: str
+    dsp_scaler: bool
     duration_s: float
     survived: bool
     fell_at_s: float | None
     fall_reason: str | None
     push: dict[str, float] | None
-    # Peak pelvis displacement [m] along the push's horizontal direction after it starts,
-    # relative to where the pelvis was when the push began; and where it ended up.
+    pushes: list[dict[str, float]]
+    # Peak pelvis displacement [m] along the (first) push's direction after it starts,
+    # relative to where the pelvis was when it began; and where it ended up.
     push_peak_displacement_m: float | None
     push_final_displacement_m: float | None
+    max_cp_error_m: float | None
+    steps: list[dict[str, Any]]
+    mpc_failures: int
+    stepping_failures: int
     timing: dict[str, float]
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
 
 
-def run_episode(config: EpisodeConfig) -> EpisodeResult:
-    sim = Sim(config.sim)
-    robot = Robot()
-    controller = StandingController(robot, sim.data.qpos[7:].copy())
-    if config.push is not None:
-        sim.add_push(config.push)
+def _duration(config: EpisodeConfig, session: Session) -> float:
+    if config.duration_s is not None:
+        return config.duration_s
+    scenario = config.session.scenario
+    if scenario == "stand":
+        return 10.0
+    if scenario == "walk":
+        return 20.0
+    end = session.walk_end_s()
+    last_push = max((p.end_s for p in config.session.pushes), default=0.0)
+    return max(end, last_push) + SETTLE_S
 
-    n_ticks = int(round(config.duration_s / sim.dt_s))
+
+def run_episode(config: EpisodeConfig) -> EpisodeResult:
+    session = Session(config.session)
+    sim = session.sim
+    duration = _duration(config, session)
+    first_push = config.session.pushes[0] if config.session.pushes else None
+
+    n_ticks = int(round(duration / sim.dt_s))
     push_dir = None
     pelvis_at_push = None
     peak = 0.0
-    tick_s = np.empty(n_ticks)
+    max_cp_err = 0.0
+    mpc_fail = 0
+    step_fail = 0
+    mpc_times: list[float] = []
+    step_times: list[float] = []
+    tick_s = np.empty(max(n_ticks, 1))
+    ticks_run = 0
     wall0 = time.perf_counter()
     for i in range(n_ticks):
         t0 = time.perf_counter()
-        meas = sim.measure()
-        cmd = controller.step(meas)
-        sim.step(cmd.torque)
+        session.tick()
         tick_s[i] = time.perf_counter() - t0
-        if config.push is not None and sim.time_s >= config.push.start_s:
+        ticks_run = i + 1
+        tel = session.telemetry
+        if tel is not None:
+            max_cp_err = max(max_cp_err, float(np.linalg.norm(tel.cp_xy - tel.cp_ref_xy)))
+            if i % 40 == 0:
+                mpc_times.append(tel.mpc_solve_time_s)
+                mpc_fail += not tel.mpc_found
+            if tel.f_opt_xy is not None:
+                step_times.append(tel.stepping_solve_time_s)
+                step_fail += not tel.stepping_found
+        if first_push is not None and sim.time_s >= first_push.start_s:
             if pelvis_at_push is None:
                 pelvis_at_push = sim.pelvis_position()
-                f = config.push.force_vector()
-                push_dir = f / max(np.linalg.norm(f), 1e-12)
+                f = first_push.force_vector()
+                push_dir = f / max(float(np.linalg.norm(f)), 1e-12)
             assert push_dir is not None
             peak = max(peak, float((sim.pelvis_position() - pelvis_at_push) @ push_dir))
         if sim.fallen:
@@ -91,20 +116,34 @@ def run_episode(config: EpisodeConfig) -> EpisodeResult:
     final = None
     if pelvis_at_push is not None and push_dir is not None:
         final = float((sim.pelvis_position() - pelvis_at_push) @ push_dir)
-    ticks_run = i + 1 if n_ticks else 0
+    timing: dict[str, float] = {
+        "wall_s": wall,
+        "realtime_factor": sim.time_s / wall if wall > 0 else math.inf,
+        "control_tick_p50_us": float(np.median(tick_s[:ticks_run]) * 1e6) if ticks_run else 0.0,
+        "ticks": ticks_run,
+    }
+    if mpc_times:
+        timing["mpc_solve_p50_ms"] = float(np.percentile(mpc_times, 50) * 1e3)
+        timing["mpc_solve_p99_ms"] = float(np.percentile(mpc_times, 99) * 1e3)
+    if step_times:
+        timing["stepping_solve_p50_us"] = float(np.percentile(step_times, 50) * 1e6)
+        timing["stepping_solve_p99_us"] = float(np.percentile(step_times, 99) * 1e6)
+    pushes = [p.to_dict() for p in config.session.pushes]
     return EpisodeResult(
-        scenario=config.scenario,
+        scenario=config.session.scenario,
+        method=config.session.method,
+        dsp_scaler=config.session.dsp_scaler,
         duration_s=sim.time_s,
         survived=not sim.fallen,
         fell_at_s=sim.fell_at_s,
         fall_reason=sim.fall_reason,
-        push=config.push.to_dict() if config.push else None,
+        push=pushes[0] if pushes else None,
+        pushes=pushes,
         push_peak_displacement_m=peak if pelvis_at_push is not None else None,
         push_final_displacement_m=final,
-        timing={
-            "wall_s": wall,
-            "realtime_factor": sim.time_s / wall if wall > 0 else float("inf"),
-            "control_tick_p50_us": float(np.median(tick_s[:ticks_run]) * 1e6),
-            "ticks": ticks_run,
-        },
+        max_cp_error_m=max_cp_err if session.walker is not None else None,
+        steps=session.steps_report(),
+        mpc_failures=mpc_fail,
+        stepping_failures=step_fail,
+        timing=timing,
     )

@@ -1,0 +1,140 @@
+"""The compared methods (the paper's Section VI), as compositions of the same pieces.
+
+Each method is a `MethodSpec`: which balance MPC produces the ZMP (and ΔF), which stepping QP
+weights and bounds it uses, and where the stepping QP's nominal step and CP offset come from.
+The walking controller runs every method through the same code path.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from controller.cp_mpc import CpMpc, CpMpcConfig, MpcSolution
+from controller.stepping import SteppingConfig, khadiv_nominal_offset
+
+
+class BalanceMpc(Protocol):
+    def solve(
+        self,
+        xi0_xy: np.ndarray,
+        xi_ref_xy: np.ndarray,
+        zmp_lb_xy: np.ndarray,
+        zmp_ub_xy: np.ndarray,
+        s_f: np.ndarray,
+        zmp_prev_xy: np.ndarray,
+        df_lb_xy: np.ndarray,
+        df_ub_xy: np.ndarray,
+    ) -> MpcSolution: ...
+
+
+@dataclass(frozen=True)
+class MethodSpec:
+    """What one method is made of.
+
+    mpc: 'cp-mpc-df' (eq. 6 with ΔF), 'cp-mpc' (Krause et al. 2012, eq. 6 without ΔF),
+    'zmp-mpc' (ZMP tracking with step adjustment, Joe & Oh 2018), 'instant-cp' (Joe & Oh
+    2019). stepping: the QP's weights and bounds, None for no stepping at all.
+    footstep_from_mpc: the QP's nominal step is F_ref + ΔF₁ and its nominal offset the MPC's
+    predicted CP at SSP end minus that step (the paper's coupling); otherwise the planned step
+    and Khadiv's closed-form offset (the baselines, "solved independently").
+    """
+
+    name: str
+    mpc: str
+    stepping: SteppingConfig | None
+    footstep_from_mpc: bool
+    summary: str
+
+
+METHODS: dict[str, MethodSpec] = {
+    "proposed": MethodSpec(
+        "proposed",
+        "cp-mpc-df",
+        SteppingConfig.proposed(),
+        True,
+        "CP-MPC with footstep variables ΔF (eq. 6) feeding the stepping QP 500:1:1000 (eq. 7)",
+    ),
+    "proposed-code": MethodSpec(
+        "proposed-code",
+        "cp-mpc-df",
+        SteppingConfig.authors_code(),
+        True,
+        "as proposed, with the weights of the authors' code, 200:1:2000",
+    ),
+    "krause": MethodSpec(
+        "krause",
+        "cp-mpc",
+        SteppingConfig.khadiv_baseline(),
+        False,
+        "Krause et al. 2012 CP-MPC and Khadiv's stepping QP 1:5:1000, solved independently",
+    ),
+    "fixed": MethodSpec(
+        "fixed",
+        "cp-mpc",
+        None,
+        False,
+        "no stepping: planned footsteps and timing, CP-MPC for the ZMP only",
+    ),
+}
+
+
+def method_names() -> list[str]:
+    return list(METHODS)
+
+
+def method_spec(name: str) -> MethodSpec:
+    if name not in METHODS:
+        raise ValueError(f"method={name!r} is unknown; valid methods: {', '.join(METHODS)}")
+    return METHODS[name]
+
+
+def build_balance_mpc(spec: MethodSpec, omega: float, n: int, ts_s: float) -> BalanceMpc:
+    if spec.mpc in ("cp-mpc-df", "cp-mpc"):
+        return CpMpc(
+            CpMpcConfig(
+                n_samples=n,
+                ts_s=ts_s,
+                omega_per_s=omega,
+                use_footstep_variables=spec.mpc == "cp-mpc-df",
+            )
+        )
+    raise ValueError(f"MPC kind {spec.mpc!r} of method {spec.name!r} is not available")
+
+
+def stepping_nominals(
+    spec: MethodSpec,
+    f_ref_xy: np.ndarray,
+    df1_xy: np.ndarray,
+    cp_pred_end_xy: np.ndarray,
+    support_xy: np.ndarray,
+    support_is_left: bool,
+    t_nom_s: float,
+    omega: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """(F_nom, b_nom) of the stepping QP for this method."""
+    if spec.footstep_from_mpc:
+        f_nom = f_ref_xy + df1_xy
+        return f_nom, cp_pred_end_xy - f_nom
+    step = f_ref_xy - support_xy
+    b_nom = khadiv_nominal_offset(
+        float(step[0]), abs(float(step[1])), t_nom_s, omega, support_is_left
+    )
+    return f_ref_xy.copy(), b_nom
+
+
+def stepping_bounds(
+    spec: MethodSpec, f_nom_xy: np.ndarray, b_nom_xy: np.ndarray, swing_xy: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(U_lb, U_ub, b_lb, b_ub): proposed boxes around the nominals; the baselines' U_x box
+    around the swing foot's current x (Khadiv's kinematic reach)."""
+    assert spec.stepping is not None
+    hx, hy = spec.stepping.step_half_width_xy_m
+    centre = f_nom_xy.copy()
+    if not spec.footstep_from_mpc:
+        centre[0] = swing_xy[0]
+    half = np.array([hx, hy])
+    bh = np.asarray(spec.stepping.offset_half_width_xy_m)
+    return centre - half, centre + half, b_nom_xy - bh, b_nom_xy + bh

@@ -1,0 +1,75 @@
+"""What the walking controller reports every tick: everything the paper's figures plot."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass
+class Telemetry:
+    """One control tick's record. Positions [m] in world xy, times [s].
+
+    cp/cp_ref: measured and reference capture point; zmp_des: the MPC's first ZMP (P₀) as
+    interpolated for this tick; zmp_ref: the pattern's ZMP; zmp_lb/ub: the MPC's ZMP box;
+    zmp_meas: from the ankle F/T sensors (NaN in the air); df: ΔF rows (step 1, step 2) x
+    (x, y); f_des: current swing target; f_opt: the stepping QP's step this tick (None when it
+    did not run); f_fix: the target frozen at the fix margin; t_ssp_opt: the QP's SSP time;
+    dsp_S/dsp_s: the DSP scaler's state and scale factor.
+    """
+
+    time_s: float
+    step_index: int
+    phase: str
+    cp_xy: np.ndarray
+    cp_ref_xy: np.ndarray
+    com_xy: np.ndarray
+    com_ref_xy: np.ndarray
+    zmp_des_xy: np.ndarray
+    zmp_ref_xy: np.ndarray
+    zmp_lb_xy: np.ndarray
+    zmp_ub_xy: np.ndarray
+    zmp_meas_xy: np.ndarray
+    df_xy: np.ndarray
+    f_des_xy: np.ndarray | None
+    f_opt_xy: np.ndarray | None
+    f_fix_xy: np.ndarray | None
+    t_ssp_opt_s: float | None
+    dsp_S: np.ndarray  # noqa: N815 (the paper's symbol)
+    dsp_s: float
+    mpc_found: bool
+    mpc_solve_time_s: float
+    stepping_found: bool = True
+    stepping_solve_time_s: float = 0.0
+
+    @property
+    def in_ssp(self) -> bool:
+        return self.phase == "ssp"
+
+    @staticmethod
+    def empty() -> Telemetry:
+        z = np.zeros(2)
+        return Telemetry(
+            time_s=0.0,
+            step_index=-1,
+            phase="stand",
+            cp_xy=z,
+            cp_ref_xy=z,
+            com_xy=z,
+            com_ref_xy=z,
+            zmp_des_xy=z,
+            zmp_ref_xy=z,
+            zmp_lb_xy=z,
+            zmp_ub_xy=z,
+            zmp_meas_xy=z,
+            df_xy=np.zeros((2, 2)),
+            f_des_xy=None,
+            f_opt_xy=None,
+            f_fix_xy=None,
+            t_ssp_opt_s=None,
+            dsp_S=z,
+            dsp_s=0.0,
+            mpc_found=True,
+            mpc_solve_time_s=0.0,
+        )

@@ -1,0 +1,413 @@
+"""The walking controller: the paper's Fig. 1, composed from the building blocks.
+
+One `step(measurement)` per 2 kHz tick, in the order of the authors' controller:
+state estimate → where we are in the schedule → (every 40th tick) pattern + MPC → stepping QP
+and DSP scaler → ZMP (ankle) control → swing foot → pelvis → leg IK → PD + gravity.
+The MPC runs synchronously in the same thread (piqp and pinocchio hold the GIL: a background
+thread would starve the physics, stack notes); its outputs are interpolated between solves.
+Which MPC / stepping / scaler runs is chosen by a `MethodSpec` (controller/methods.py); the
+methods share every other piece.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from controller.cp_mpc import MpcSolution, selection_matrix
+from controller.dsp_scaler import DspScaler, DspScalerConfig
+from controller.footsteps import StepSchedule
+from controller.gravity import contact_gravity_torque
+from controller.ik import ankle_pose_for_sole, leg_ik, rot_z
+from controller.joint_pd import gains_for, pd_torque
+from controller.lipm import natural_frequency
+from controller.methods import (
+    BalanceMpc,
+    MethodSpec,
+    build_balance_mpc,
+    method_spec,
+    stepping_bounds,
+    stepping_nominals,
+)
+from controller.pattern import sample_references
+from controller.robot import LEG_JOINTS, Robot
+from controller.stepping import SteppingQp
+from controller.swing import swing_position
+from controller.telemetry import Telemetry
+from controller.types import Command, Measurement
+
+GRAVITY = 9.81
+
+
+@dataclass(frozen=True)
+class WalkingConfig:
+    """Numbers of the walking controller (the authors' values unless said otherwise)."""
+
+    method: str = "proposed"
+    dsp_scaler: bool = False
+    dsp: DspScalerConfig = field(default_factory=DspScalerConfig)
+    dt_s: float = 0.0005
+    mpc_every_ticks: int = 40  # 50 Hz
+    mpc_horizon: int = 75
+    mpc_ts_s: float = 0.02
+    # ZMP box around the reference [m] (a box around the moving reference, as the authors').
+    zmp_half_x_m: float = 0.10
+    zmp_half_y_m: float = 0.07
+    # ΔF bounds [m]: x around the swing foot, y never toward the other leg.
+    df_half_x_m: float = 0.15
+    df_y_outward_m: float = 0.08
+    df_y_inward_m: float = 0.03
+    swing_height_m: float = 0.055
+    fix_margin_s: float = 0.1
+    t_ssp_min_s: float = 0.45
+    t_ssp_max_s: float = 0.75
+    com_feedback_gain: float = 0.7  # pelvis xy += gain (c_ref − c) each tick
+    com_velocity_cutoff_hz: float = 3.0
+    # CoP shift from the ZMP reference the ankles may be asked for [m] (x back, x front, y).
+    ankle_shift_x_m: tuple[float, float] = (-0.096, 0.144)
+    ankle_shift_y_m: float = 0.052
+
+
+class WalkingController:
+    """Walks a `StepSchedule` on the robot; edits the schedule as the stepping QP decides."""
+
+    def __init__(
+        self,
+        robot: Robot,
+        schedule: StepSchedule,
+        q_stand: np.ndarray,
+        config: WalkingConfig | None = None,
+        com_height_m: float | None = None,
+    ) -> None:
+        self.robot = robot
+        self.config = cfg = config or WalkingConfig()
+        self.spec: MethodSpec = method_spec(cfg.method)
+        self.schedule = schedule
+        self.q_stand = np.asarray(q_stand, dtype=float).copy()
+        self.kp, self.kd = gains_for(robot.joint_names)
+        self.leg_index = {
+            s: np.array([robot.joint_index(f"{s}_{j}") for j in LEG_JOINTS]) for s in ("l", "r")
+        }
+        self.mpc: BalanceMpc | None = None
+        self.stepping: SteppingQp | None = None
+        self.scaler = DspScaler(cfg.dsp if cfg.dsp_scaler else DspScalerConfig(enabled=False))
+        self.tick = 0
+        self._com_height = com_height_m
+        self.omega = 0.0
+        self._v_com_f = np.zeros(2)
+        self._alpha_lpf = 2 * math.pi * cfg.com_velocity_cutoff_hz * cfg.dt_s
+        self._mpc: MpcSolution | None = None
+        self._mpc_t0 = 0.0
+        self._zmp_prev = np.zeros(2)
+        self._com0_xy = np.zeros(2)
+        self._c_ref = np.zeros(2)
+        self._f_des: np.ndarray | None = None  # current swing target [m]
+        self._f_fix: np.ndarray | None = None
+        self._liftoff: np.ndarray | None = None
+        self._liftoff_yaw = 0.0
+        self._ssp_step = -1
+        self._landed_step = -1
+        self.landings: dict[int, np.ndarray] = {}  # step k -> where its swing foot landed
+        self._pelvis_z = 0.0
+        self._started = False
+        self.telemetry = Telemetry.empty()
+
+    # -- state estimate ----------------------------------------------------------------------
+    def _start(self) -> None:
+        c = self.robot.com()
+        ankle_z = 0.5 * sum(self.robot.frame_pose(f"{s}_ankle").translation[2] for s in "lr")
+        # ω from the CoM height above the ankles at walking start (the authors' choice).
+        z_c = self._com_height if self._com_height is not None else float(c[2] - ankle_z)
+        self.omega = natural_frequency(z_c)
+        cfg = self.config
+        self.mpc = build_balance_mpc(self.spec, self.omega, cfg.mpc_horizon, cfg.mpc_ts_s)
+        if self.spec.stepping is not None:
+            self.stepping = SteppingQp(self.spec.stepping, omega_per_s=self.omega)
+        self._com0_xy = c[:2].copy()
+        self._c_ref = c[:2].copy()
+        self._zmp_prev = c[:2].copy()
+        self._pelvis_z = float(self.robot.frame_pose("pelvis").translation[2])
+        self._started = True
+
+    def _estimate(self) -> tuple[np.ndarray, np.ndarray]:
+        c = self.robot.com()[:2]
+        v = self.robot.com_velocity()[:2]
+        self._v_com_f += self._alpha_lpf * (v - self._v_com_f)
+        return c, c + self._v_com_f / self.omega
+
+    # -- feet --------------------------------------------------------------------------------
+    # A foot is planned by its sole centre on the ground (the ZMP reference sits there).
+    def _sole_xy(self, side: str) -> np.ndarray:
+        return np.array(self.robot.frame_pose(f"{side}_sole_site").translation[:2])
+
+    def _foot_yaw(self, side: str) -> float:
+        rot = self.robot.frame_pose(f"{side}_sole_site").rotation
+        return math.atan2(rot[1, 0], rot[0, 0])
+
+    # -- MPC ---------------------------------------------------------------------------------
+    def _solve_mpc(self, t: float, xi: np.ndarray, k: int) -> None:
+        cfg = self.config
+        n = cfg.mpc_horizon
+        ref = sample_references(self.schedule, t, n, cfg.mpc_ts_s, self.omega, self._com0_xy)
+        half = np.array([cfg.zmp_half_x_m, cfg.zmp_half_y_m])
+        lb = ref.zmp_ref_xy[:n] - half
+        ub = ref.zmp_ref_xy[:n] + half
+        n_steps = self.schedule.n_steps
+        s_f = selection_matrix(
+            ref.step_index[:n], ref.in_ssp[:n], k, 1, n_steps - 2
+        )
+        df_lb, df_ub = self._df_bounds(k)
+        assert self.mpc is not None
+        self._mpc = self.mpc.solve(xi, ref.cp_ref_xy, lb, ub, s_f, self._zmp_prev, df_lb, df_ub)
+        self._mpc_ref = ref
+        self._mpc_t0 = t
+        self._zmp_prev = self._mpc.zmp_xy[0].copy()
+
+    def _df_bounds(self, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """ΔF bounds (2 steps x 2 axes): x within ±0.15 m of where the foot is now, y never
+        toward the other leg."""
+        cfg = self.config
+        lb = np.zeros((2, 2))
+        ub = np.zeros((2, 2))
+        for j in range(2):
+            kk = k + j  # step whose swing foot lands at support of kk+1
+            if kk < 0 or kk >= self.schedule.n_steps:
+                continue
+            swing = self.schedule.step(kk).swing
+            side = "l" if swing == "L" else "r"
+            planned = np.asarray(self.schedule.landing_xy(kk))
+            now_x = self._sole_xy(side)[0] if j == 0 else planned[0]
+            lb[j, 0] = now_x - cfg.df_half_x_m - planned[0]
+            ub[j, 0] = now_x + cfg.df_half_x_m - planned[0]
+            if swing == "R":
+                lb[j, 1], ub[j, 1] = -cfg.df_y_outward_m, cfg.df_y_inward_m
+            else:
+                lb[j, 1], ub[j, 1] = -cfg.df_y_inward_m, cfg.df_y_outward_m
+        return lb, ub
+
+    def _mpc_output(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Desired ZMP (interpolated between the first two MPC samples) and ΔF₁."""
+        assert self._mpc is not None
+        frac = min(1.0, max(0.0, (t - self._mpc_t0) / self.config.mpc_ts_s))
+        p = self._mpc.zmp_xy
+        return (1 - frac) * p[0] + frac * p[1], self._mpc.df_xy[0]
+
+    def _cp_pred_at(self, t_query: float) -> np.ndarray:
+        assert self._mpc is not None
+        j = (t_query - self._mpc_t0) / self.config.mpc_ts_s
+        cp = self._mpc.cp_pred_xy
+        j = min(max(j, 0.0), len(cp) - 1.0)
+        i = int(j)
+        if i >= len(cp) - 1:
+            return cp[-1]
+        f = j - i
+        return (1 - f) * cp[i] + f * cp[i + 1]
+
+    # -- the tick ----------------------------------------------------------------------------
+    def step(self, meas: Measurement) -> Command:
+        cfg = self.config
+        t = meas.time_s
+        self.robot.update(meas.qpos, meas.qvel)
+        if not self._started:
+            self._start()
+        c, xi = self._estimate()
+        phase = self.schedule.locate(t)
+        k = phase.k
+        if self.tick % cfg.mpc_every_ticks == 0:
+            self._solve_mpc(t, xi, k)
+        self.tick += 1
+        p_des, df1 = self._mpc_output(t)
+        ref = self._mpc_ref
+        frac = min(1.0, max(0.0, (t - self._mpc_t0) / cfg.mpc_ts_s))
+        zmp_ref = (1 - frac) * ref.zmp_ref_xy[0] + frac * ref.zmp_ref_xy[1]
+        cp_ref = (1 - frac) * ref.cp_ref_xy[0] + frac * ref.cp_ref_xy[1]
+        # CoM reference consistent with the CP reference: ċ = ω (ξ_ref − c).
+        self._c_ref += cfg.dt_s * self.omega * (cp_ref - self._c_ref)
+
+        in_ssp = phase.name == "ssp"
+        support = self.schedule.step(k).support if 0 <= k < self.schedule.n_steps else None
+        swing_side = None
+        f_opt = None
+        t_ssp_opt = None
+        step_found, step_time = True, 0.0
+        if in_ssp and support is not None:
+            swing_side = "r" if support == "L" else "l"
+            if self._ssp_step != k:  # SSP just began: remember lift-off
+                self._ssp_step = k
+                self._liftoff = self._sole_xy(swing_side)
+                self._liftoff_yaw = self._foot_yaw(swing_side)
+                self._f_des = np.asarray(self.schedule.landing_xy(k), dtype=float).copy()
+                self._f_fix = None
+            t_sw = phase.t_in_phase_s
+            t_ssp = phase.duration_s
+            frozen = t_sw >= t_ssp - cfg.fix_margin_s
+            adjustable = 1 <= k <= self.schedule.n_steps - 2
+            if self.stepping is not None and adjustable:
+                f_opt, t_ssp_opt, step_found, step_time = self._stepping_qp(
+                    k, xi, t_sw, df1, swing_side
+                )
+                if not frozen:
+                    self._f_des = f_opt
+                    # A step cannot end in the past: at least one more tick of swing.
+                    self.schedule.set_current_ssp(k, max(t_ssp_opt, t_sw + 2 * cfg.dt_s))
+                elif self._f_fix is None:
+                    self._f_fix = self._f_des.copy()
+            if frozen and self._f_fix is None:
+                self._f_fix = self._f_des.copy()
+            self.scaler.update(
+                cfg.dt_s,
+                frozen and f_opt is not None,
+                f_opt if f_opt is not None else self._f_des,
+                self._f_fix if self._f_fix is not None else self._f_des,
+            )
+        else:
+            self.scaler.update(cfg.dt_s, False, np.zeros(2), np.zeros(2))
+            if phase.name == "dsp_out" and self._landed_step != k and 0 <= k:
+                # Touchdown: the landing is where the foot is; the next DSP may be scaled.
+                self._landed_step = k
+                side = "r" if self.schedule.step(k).support == "L" else "l"
+                landed = self._sole_xy(side)
+                self.landings[k] = landed
+                if k + 1 < self.schedule.n_steps:
+                    self.schedule.set_landing(k, landed)
+                if cfg.dsp_scaler:
+                    t_dsp = self.spec_t_dsp()
+                    self.schedule.set_next_dsp(k, self.scaler.t_dsp_scaled(t_dsp))
+
+        # -- targets for the legs ------------------------------------------------------------
+        pelvis_meas = self.robot.frame_pose("pelvis")
+        yaw = 0.5 * (self._foot_yaw("l") + self._foot_yaw("r"))
+        pelvis_rot = rot_z(yaw)
+        pelvis_pos = pelvis_meas.translation.copy()
+        pelvis_pos[:2] += cfg.com_feedback_gain * (self._c_ref - c)
+        pelvis_pos[2] = self._pelvis_z
+        q_ref = self.q_stand.copy()
+        for side in ("l", "r"):
+            if side == swing_side:
+                assert self._liftoff is not None and self._f_des is not None
+                pos = swing_position(
+                    phase.t_in_phase_s,
+                    phase.duration_s,
+                    self._liftoff,
+                    self._f_des,
+                    cfg.swing_height_m,
+                )
+                ankle_pos, ankle_rot = ankle_pose_for_sole(pos, self._liftoff_yaw)
+                # The swing leg is solved from the *measured* pelvis: a tilted pelvis would
+                # otherwise move the foot off its target (the prototype's yaw drift).
+                q_leg = leg_ik(
+                    side, pelvis_meas.translation, pelvis_meas.rotation, ankle_pos, ankle_rot
+                )
+            else:
+                sole_xy = self._sole_xy(side)
+                ankle_pos, ankle_rot = ankle_pose_for_sole(
+                    np.array([sole_xy[0], sole_xy[1], 0.0]), self._foot_yaw(side)
+                )
+                q_leg = leg_ik(side, pelvis_pos, pelvis_rot, ankle_pos, ankle_rot)
+            q_ref[self.leg_index[side]] = q_leg
+
+        # -- torques -------------------------------------------------------------------------
+        if in_ssp and support is not None:
+            load_left = 1.0 if support == "L" else 0.0
+            contact_l, contact_r = support == "L", support == "R"
+        else:
+            yl = self._sole_xy("l")
+            yr = self._sole_xy("r")
+            span = yl[1] - yr[1]
+            load_left = float(np.clip((zmp_ref[1] - yr[1]) / span, 0.0, 1.0)) if span else 0.5
+            contact_l = contact_r = True
+        tau_ff = contact_gravity_torque(self.robot, load_left, contact_l, contact_r)
+        # Ankle feed-forward: shift each loaded foot's CoP by the MPC's ZMP correction.
+        shift = p_des - zmp_ref
+        shift[0] = float(np.clip(shift[0], *cfg.ankle_shift_x_m))
+        shift[1] = float(np.clip(shift[1], -cfg.ankle_shift_y_m, cfg.ankle_shift_y_m))
+        weight = self.robot.mass_kg * GRAVITY
+        for side, load, touching in (("l", load_left, contact_l), ("r", 1 - load_left, contact_r)):
+            if not touching:
+                continue
+            idx = self.leg_index[side]
+            tau_ff[idx[4]] += load * weight * shift[0]
+            tau_ff[idx[5]] -= load * weight * shift[1]
+        tau = pd_torque(self.kp, self.kd, q_ref, meas.q_joints, meas.qd_joints, tau_ff)
+
+        self.telemetry = Telemetry(
+            time_s=t,
+            step_index=k,
+            phase=phase.name,
+            cp_xy=xi.copy(),
+            cp_ref_xy=cp_ref.copy(),
+            com_xy=c.copy(),
+            com_ref_xy=self._c_ref.copy(),
+            zmp_des_xy=p_des.copy(),
+            zmp_ref_xy=zmp_ref.copy(),
+            zmp_lb_xy=zmp_ref - np.array([cfg.zmp_half_x_m, cfg.zmp_half_y_m]),
+            zmp_ub_xy=zmp_ref + np.array([cfg.zmp_half_x_m, cfg.zmp_half_y_m]),
+            zmp_meas_xy=self._measured_zmp(meas),
+            df_xy=self._mpc.df_xy.copy() if self._mpc is not None else np.zeros((2, 2)),
+            f_des_xy=None if self._f_des is None else self._f_des.copy(),
+            f_opt_xy=None if f_opt is None else f_opt.copy(),
+            f_fix_xy=None if self._f_fix is None else self._f_fix.copy(),
+            t_ssp_opt_s=t_ssp_opt,
+            dsp_S=self.scaler.S.copy(),
+            dsp_s=self.scaler.s,
+            mpc_found=bool(self._mpc.found) if self._mpc is not None else True,
+            mpc_solve_time_s=self._mpc.solve_time_s if self._mpc is not None else 0.0,
+            stepping_found=step_found,
+            stepping_solve_time_s=step_time,
+        )
+        return Command(torque=tau)
+
+    def spec_t_dsp(self) -> float:
+        st = self.schedule.step(0)
+        return st.t_dsp_in_s + st.t_dsp_out_s
+
+    def _stepping_qp(
+        self, k: int, xi: np.ndarray, t_sw: float, df1: np.ndarray, swing_side: str
+    ) -> tuple[np.ndarray, float, bool, float]:
+        assert self.stepping is not None
+        st = self.schedule.step(k)
+        u0 = np.asarray(st.support_xy, dtype=float)
+        f_ref = np.asarray(self.schedule.landing_xy(k), dtype=float)
+        t_nom = self.t_ssp_nominal_s
+        f_nom, b_nom = stepping_nominals(
+            self.spec,
+            f_ref,
+            df1,
+            self._cp_pred_at(self.schedule.t_ssp_end_s(k)),
+            u0,
+            st.support == "L",
+            t_nom,
+            self.omega,
+        )
+        f_lb, f_ub, b_lb, b_ub = stepping_bounds(
+            self.spec, f_nom, b_nom, self._sole_xy(swing_side)
+        )
+        sol = self.stepping.solve(xi, u0, t_sw, f_nom, t_nom, b_nom, f_lb, f_ub, b_lb, b_ub)
+        return sol.step_xy, sol.t_ssp_s, sol.found, sol.solve_time_s
+
+    @property
+    def t_ssp_nominal_s(self) -> float:
+        """The planned SSP duration: step 0's, which the stepping QP never touches."""
+        return self.schedule.step(0).t_ssp_s
+
+    def _measured_zmp(self, meas: Measurement) -> np.ndarray:
+        """ZMP [m] from the ankle force/torque sensors (sole plane 0.0685 m below them)."""
+        d = 0.1585 - 0.09
+        num = np.zeros(2)
+        fz_sum = 0.0
+        for side, w, touching in (
+            ("l", meas.wrench_left, meas.contact_left),
+            ("r", meas.wrench_right, meas.contact_right),
+        ):
+            if not touching or w[2] < 10.0:
+                continue
+            px = -(w[4] + d * w[0]) / w[2]
+            py = (w[3] - d * w[1]) / w[2]
+            pose = self.robot.frame_pose(f"{side}_foot")
+            site = pose.translation + pose.rotation @ np.array([0.0, 0.0, -0.09])
+            p_world = site[:2] + (pose.rotation @ np.array([px, py, 0.0]))[:2]
+            num += w[2] * p_world
+            fz_sum += w[2]
+        return num / fz_sum if fz_sum > 0 else np.full(2, np.nan)
