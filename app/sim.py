@@ -102,9 +102,9 @@ class Sim:
 
     def _update_contacts(self) -> None:
         pairs = self.data.contact.geom[: self.data.ncon]
-        self._contact_bits = int(np.bitwise_or.reduce(self._geom_bit[pairs].ravel())) if len(
-            pairs
-        ) else 0
+        self._contact_bits = (
+            int(np.bitwise_or.reduce(self._geom_bit[pairs].ravel())) if len(pairs) else 0
+        )
 
     def _fall_check(self) -> str | None:
         z = float(self.data.xpos[self.pelvis_id, 2])

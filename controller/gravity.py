@@ -42,3 +42,26 @@ def contact_gravity_torque(
     residual = g[:6] - a @ lam_nom
     lam = lam_nom + a.T @ np.linalg.solve(a @ a.T, residual)
     return g[6:] - jac[:, 6:].T @ lam
+
+
+def contact_wrench_torque(
+    robot: Robot, frames: list[str], wrenches_world: list[np.ndarray]
+) -> np.ndarray:
+    """Joint torques (33,) that hold gravity while the feet push with the given wrenches.
+
+    Each wrench (fx, fy, fz, mx, my, mz) acts on the robot at a sole frame's origin, in world
+    axes. Unlike :func:`contact_gravity_torque` the base rows are *not* balanced: wrenches with
+    the CoP away from the CoM and horizontal forces m ω² (c − p) are the LIPM's feed-forward,
+    so the body accelerates as planned instead of waiting for a position error to push it.
+    """
+    tau = robot.gravity()[6:].copy()
+    for frame, wrench in zip(frames, wrenches_world, strict=True):
+        tau -= robot.frame_jacobian(frame)[:, 6:].T @ wrench
+    return tau
+
+
+def foot_wrench(force_world: np.ndarray, cop_minus_origin_xy: np.ndarray) -> np.ndarray:
+    """Wrench at a sole frame origin (on the ground) of a force applied at the CoP."""
+    rx, ry = float(cop_minus_origin_xy[0]), float(cop_minus_origin_xy[1])
+    fx, fy, fz = (float(v) for v in force_world)
+    return np.array([fx, fy, fz, ry * fz, -rx * fz, rx * fy - ry * fx])

@@ -8,7 +8,11 @@ import numpy as np
 _LEG = {"hip_yaw": (1800.0, 70.0)} | {
     j: (2100.0, 90.0) for j in ("hip_roll", "hip_pitch", "knee", "ankle_pitch", "ankle_roll")
 }
-_WAIST = {"waist_yaw": (6000.0, 200.0), "waist_pitch": (10000.0, 100.0), "waist_roll": (10000.0, 100.0)}
+_WAIST = {
+    "waist_yaw": (6000.0, 200.0),
+    "waist_pitch": (10000.0, 100.0),
+    "waist_roll": (10000.0, 100.0),
+}
 _ARM = dict(
     zip(
         ("shoulder1", "shoulder2", "shoulder3", "arm", "elbow", "forearm", "wrist1", "wrist2"),

@@ -15,11 +15,12 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+import pinocchio as pin
 
 from controller.cp_mpc import MpcSolution, selection_matrix
 from controller.dsp_scaler import DspScaler, DspScalerConfig
 from controller.footsteps import StepSchedule
-from controller.gravity import contact_gravity_torque
+from controller.gravity import contact_wrench_torque, foot_wrench
 from controller.ik import ankle_pose_for_sole, leg_ik, rot_z
 from controller.joint_pd import gains_for, pd_torque
 from controller.lipm import natural_frequency
@@ -63,11 +64,18 @@ class WalkingConfig:
     fix_margin_s: float = 0.1
     t_ssp_min_s: float = 0.45
     t_ssp_max_s: float = 0.75
-    com_feedback_gain: float = 0.7  # pelvis xy += gain (c_ref − c) each tick
+    # CoM servo through the pelvis: xy = measured + gain (c_ref − c) + gain_v (ċ_ref − ċ).
+    # The authors use 0.7 and no velocity term; with our servo that lags the lateral sway by
+    # ~0.1 s (CP error 3.5 cm RMS); 1.0 and 0.4 s bring it to 1.4 cm (measured, in place).
+    com_feedback_gain: float = 1.0
+    com_lead_s: float = 0.0
+    com_velocity_gain_s: float = 0.4
+    velocity_ff_step_s: float = 0.005  # finite-difference step of the joint velocity feed-forward
     com_velocity_cutoff_hz: float = 3.0
     # CoP shift from the ZMP reference the ankles may be asked for [m] (x back, x front, y).
-    ankle_shift_x_m: tuple[float, float] = (-0.096, 0.144)
-    ankle_shift_y_m: float = 0.052
+    # (sole centre based: the sole reaches −0.15 … +0.15 m in x and ±0.065 m in y)
+    ankle_shift_x_m: tuple[float, float] = (-0.12, 0.12)
+    ankle_shift_y_m: float = 0.05
 
 
 class WalkingController:
@@ -194,6 +202,14 @@ class WalkingController:
         p = self._mpc.zmp_xy
         return (1 - frac) * p[0] + frac * p[1], self._mpc.df_xy[0]
 
+    def _ref_at(self, samples: np.ndarray, t_query: float) -> np.ndarray:
+        """Linear interpolation of a 50 Hz sampled reference (clamped to the horizon)."""
+        j = (t_query - self._mpc_t0) / self.config.mpc_ts_s
+        j = min(max(j, 0.0), len(samples) - 1.0)
+        i = min(int(j), len(samples) - 2)
+        f = j - i
+        return (1 - f) * samples[i] + f * samples[i + 1]
+
     def _cp_pred_at(self, t_query: float) -> np.ndarray:
         assert self._mpc is not None
         j = (t_query - self._mpc_t0) / self.config.mpc_ts_s
@@ -223,8 +239,10 @@ class WalkingController:
         frac = min(1.0, max(0.0, (t - self._mpc_t0) / cfg.mpc_ts_s))
         zmp_ref = (1 - frac) * ref.zmp_ref_xy[0] + frac * ref.zmp_ref_xy[1]
         cp_ref = (1 - frac) * ref.cp_ref_xy[0] + frac * ref.cp_ref_xy[1]
-        # CoM reference consistent with the CP reference: ċ = ω (ξ_ref − c).
-        self._c_ref += cfg.dt_s * self.omega * (cp_ref - self._c_ref)
+        # CoM reference consistent with the CP reference: ċ = ω (ξ_ref − c), evaluated
+        # `com_lead_s` ahead to make up for the lag of the joint servos.
+        cp_lead = self._ref_at(ref.cp_ref_xy, t + cfg.com_lead_s)
+        self._c_ref += cfg.dt_s * self.omega * (cp_lead - self._c_ref)
 
         in_ssp = phase.name == "ssp"
         support = self.schedule.step(k).support if 0 <= k < self.schedule.n_steps else None
@@ -281,56 +299,63 @@ class WalkingController:
         yaw = 0.5 * (self._foot_yaw("l") + self._foot_yaw("r"))
         pelvis_rot = rot_z(yaw)
         pelvis_pos = pelvis_meas.translation.copy()
-        pelvis_pos[:2] += cfg.com_feedback_gain * (self._c_ref - c)
+        v_ref = self.omega * (cp_lead - self._c_ref)
+        pelvis_pos[:2] += cfg.com_feedback_gain * (self._c_ref - c) + cfg.com_velocity_gain_s * (
+            v_ref - self._v_com_f
+        )
         pelvis_pos[2] = self._pelvis_z
         q_ref = self.q_stand.copy()
+        qd_ref = np.zeros_like(q_ref)
+        h = cfg.velocity_ff_step_s
         for side in ("l", "r"):
+            idx = self.leg_index[side]
             if side == swing_side:
                 assert self._liftoff is not None and self._f_des is not None
-                pos = swing_position(
-                    phase.t_in_phase_s,
-                    phase.duration_s,
-                    self._liftoff,
-                    self._f_des,
-                    cfg.swing_height_m,
-                )
-                ankle_pos, ankle_rot = ankle_pose_for_sole(pos, self._liftoff_yaw)
                 # The swing leg is solved from the *measured* pelvis: a tilted pelvis would
                 # otherwise move the foot off its target (the prototype's yaw drift).
-                q_leg = leg_ik(
-                    side, pelvis_meas.translation, pelvis_meas.rotation, ankle_pos, ankle_rot
+                # The velocity feed-forward also follows the pelvis' own motion (predicted from
+                # its measured twist), which the swing leg has to make up for.
+                pel_next_pos, pel_next_rot = self._pelvis_ahead(pelvis_meas, h)
+                q_now, q_next = (
+                    leg_ik(
+                        side,
+                        pel_p,
+                        pel_r,
+                        *ankle_pose_for_sole(
+                            swing_position(
+                                tt, phase.duration_s, self._liftoff, self._f_des, cfg.swing_height_m
+                            ),
+                            self._liftoff_yaw,
+                        ),
+                    )
+                    for tt, pel_p, pel_r in (
+                        (phase.t_in_phase_s, pelvis_meas.translation, pelvis_meas.rotation),
+                        (phase.t_in_phase_s + h, pel_next_pos, pel_next_rot),
+                    )
                 )
             else:
                 sole_xy = self._sole_xy(side)
                 ankle_pos, ankle_rot = ankle_pose_for_sole(
                     np.array([sole_xy[0], sole_xy[1], 0.0]), self._foot_yaw(side)
                 )
-                q_leg = leg_ik(side, pelvis_pos, pelvis_rot, ankle_pos, ankle_rot)
-            q_ref[self.leg_index[side]] = q_leg
+                q_now = leg_ik(side, pelvis_pos, pelvis_rot, ankle_pos, ankle_rot)
+                ahead = pelvis_pos.copy()
+                ahead[:2] += h * v_ref
+                q_next = leg_ik(side, ahead, pelvis_rot, ankle_pos, ankle_rot)
+            q_ref[idx] = q_now
+            # Joint velocity feed-forward along the planned motion: damping toward zero velocity
+            # (the authors' −Kd q̇) lags a 0.6 s swing by ~1.5 cm and the sway by ~0.1 s.
+            qd_ref[idx] = (q_next - q_now) / h
 
-        # -- torques -------------------------------------------------------------------------
+        # -- torques: LIPM feed-forward through the contacts + joint PD ----------------------
         if in_ssp and support is not None:
-            load_left = 1.0 if support == "L" else 0.0
-            contact_l, contact_r = support == "L", support == "R"
+            loaded = ["l"] if support == "L" else ["r"]
         else:
-            yl = self._sole_xy("l")
-            yr = self._sole_xy("r")
-            span = yl[1] - yr[1]
-            load_left = float(np.clip((zmp_ref[1] - yr[1]) / span, 0.0, 1.0)) if span else 0.5
-            contact_l = contact_r = True
-        tau_ff = contact_gravity_torque(self.robot, load_left, contact_l, contact_r)
-        # Ankle feed-forward: shift each loaded foot's CoP by the MPC's ZMP correction.
-        shift = p_des - zmp_ref
-        shift[0] = float(np.clip(shift[0], *cfg.ankle_shift_x_m))
-        shift[1] = float(np.clip(shift[1], -cfg.ankle_shift_y_m, cfg.ankle_shift_y_m))
-        weight = self.robot.mass_kg * GRAVITY
-        for side, load, touching in (("l", load_left, contact_l), ("r", 1 - load_left, contact_r)):
-            if not touching:
-                continue
-            idx = self.leg_index[side]
-            tau_ff[idx[4]] += load * weight * shift[0]
-            tau_ff[idx[5]] -= load * weight * shift[1]
-        tau = pd_torque(self.kp, self.kd, q_ref, meas.q_joints, meas.qd_joints, tau_ff)
+            loaded = ["l", "r"]
+        tau_ff = self._contact_feedforward(loaded, c, p_des)
+        tau = pd_torque(
+            self.kp, self.kd, q_ref, meas.q_joints, meas.qd_joints - qd_ref, tau_ff
+        )
 
         self.telemetry = Telemetry(
             time_s=t,
@@ -359,6 +384,41 @@ class WalkingController:
         )
         return Command(torque=tau)
 
+    def _pelvis_ahead(self, pelvis: pin.SE3, h_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """Pelvis pose h_s ahead, from its measured twist (base-frame velocity in robot.v)."""
+        v_local = self.robot.v[:3]
+        w_local = self.robot.v[3:6]
+        rot = pelvis.rotation
+        return pelvis.translation + rot @ v_local * h_s, rot @ pin.exp3(w_local * h_s)
+
+    def _contact_feedforward(
+        self, loaded: list[str], c: np.ndarray, p_des: np.ndarray
+    ) -> np.ndarray:
+        """Foot wrenches that realise the desired ZMP p_des: the weight split between the
+        loaded feet by where p_des lies between them, each foot's CoP shifted (inside its sole)
+        by what the split leaves over, and the LIPM horizontal force m ω² (c − p_des)."""
+        cfg = self.config
+        weight = self.robot.mass_kg * GRAVITY
+        centres = {s: self._sole_xy(s) for s in loaded}
+        if len(loaded) == 2:
+            d = centres["l"] - centres["r"]
+            share_l = float(np.clip((p_des - centres["r"]) @ d / max(d @ d, 1e-9), 0.0, 1.0))
+            shares = {"l": share_l, "r": 1.0 - share_l}
+        else:
+            shares = {loaded[0]: 1.0}
+        split = sum(shares[s] * centres[s] for s in loaded)
+        residual = p_des - split
+        residual[0] = float(np.clip(residual[0], *cfg.ankle_shift_x_m))
+        residual[1] = float(np.clip(residual[1], -cfg.ankle_shift_y_m, cfg.ankle_shift_y_m))
+        f_xy = self.robot.mass_kg * self.omega**2 * (c - p_des)
+        frames, wrenches = [], []
+        for s in loaded:
+            force = np.array([shares[s] * f_xy[0], shares[s] * f_xy[1], shares[s] * weight])
+            frames.append(f"{s}_sole_site")
+            wrenches.append(foot_wrench(force, residual))
+        self.load_left = shares.get("l", 0.0)
+        return contact_wrench_torque(self.robot, frames, wrenches)
+
     def spec_t_dsp(self) -> float:
         st = self.schedule.step(0)
         return st.t_dsp_in_s + st.t_dsp_out_s
@@ -385,6 +445,16 @@ class WalkingController:
             self.spec, f_nom, b_nom, self._sole_xy(swing_side)
         )
         sol = self.stepping.solve(xi, u0, t_sw, f_nom, t_nom, b_nom, f_lb, f_ub, b_lb, b_ub)
+        if not sol.found:
+            # Under a large push the nominal offset (from the MPC, which plans ZMP motion the
+            # end-of-step model of eq. 3 does not know) can make eq. 7 infeasible. Dropping
+            # the box on b keeps the problem feasible (U and τ are still bounded) and still
+            # penalises b − b_nom; the failure stays counted in the telemetry.
+            relaxed = self.stepping.solve(
+                xi, u0, t_sw, f_nom, t_nom, b_nom, f_lb, f_ub, b_nom - 10.0, b_nom + 10.0
+            )
+            if relaxed.found:
+                return relaxed.step_xy, relaxed.t_ssp_s, False, sol.solve_time_s + relaxed.solve_time_s
         return sol.step_xy, sol.t_ssp_s, sol.found, sol.solve_time_s
 
     @property
