@@ -29,7 +29,9 @@ def facts() -> dict:
 
 @pytest.fixture(scope="session")
 def generator():
-    spec = importlib.util.spec_from_file_location("generate_tocabi", ROOT / "models" / "generate_tocabi.py")
+    spec = importlib.util.spec_from_file_location(
+        "generate_tocabi", ROOT / "models" / "generate_tocabi.py"
+    )
     assert spec and spec.loader
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
