@@ -32,10 +32,31 @@ def _push_from(args: argparse.Namespace) -> Push | None:
     )
 
 
-def cmd_run(args: argparse.Namespace) -> int:
-    from app.episode import EpisodeConfig, run_episode
+def _on_off(value: str) -> bool:
+    if value not in ("on", "off"):
+        raise argparse.ArgumentTypeError(f"{value!r} is not 'on' or 'off'")
+    return value == "on"
 
-    config = EpisodeConfig(scenario=args.scenario, duration_s=args.duration, push=_push_from(args))
+
+def cmd_run(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    from app.episode import EpisodeConfig, run_episode
+    from app.session import SessionConfig, scenario_pushes
+
+    session = SessionConfig(
+        scenario=args.scenario,
+        method=args.method,
+        dsp_scaler=args.dsp_scaler,
+        t_dsp_s=args.t_dsp,
+        vx_mps=args.vx,
+        vy_mps=args.vy,
+        yaw_rate_radps=args.yaw_rate,
+    )
+    push = _push_from(args)
+    pushes = (push,) if push is not None else scenario_pushes(args.scenario, session)
+    session = dataclasses.replace(session, pushes=pushes)
+    config = EpisodeConfig(session=session, duration_s=args.duration, rrd_path=args.rrd)
     result = run_episode(config)
     out = result.to_dict()
     text = json.dumps(out, indent=2)
@@ -57,9 +78,27 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
 
     run = sub.add_parser("run", help="run one headless episode and report it")
-    run.add_argument("--scenario", default="stand", help="stand")
-    run.add_argument("--duration", type=float, default=10.0, help="simulated time [s]")
+    run.add_argument(
+        "--scenario",
+        default="walk-in-place",
+        help="stand | walk-in-place | paper-fig3a | paper-fig4a | walk (default walk-in-place)",
+    )
+    run.add_argument("--method", default="proposed", help="controller method (see README)")
+    run.add_argument(
+        "--dsp-scaler", type=_on_off, default=False, metavar="on|off", help="DSP scaler (eq. 8)"
+    )
+    run.add_argument("--t-dsp", type=float, default=0.3, help="nominal double support [s]")
+    run.add_argument("--vx", type=float, default=0.0, help="walk: forward speed [m/s]")
+    run.add_argument("--vy", type=float, default=0.0, help="walk: lateral speed [m/s]")
+    run.add_argument("--yaw-rate", type=float, default=0.0, help="walk: yaw rate [rad/s]")
+    run.add_argument(
+        "--duration",
+        type=float,
+        default=None,
+        help="simulated time [s] (default: the walk + 2 s; 10 s standing; 20 s for 'walk')",
+    )
     run.add_argument("--json", help="write the result to this JSON file")
+    run.add_argument("--rrd", help="write a rerun recording (.rrd) of the episode")
     _add_push_args(run)
     run.set_defaults(func=cmd_run)
 

@@ -26,6 +26,7 @@ class EpisodeConfig:
     session: SessionConfig = field(default_factory=SessionConfig)
     # None: until the walk ends (+ SETTLE_S), or 10 s for standing / 20 s for 'walk'.
     duration_s: float | None = None
+    rrd_path: str | None = None  # write a rerun recording of the episode here
 
     def __post_init__(self) -> None:
         if self.duration_s is not None and not (0.0 < self.duration_s <= 3600.0):

@@ -55,7 +55,9 @@ class SessionConfig:
             )
         method_spec(self.method)  # raises with the list of valid names
         if not (0.05 <= self.t_dsp_s <= 0.6):
-            raise ScenarioError(f"t_dsp_s={self.t_dsp_s} is outside the allowed range [0.05, 0.6] s")
+            raise ScenarioError(
+                f"t_dsp_s={self.t_dsp_s} is outside the allowed range [0.05, 0.6] s"
+            )
         if not (1 <= self.n_steps <= 200):
             raise ScenarioError(f"n_steps={self.n_steps} is outside the allowed range [1, 200]")
 

@@ -54,13 +54,16 @@ def contact_wrench_torque(
     the CoP away from the CoM and horizontal forces m ω² (c − p) are the LIPM's feed-forward,
     so the body accelerates as planned instead of waiting for a position error to push it.
     """
-    tau = robot.gravity()[6:].copy()
+    tau = robot.gravity()[6:]
     for frame, wrench in zip(frames, wrenches_world, strict=True):
-        tau -= robot.frame_jacobian(frame)[:, 6:].T @ wrench
+        tau -= wrench @ robot.frame_jacobian(frame)[:, 6:]
     return tau
 
 
-def foot_wrench(force_world: np.ndarray, cop_minus_origin_xy: np.ndarray) -> np.ndarray:
+def foot_wrench(
+    force_world: tuple[float, float, float] | np.ndarray,
+    cop_minus_origin_xy: tuple[float, float] | np.ndarray,
+) -> np.ndarray:
     """Wrench at a sole frame origin (on the ground) of a force applied at the CoP."""
     rx, ry = float(cop_minus_origin_xy[0]), float(cop_minus_origin_xy[1])
     fx, fy, fz = (float(v) for v in force_world)

@@ -127,4 +127,37 @@ def swing_position(
     height_m: float = SWING_HEIGHT_M,
 ) -> np.ndarray:
     """(3,) swing-foot position [m] of the stateless trajectory (no ``prev``): a shorthand."""
-    return swing_trajectory(t_s, t_ssp_s, liftoff_xy, target_xy, height_m=height_m).pos_xyz
+    x, y, z, _ = swing_pose(t_s, t_ssp_s, liftoff_xy, target_xy, 0.0, 0.0, height_m)
+    return np.array([x, y, z])
+
+
+def swing_pose(
+    t_s: float,
+    t_ssp_s: float,
+    liftoff_xy: Any,
+    target_xy: Any,
+    liftoff_yaw_rad: float,
+    target_yaw_rad: float,
+    height_m: float = SWING_HEIGHT_M,
+) -> tuple[float, float, float, float]:
+    """(x, y, z [m], yaw [rad]) of the stateless trajectory, in plain floats.
+
+    The 2 kHz loop's version of :func:`swing_trajectory` (same numbers, tested): no input
+    validation and no arrays, ~1.5 µs instead of ~40 µs.
+    """
+    t_ssp = float(t_ssp_s)
+    t = min(max(float(t_s), 0.0), t_ssp)
+    u = t / t_ssp
+    sxy = u * u * (3.0 - 2.0 * u)
+    x0, y0 = float(liftoff_xy[0]), float(liftoff_xy[1])
+    x1, y1 = float(target_xy[0]), float(target_xy[1])
+    half = t_ssp / 2.0
+    v = t / half if t < half else (t - half) / half
+    sz = v * v * (3.0 - 2.0 * v)
+    z = height_m * (sz if t < half else 1.0 - sz)
+    return (
+        x0 + (x1 - x0) * sxy,
+        y0 + (y1 - y0) * sxy,
+        z,
+        liftoff_yaw_rad + (target_yaw_rad - liftoff_yaw_rad) * sxy,
+    )

@@ -15,7 +15,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-import pinocchio as pin
+import pinocchio as pin  # noqa: F401  (types)
 
 from controller.cp_mpc import MpcSolution, selection_matrix
 from controller.dsp_scaler import DspScaler, DspScalerConfig
@@ -35,7 +35,7 @@ from controller.methods import (
 from controller.pattern import sample_references
 from controller.robot import LEG_JOINTS, Robot
 from controller.stepping import SteppingQp
-from controller.swing import swing_position
+from controller.swing import swing_pose
 from controller.telemetry import Telemetry
 from controller.types import Command, Measurement
 
@@ -70,6 +70,7 @@ class WalkingConfig:
     com_feedback_gain: float = 1.0
     com_lead_s: float = 0.0
     com_velocity_gain_s: float = 0.4
+    zmp_measure_every_ticks: int = 10
     velocity_ff_step_s: float = 0.005  # finite-difference step of the joint velocity feed-forward
     com_velocity_cutoff_hz: float = 3.0
     # CoP shift from the ZMP reference the ankles may be asked for [m] (x back, x front, y).
@@ -117,7 +118,11 @@ class WalkingController:
         self._liftoff_yaw = 0.0
         self._ssp_step = -1
         self._landed_step = -1
-        self.landings: dict[int, np.ndarray] = {}  # step k -> where its swing foot landed
+        self.landings: dict[int, np.ndarray] = {}
+        self._feet_xy: dict[str, np.ndarray] = {}
+        self._feet_yaw: dict[str, float] = {}
+        self._zmp_meas = np.full(2, np.nan)
+        self.load_left = 0.5  # step k -> where its swing foot landed
         self._pelvis_z = 0.0
         self._started = False
         self.telemetry = Telemetry.empty()
@@ -147,12 +152,19 @@ class WalkingController:
 
     # -- feet --------------------------------------------------------------------------------
     # A foot is planned by its sole centre on the ground (the ZMP reference sits there).
+    # Both feet are read once per tick (`_read_feet`): the pose look-ups are ~4 µs each.
+    def _read_feet(self) -> None:
+        for side in ("l", "r"):
+            pose = self.robot.frame_pose(f"{side}_sole_site")
+            self._feet_xy[side] = pose.translation[:2].copy()
+            rot = pose.rotation
+            self._feet_yaw[side] = math.atan2(rot[1, 0], rot[0, 0])
+
     def _sole_xy(self, side: str) -> np.ndarray:
-        return np.array(self.robot.frame_pose(f"{side}_sole_site").translation[:2])
+        return self._feet_xy[side]
 
     def _foot_yaw(self, side: str) -> float:
-        rot = self.robot.frame_pose(f"{side}_sole_site").rotation
-        return math.atan2(rot[1, 0], rot[0, 0])
+        return self._feet_yaw[side]
 
     # -- MPC ---------------------------------------------------------------------------------
     def _solve_mpc(self, t: float, xi: np.ndarray, k: int) -> None:
@@ -163,9 +175,7 @@ class WalkingController:
         lb = ref.zmp_ref_xy[:n] - half
         ub = ref.zmp_ref_xy[:n] + half
         n_steps = self.schedule.n_steps
-        s_f = selection_matrix(
-            ref.step_index[:n], ref.in_ssp[:n], k, 1, n_steps - 2
-        )
+        s_f = selection_matrix(ref.step_index[:n], ref.in_ssp[:n], k, 1, n_steps - 2)
         df_lb, df_ub = self._df_bounds(k)
         assert self.mpc is not None
         self._mpc = self.mpc.solve(xi, ref.cp_ref_xy, lb, ub, s_f, self._zmp_prev, df_lb, df_ub)
@@ -226,6 +236,7 @@ class WalkingController:
         cfg = self.config
         t = meas.time_s
         self.robot.update(meas.qpos, meas.qvel)
+        self._read_feet()
         if not self._started:
             self._start()
         c, xi = self._estimate()
@@ -262,23 +273,26 @@ class WalkingController:
             t_ssp = phase.duration_s
             frozen = t_sw >= t_ssp - cfg.fix_margin_s
             adjustable = 1 <= k <= self.schedule.n_steps - 2
+            f_des = self._f_des
+            assert f_des is not None
             if self.stepping is not None and adjustable:
                 f_opt, t_ssp_opt, step_found, step_time = self._stepping_qp(
                     k, xi, t_sw, df1, swing_side
                 )
                 if not frozen:
-                    self._f_des = f_opt
+                    f_des = self._f_des = f_opt
                     # A step cannot end in the past: at least one more tick of swing.
-                    self.schedule.set_current_ssp(k, max(t_ssp_opt, t_sw + 2 * cfg.dt_s))
-                elif self._f_fix is None:
-                    self._f_fix = self._f_des.copy()
+                    t_new = max(t_ssp_opt, t_sw + 2 * cfg.dt_s)
+                    if abs(t_new - t_ssp) > 1e-7:  # re-timing the schedule costs ~20 µs
+                        self.schedule.set_current_ssp(k, t_new)
             if frozen and self._f_fix is None:
-                self._f_fix = self._f_des.copy()
+                self._f_fix = f_des.copy()
+            # Eq. 8 counts F_opt − F_fix only inside the fix window (after the freeze).
             self.scaler.update(
                 cfg.dt_s,
                 frozen and f_opt is not None,
-                f_opt if f_opt is not None else self._f_des,
-                self._f_fix if self._f_fix is not None else self._f_des,
+                f_opt if f_opt is not None else f_des,
+                self._f_fix if self._f_fix is not None else f_des,
             )
         else:
             self.scaler.update(cfg.dt_s, False, np.zeros(2), np.zeros(2))
@@ -316,18 +330,9 @@ class WalkingController:
                 # The velocity feed-forward also follows the pelvis' own motion (predicted from
                 # its measured twist), which the swing leg has to make up for.
                 pel_next_pos, pel_next_rot = self._pelvis_ahead(pelvis_meas, h)
+                target_yaw = self._target_yaw(k)
                 q_now, q_next = (
-                    leg_ik(
-                        side,
-                        pel_p,
-                        pel_r,
-                        *ankle_pose_for_sole(
-                            swing_position(
-                                tt, phase.duration_s, self._liftoff, self._f_des, cfg.swing_height_m
-                            ),
-                            self._liftoff_yaw,
-                        ),
-                    )
+                    leg_ik(side, pel_p, pel_r, *self._swing_ankle(tt, phase.duration_s, target_yaw))
                     for tt, pel_p, pel_r in (
                         (phase.t_in_phase_s, pelvis_meas.translation, pelvis_meas.rotation),
                         (phase.t_in_phase_s + h, pel_next_pos, pel_next_rot),
@@ -353,9 +358,9 @@ class WalkingController:
         else:
             loaded = ["l", "r"]
         tau_ff = self._contact_feedforward(loaded, c, p_des)
-        tau = pd_torque(
-            self.kp, self.kd, q_ref, meas.q_joints, meas.qd_joints - qd_ref, tau_ff
-        )
+        if self.tick % cfg.zmp_measure_every_ticks == 1:  # telemetry only: 200 Hz is plenty
+            self._zmp_meas = self._measured_zmp(meas)
+        tau = pd_torque(self.kp, self.kd, q_ref, meas.q_joints, meas.qd_joints - qd_ref, tau_ff)
 
         self.telemetry = Telemetry(
             time_s=t,
@@ -369,7 +374,7 @@ class WalkingController:
             zmp_ref_xy=zmp_ref.copy(),
             zmp_lb_xy=zmp_ref - np.array([cfg.zmp_half_x_m, cfg.zmp_half_y_m]),
             zmp_ub_xy=zmp_ref + np.array([cfg.zmp_half_x_m, cfg.zmp_half_y_m]),
-            zmp_meas_xy=self._measured_zmp(meas),
+            zmp_meas_xy=self._zmp_meas,
             df_xy=self._mpc.df_xy.copy() if self._mpc is not None else np.zeros((2, 2)),
             f_des_xy=None if self._f_des is None else self._f_des.copy(),
             f_opt_xy=None if f_opt is None else f_opt.copy(),
@@ -384,12 +389,31 @@ class WalkingController:
         )
         return Command(torque=tau)
 
+    def _target_yaw(self, k: int) -> float:
+        return float(self.schedule.landing_yaw_rad(k))
+
+    def _swing_ankle(self, t_s: float, t_ssp_s: float, target_yaw: float):  # noqa: ANN202
+        assert self._liftoff is not None and self._f_des is not None
+        x, y, z, yaw = swing_pose(
+            t_s,
+            t_ssp_s,
+            self._liftoff,
+            self._f_des,
+            self._liftoff_yaw,
+            target_yaw,
+            self.config.swing_height_m,
+        )
+        return ankle_pose_for_sole(np.array([x, y, z]), yaw)
+
     def _pelvis_ahead(self, pelvis: pin.SE3, h_s: float) -> tuple[np.ndarray, np.ndarray]:
         """Pelvis pose h_s ahead, from its measured twist (base-frame velocity in robot.v)."""
         v_local = self.robot.v[:3]
         w_local = self.robot.v[3:6]
         rot = pelvis.rotation
-        return pelvis.translation + rot @ v_local * h_s, rot @ pin.exp3(w_local * h_s)
+        wx, wy, wz = (w_local * h_s).tolist()
+        # First order in ω h (h = 5 ms): exp3 would cost 10 µs for a 1e-5 difference.
+        skew = np.array([[1.0, -wz, wy], [wz, 1.0, -wx], [-wy, wx, 1.0]])
+        return pelvis.translation + rot @ (v_local * h_s), rot @ skew
 
     def _contact_feedforward(
         self, loaded: list[str], c: np.ndarray, p_des: np.ndarray
@@ -398,24 +422,31 @@ class WalkingController:
         loaded feet by where p_des lies between them, each foot's CoP shifted (inside its sole)
         by what the split leaves over, and the LIPM horizontal force m ω² (c − p_des)."""
         cfg = self.config
-        weight = self.robot.mass_kg * GRAVITY
-        centres = {s: self._sole_xy(s) for s in loaded}
+        mass = self.robot.mass_kg
+        px, py = float(p_des[0]), float(p_des[1])
         if len(loaded) == 2:
-            d = centres["l"] - centres["r"]
-            share_l = float(np.clip((p_des - centres["r"]) @ d / max(d @ d, 1e-9), 0.0, 1.0))
+            lx, ly = self._feet_xy["l"].tolist()
+            rx, ry = self._feet_xy["r"].tolist()
+            dx, dy = lx - rx, ly - ry
+            share_l = ((px - rx) * dx + (py - ry) * dy) / max(dx * dx + dy * dy, 1e-9)
+            share_l = min(1.0, max(0.0, share_l))
             shares = {"l": share_l, "r": 1.0 - share_l}
+            sx = share_l * lx + (1.0 - share_l) * rx
+            sy = share_l * ly + (1.0 - share_l) * ry
         else:
             shares = {loaded[0]: 1.0}
-        split = sum(shares[s] * centres[s] for s in loaded)
-        residual = p_des - split
-        residual[0] = float(np.clip(residual[0], *cfg.ankle_shift_x_m))
-        residual[1] = float(np.clip(residual[1], -cfg.ankle_shift_y_m, cfg.ankle_shift_y_m))
-        f_xy = self.robot.mass_kg * self.omega**2 * (c - p_des)
+            sx, sy = self._feet_xy[loaded[0]].tolist()
+        lo_x, hi_x = cfg.ankle_shift_x_m
+        res_x = min(hi_x, max(lo_x, px - sx))
+        res_y = min(cfg.ankle_shift_y_m, max(-cfg.ankle_shift_y_m, py - sy))
+        w2 = mass * self.omega**2
+        fx, fy = w2 * (float(c[0]) - px), w2 * (float(c[1]) - py)
+        fz = mass * GRAVITY
         frames, wrenches = [], []
-        for s in loaded:
-            force = np.array([shares[s] * f_xy[0], shares[s] * f_xy[1], shares[s] * weight])
-            frames.append(f"{s}_sole_site")
-            wrenches.append(foot_wrench(force, residual))
+        for side in loaded:
+            sh = shares[side]
+            frames.append(f"{side}_sole_site")
+            wrenches.append(foot_wrench((sh * fx, sh * fy, sh * fz), (res_x, res_y)))
         self.load_left = shares.get("l", 0.0)
         return contact_wrench_torque(self.robot, frames, wrenches)
 
@@ -441,9 +472,7 @@ class WalkingController:
             t_nom,
             self.omega,
         )
-        f_lb, f_ub, b_lb, b_ub = stepping_bounds(
-            self.spec, f_nom, b_nom, self._sole_xy(swing_side)
-        )
+        f_lb, f_ub, b_lb, b_ub = stepping_bounds(self.spec, f_nom, b_nom, self._sole_xy(swing_side))
         sol = self.stepping.solve(xi, u0, t_sw, f_nom, t_nom, b_nom, f_lb, f_ub, b_lb, b_ub)
         if not sol.found:
             # Under a large push the nominal offset (from the MPC, which plans ZMP motion the
@@ -454,7 +483,12 @@ class WalkingController:
                 xi, u0, t_sw, f_nom, t_nom, b_nom, f_lb, f_ub, b_nom - 10.0, b_nom + 10.0
             )
             if relaxed.found:
-                return relaxed.step_xy, relaxed.t_ssp_s, False, sol.solve_time_s + relaxed.solve_time_s
+                return (
+                    relaxed.step_xy,
+                    relaxed.t_ssp_s,
+                    False,
+                    sol.solve_time_s + relaxed.solve_time_s,
+                )
         return sol.step_xy, sol.t_ssp_s, sol.found, sol.solve_time_s
 
     @property

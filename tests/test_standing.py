@@ -7,20 +7,23 @@ import pytest
 
 from app.episode import EpisodeConfig, ScenarioError, run_episode
 from app.pushes import Push
+from app.session import SessionConfig
 from app.sim import Sim
 from controller.robot import Robot
 from controller.standing import StandingController
 
 
 def test_stands_ten_seconds():
-    result = run_episode(EpisodeConfig(scenario="stand", duration_s=10.0))
+    result = run_episode(EpisodeConfig(SessionConfig(scenario="stand"), duration_s=10.0))
     assert result.survived and result.fell_at_s is None
     assert result.duration_s == pytest.approx(10.0)
 
 
 def test_small_push_from_behind_moves_pelvis_forward_and_back():
     push = Push(force_n=60, direction_deg=90, start_s=3.0, duration_s=0.2)
-    result = run_episode(EpisodeConfig(scenario="stand", duration_s=6.0, push=push))
+    result = run_episode(
+        EpisodeConfig(SessionConfig(scenario="stand", pushes=(push,)), duration_s=6.0)
+    )
     assert result.survived
     # Measured: ~7 mm forward at the peak, back to within ~0.1 mm.
     assert result.push_peak_displacement_m is not None
@@ -31,7 +34,9 @@ def test_small_push_from_behind_moves_pelvis_forward_and_back():
 
 def test_large_push_is_detected_as_a_fall():
     push = Push(force_n=600, direction_deg=90, start_s=1.0, duration_s=0.3)
-    result = run_episode(EpisodeConfig(scenario="stand", duration_s=4.0, push=push))
+    result = run_episode(
+        EpisodeConfig(SessionConfig(scenario="stand", pushes=(push,)), duration_s=4.0)
+    )
     assert not result.survived
     assert result.fell_at_s is not None and 1.0 < result.fell_at_s < 4.0
     assert result.fall_reason
@@ -65,5 +70,10 @@ def test_feet_carry_the_weight_while_standing():
 
 
 def test_unknown_scenario_is_refused_with_the_list():
-    with pytest.raises(ScenarioError, match="valid scenarios: stand"):
-        EpisodeConfig(scenario="dance")
+    with pytest.raises(ScenarioError, match="valid scenarios: stand, walk-in-place"):
+        SessionConfig(scenario="dance")
+
+
+def test_unknown_method_is_refused_with_the_list():
+    with pytest.raises(ValueError, match="valid methods: proposed"):
+        SessionConfig(method="magic")

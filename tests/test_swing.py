@@ -130,3 +130,20 @@ def test_bad_inputs_are_refused(kwargs: dict, match: str) -> None:
         swing_trajectory(
             args["t_s"], args["t_ssp_s"], args["liftoff_xy"], args["target_xy"], height_m=height
         )
+
+
+def test_fast_swing_pose_matches_the_validated_trajectory():
+    from controller.swing import swing_pose, swing_trajectory
+
+    rng = np.random.default_rng(4)
+    for _ in range(200):
+        t_ssp = rng.uniform(0.4, 0.8)
+        t = rng.uniform(-0.1, t_ssp + 0.1)
+        lo, tg = rng.uniform(-0.3, 0.3, 2), rng.uniform(-0.3, 0.3, 2)
+        yaw0, yaw1 = rng.uniform(-0.5, 0.5, 2)
+        ref = swing_trajectory(
+            t, t_ssp, lo, tg, liftoff_yaw_rad=yaw0, target_yaw_rad=yaw1, height_m=0.055
+        )
+        x, y, z, yaw = swing_pose(t, t_ssp, lo, tg, yaw0, yaw1, 0.055)
+        np.testing.assert_allclose([x, y, z], ref.pos_xyz, atol=1e-12)
+        assert yaw == pytest.approx(ref.yaw_rad, abs=1e-12)
