@@ -1,0 +1,974 @@
+"""The live lab: one Session in one loop thread, paced to wall time, driven by queued commands.
+
+Why a queue: viser callbacks run in viser's thread pool and HTTP handlers in uvicorn's, but
+MuJoCo's data and the controller belong to one thread (piqp and pinocchio hold the GIL, and a
+half-applied command would break determinism). So every outside request is a small frozen
+command put on a deque; the loop drains it *between ticks* and nothing else touches the sim.
+
+Pacing (mjlab's viewer loop): a sim-time budget accumulates wall time × speed; the loop runs
+ticks while the budget lasts, at most `max_burst_wall_s` of wall time per burst, then throws
+away any budget beyond `max_backlog_s` — a sim slower than real time runs as fast as it can
+and reports its real-time factor, it never builds a backlog to catch up on later.
+
+State out: at ~30 Hz the loop publishes an immutable `LabSnapshot` (geom poses, markers, a
+JSON-able info dict); a lock-guarded ring buffer keeps a few seconds of decimated telemetry
+for the plots. Readers (viser UI, FastAPI) only ever read those.
+
+Each episode (reset to reset) is recorded to its own .rrd (see `make_recorder`).
+"""
+
+from __future__ import annotations
+
+import collections
+import logging
+import math
+import re
+import threading
+import time
+import uuid
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any, Literal, Protocol
+
+import numpy as np
+
+from app.pushes import Push, PushError
+from app.scene import support_polygon_xy
+from app.session import Session, SessionConfig
+from controller.methods import method_names
+from controller.telemetry import Telemetry
+
+log = logging.getLogger(__name__)
+
+SPEED_MIN, SPEED_MAX = 0.125, 1.0
+T_DSP_RANGE_S = (0.05, 0.6)
+SSP_START_FRACTION_MIN = 0.0  # a push at "0 % of the SSP remaining" is at touchdown
+# After the push ends, how long the robot has to stay up for the push to count as recovered.
+PUSH_SETTLE_S = 2.0
+# CP error [m] under which the robot counts as back on its reference (for "steps taken").
+CP_RECOVERED_M = 0.03
+MARKERS = ("cp", "cp_ref", "zmp_des", "zmp_meas", "planned", "f_des", "f_fix")
+RECORDING_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*\.rrd$")
+
+
+class LabError(ValueError):
+    """A refused lab command; the message names the value and what is allowed."""
+
+
+# --- commands (frozen: built in any thread, applied in the loop thread) -----------------------
+@dataclass(frozen=True)
+class PushCommand:
+    """A push on the pelvis. timing 'now' starts it at the next tick; 'ssp' starts it when
+    `remaining_fraction` of the next single support (the current one if still ahead) is left."""
+
+    force_n: float
+    direction_deg: float
+    duration_s: float = 0.2
+    timing: Literal["now", "ssp"] = "now"
+    remaining_fraction: float = 0.7
+
+    def validate(self) -> None:
+        Push(self.force_n, self.direction_deg, 0.0, self.duration_s)  # raises PushError
+        if self.timing not in ("now", "ssp"):
+            raise LabError(f"timing={self.timing!r} is unknown; allowed: 'now', 'ssp'")
+        f = float(self.remaining_fraction)
+        if not (math.isfinite(f) and 0.0 < f <= 1.0):
+            raise LabError(f"remaining_fraction={f} is outside the allowed range (0, 1]")
+
+
+@dataclass(frozen=True)
+class ConfigCommand:
+    """Change method / DSP scaler / nominal DSP time. They define an episode, so they take
+    effect with a new Session: `apply='now'` restarts with a fresh robot standing (then it
+    walks again), `apply='reset'` waits for the next reset (button, API or after a fall)."""
+
+    method: str | None = None
+    dsp_scaler: bool | None = None
+    t_dsp_s: float | None = None
+    apply: Literal["now", "reset"] = "now"
+
+    def validate(self) -> None:
+        if self.method is not None and self.method not in method_names():
+            raise LabError(
+                f"method={self.method!r} is unknown; valid methods: {', '.join(method_names())}"
+            )
+        if self.t_dsp_s is not None:
+            lo, hi = T_DSP_RANGE_S
+            t = float(self.t_dsp_s)
+            if not (math.isfinite(t) and lo <= t <= hi):
+                raise LabError(f"t_dsp_s={t} is outside the allowed range [{lo}, {hi}] s")
+        if self.apply not in ("now", "reset"):
+            raise LabError(f"apply={self.apply!r} is unknown; allowed: 'now', 'reset'")
+
+
+@dataclass(frozen=True)
+class WalkCommand:
+    """mode 'in_place' (zero velocity), 'velocity' (vx [m/s], vy [m/s], yaw rate [rad/s]) or
+    'stop' (feet together, stand). Applied live through the velocity planner; walking again
+    after a stop needs a new episode, which the lab starts by itself."""
+
+    mode: Literal["in_place", "velocity", "stop"] = "in_place"
+    vx_mps: float = 0.0
+    vy_mps: float = 0.0
+    yaw_rate_radps: float = 0.0
+
+    def validate(self) -> None:
+        if self.mode not in ("in_place", "velocity", "stop"):
+            raise LabError(f"mode={self.mode!r} is unknown; allowed: in_place, velocity, stop")
+        from controller.footsteps import StepLimits
+
+        lim = StepLimits()
+        for name, v, vmax in (
+            ("vx_mps", self.vx_mps, lim.max_vx_mps),
+            ("vy_mps", self.vy_mps, lim.max_vy_mps),
+            ("yaw_rate_radps", self.yaw_rate_radps, lim.max_yaw_rate_radps),
+        ):
+            if not (math.isfinite(v) and abs(v) <= vmax):
+                raise LabError(f"{name}={v!r} is outside the allowed range [-{vmax}, {vmax}]")
+
+
+@dataclass(frozen=True)
+class ResetCommand:
+    reason: str = "reset requested"
+
+
+@dataclass(frozen=True)
+class PlayCommand:
+    playing: bool
+
+
+@dataclass(frozen=True)
+class StepCommand:
+    """Advance this many 0.5 ms ticks (pauses first)."""
+
+    ticks: int = 20
+
+    def validate(self) -> None:
+        if not (isinstance(self.ticks, int) and 1 <= self.ticks <= 20000):
+            raise LabError(f"ticks={self.ticks!r} is outside the allowed range [1, 20000]")
+
+
+@dataclass(frozen=True)
+class SpeedCommand:
+    speed: float
+
+    def validate(self) -> None:
+        s = float(self.speed)
+        if not (math.isfinite(s) and SPEED_MIN <= s <= SPEED_MAX):
+            raise LabError(f"speed={s} is outside the allowed range [{SPEED_MIN}, {SPEED_MAX}]")
+
+
+Command = (
+    PushCommand
+    | ConfigCommand
+    | WalkCommand
+    | ResetCommand
+    | PlayCommand
+    | StepCommand
+    | SpeedCommand
+)
+
+
+class Ticket:
+    """The fate of one submitted command: `wait()` until the loop applied or refused it."""
+
+    def __init__(self, command: Command) -> None:
+        self.command = command
+        self.submitted_wall_s = time.perf_counter()
+        self.applied_wall_s: float | None = None
+        self.error: str | None = None
+        self.result: dict[str, Any] = {}
+        self._done = threading.Event()
+
+    def finish(self, error: str | None = None, **result: Any) -> None:
+        self.error = error
+        self.result = result
+        self.applied_wall_s = time.perf_counter()
+        self._done.set()
+
+    def wait(self, timeout_s: float = 2.0) -> bool:
+        return self._done.wait(timeout_s)
+
+
+# --- recording hook ---------------------------------------------------------------------------
+class Recorder(Protocol):
+    def log_tick(self, tel: Telemetry) -> None: ...
+    def log_event(self, t_s: float, kind: str, text: str) -> None: ...
+    def close(self) -> None: ...
+
+
+RecorderFactory = Callable[[Path, dict[str, Any]], Recorder]
+
+
+class _StandInRecorder:
+    """HOOK: a minimal .rrd writer used only while `app/recorder.py` (EpisodeRecorder, written
+    by another engineer) is missing. It logs CP, ZMP and DSP scale at the rate it is fed."""
+
+    def __init__(self, path: Path, metadata: dict[str, Any]) -> None:
+        import rerun as rr
+
+        self._rr = rr
+        self._rec = rr.RecordingStream("pushlab-lab", recording_id=str(uuid.uuid4()))
+        self._rec.save(str(path))
+        self._rec.log("meta", rr.TextDocument(repr(metadata)), static=True)
+
+    def log_tick(self, tel: Telemetry) -> None:
+        rr, rec = self._rr, self._rec
+        rec.set_time("sim_time", duration=tel.time_s)
+        for name, v in (("cp", tel.cp_xy), ("cp_ref", tel.cp_ref_xy), ("zmp", tel.zmp_des_xy)):
+            rec.log(f"plots/{name}", rr.Scalars(np.asarray(v, dtype=float)))
+        rec.log("plots/dsp_s", rr.Scalars(float(tel.dsp_s)))
+
+    def log_event(self, t_s: float, kind: str, text: str) -> None:
+        self._rec.set_time("sim_time", duration=t_s)
+        self._rec.log(f"events/{kind}", self._rr.TextLog(text))
+
+    def close(self) -> None:
+        self._rec.flush()
+        self._rec.disconnect()
+
+
+def make_recorder(path: Path, metadata: dict[str, Any]) -> Recorder:
+    """app/recorder.py's EpisodeRecorder if it exists, else the stand-in above."""
+    try:
+        from app.recorder import EpisodeRecorder  # type: ignore[import-not-found, unused-ignore]
+    except ImportError:
+        return _StandInRecorder(path, metadata)
+    recorder: Recorder = EpisodeRecorder(path, metadata)
+    return recorder
+
+
+# --- configuration and published state -------------------------------------------------------
+@dataclass(frozen=True)
+class LabConfig:
+    """The lab's knobs. Times in wall seconds unless the name says sim."""
+
+    method: str = "proposed"
+    dsp_scaler: bool = False
+    t_dsp_s: float = 0.3
+    recordings_dir: str = "recordings"
+    record: bool = True
+    speed: float = 1.0
+    max_burst_wall_s: float = 1.0 / 60.0  # ticks per burst, at most this much wall time
+    max_backlog_s: float = 0.02  # sim time owed beyond this is dropped, not caught up
+    snapshot_hz: float = 30.0
+    ring_s: float = 6.0  # sim seconds of plot history
+    ring_every_ticks: int = 20  # 100 Hz plot / recording rate
+    fall_reset_s: float = 3.0  # auto reset this long after a fall
+    max_errors: int = 3  # this many controller errors within `error_window_s` pause the lab
+    error_window_s: float = 10.0
+
+
+RING_COLUMNS = (
+    "t",
+    "cp_x",
+    "cp_y",
+    "cp_ref_x",
+    "cp_ref_y",
+    "zmp_des_x",
+    "zmp_des_y",
+    "zmp_meas_x",
+    "zmp_meas_y",
+    "zmp_lb_x",
+    "zmp_lb_y",
+    "zmp_ub_x",
+    "zmp_ub_y",
+    "dsp_s",
+)
+
+
+@dataclass(frozen=True)
+class LabSnapshot:
+    """What the loop published last: never mutated after publication.
+
+    geom_xpos (ngeom, 3) [m] and geom_xmat (ngeom, 9) in world; markers: name -> (x, y, z) or
+    None; support_xy (K, 2) hull of the feet in contact; push_force: world force [N] acting
+    now (or None) applied at push_point; info: JSON-able state (GET /api/state)."""
+
+    seq: int
+    geom_xpos: np.ndarray
+    geom_xmat: np.ndarray
+    markers: dict[str, tuple[float, float, float] | None]
+    support_xy: np.ndarray
+    push_force: np.ndarray | None
+    push_point: np.ndarray
+    pelvis: np.ndarray
+    info: dict[str, Any]
+
+
+@dataclass
+class PushRecord:
+    id: int
+    push: Push
+    source: str
+    timing: str
+    submitted_wall_s: float
+    step_index_at_start: int | None = None
+    support_at_start: str | None = None
+    first_force_wall_s: float | None = None
+    outcome: str = "scheduled"  # scheduled|acting|settling|recovered|fell|reset|superseded
+    # Touchdowns from the push's start until the CP is back within CP_RECOVERED_M of its
+    # reference after the push (0: recovered within the step it hit).
+    steps_taken: int = 0
+    max_cp_error_m: float = 0.0
+    max_step_shift_m: float = 0.0  # largest move of a landing away from its plan [m]
+    recovered_at_s: float | None = None
+    _last_step: int | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        latency = (
+            None
+            if self.first_force_wall_s is None
+            else 1e3 * (self.first_force_wall_s - self.submitted_wall_s)
+        )
+        return {
+            "id": self.id,
+            **self.push.to_dict(),
+            "source": self.source,
+            "timing": self.timing,
+            "outcome": self.outcome,
+            "steps_taken": self.steps_taken,
+            "max_cp_error_m": self.max_cp_error_m,
+            "max_step_shift_m": self.max_step_shift_m,
+            "step_index_at_start": self.step_index_at_start,
+            "support_at_start": self.support_at_start,
+            "latency_ms": latency,
+        }
+
+
+@dataclass
+class _Stats:
+    """Loop timing, owned by the loop thread, published through the snapshot."""
+
+    rtf_window: collections.deque[tuple[float, float]] = field(
+        default_factory=lambda: collections.deque(maxlen=40)  # 2 s at 20 Hz
+    )
+    lag_s: collections.deque[float] = field(default_factory=lambda: collections.deque(maxlen=600))
+    tick_s: collections.deque[float] = field(default_factory=lambda: collections.deque(maxlen=2000))
+    sim_total_s: float = 0.0
+    dropped_sim_s: float = 0.0
+    rtf: float = 0.0
+
+
+# --- the lab --------------------------------------------------------------------------------
+class Lab:
+    """One live simulation. `start()` the loop thread, `submit()` commands, read `snapshot`."""
+
+    def __init__(self, config: LabConfig | None = None, recorder_factory: Any = None) -> None:
+        self.config = cfg = config or LabConfig()
+        ConfigCommand(cfg.method, cfg.dsp_scaler, cfg.t_dsp_s).validate()
+        SpeedCommand(cfg.speed).validate()
+        self.recordings_dir = Path(cfg.recordings_dir).resolve()
+        self._recorder_factory: RecorderFactory = recorder_factory or make_recorder
+        self._commands: collections.deque[Ticket] = collections.deque()
+        self._wake = threading.Event()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._ring_lock = threading.Lock()
+        n_rows = int(cfg.ring_s / (0.0005 * cfg.ring_every_ticks))
+        self._ring = np.full((n_rows, len(RING_COLUMNS)), np.nan)
+        self._ring_n = 0  # rows written in this episode
+        self._steps_log: collections.deque[dict[str, float]] = collections.deque(maxlen=24)
+        # Loop-thread state (read by others only through the snapshot):
+        self._settings: dict[str, Any] = {
+            "method": cfg.method,
+            "dsp_scaler": cfg.dsp_scaler,
+            "t_dsp_s": cfg.t_dsp_s,
+        }
+        self._pending: dict[str, Any] = {}
+        self._walk = WalkCommand()
+        self.speed = cfg.speed
+        self.playing = True
+        self._step_ticks = 0
+        self._episode = 0
+        self._pushes: collections.deque[PushRecord] = collections.deque(maxlen=20)
+        self._push_seq = 0
+        self._events: collections.deque[dict[str, Any]] = collections.deque(maxlen=30)
+        self._errors: collections.deque[float] = collections.deque(maxlen=10)
+        self.last_error: str | None = None
+        self._fall_wall_s: float | None = None
+        self._recorder: Recorder | None = None
+        self.recording_path: Path | None = None
+        self._stats = _Stats()
+        self._seq = 0
+        self._last_step_index = -1
+        self._planned_landing: tuple[int, tuple[float, float]] | None = None
+        self.session: Session = self._new_session()
+        self.snapshot: LabSnapshot = self._make_snapshot()
+
+    # -- public, any thread ------------------------------------------------------------------
+    def submit(self, command: Command, source: str = "api") -> Ticket:
+        """Validate (raising PushError/LabError with the value and range) and queue."""
+        validate = getattr(command, "validate", None)
+        if validate is not None:
+            validate()
+        ticket = Ticket(command)
+        ticket.result["source"] = source
+        self._commands.append(ticket)
+        self._wake.set()
+        return ticket
+
+    def start(self) -> None:
+        if self._thread is not None:
+            return
+        self._thread = threading.Thread(target=self._run, name="pushlab-lab-loop", daemon=True)
+        self._thread.start()
+
+    def stop(self, timeout_s: float = 5.0) -> None:
+        """Stop the loop and close the current recording (a complete file)."""
+        self._stop.set()
+        self._wake.set()
+        if self._thread is not None:
+            self._thread.join(timeout_s)
+            self._thread = None
+        self._close_recording("shutdown")
+
+    @property
+    def alive(self) -> bool:
+        return self._thread is not None and self._thread.is_alive()
+
+    def ring(self) -> dict[str, np.ndarray]:
+        """The plot history of this episode, oldest first, one array per RING_COLUMNS name."""
+        with self._ring_lock:
+            n = min(self._ring_n, len(self._ring))
+            start = self._ring_n % len(self._ring)
+            rows = (
+                np.roll(self._ring, -start, axis=0)[-n:]
+                if self._ring_n > len(self._ring)
+                else self._ring[:n].copy()
+            )
+            steps = list(self._steps_log)
+        out = {name: rows[:, i].copy() for i, name in enumerate(RING_COLUMNS)}
+        for key in ("index", "t_ssp_s", "t_dsp_s", "dsp_s"):
+            out[f"step_{key}"] = np.array([s[key] for s in steps], dtype=float)
+        return out
+
+    def recordings(self) -> list[dict[str, Any]]:
+        """Our .rrd files, newest first."""
+        if not self.recordings_dir.is_dir():
+            return []
+        current = self.recording_path.name if self.recording_path is not None else None
+        out: list[dict[str, Any]] = []
+        for p in self.recordings_dir.iterdir():
+            if p.is_file() and RECORDING_NAME.match(p.name):
+                st = p.stat()
+                out.append(
+                    {
+                        "name": p.name,
+                        "bytes": st.st_size,
+                        "modified_s": st.st_mtime,
+                        "current": p.name == current,
+                    }
+                )
+        out.sort(key=lambda r: r["modified_s"], reverse=True)
+        return out
+
+    def recording_file(self, name: str) -> Path | None:
+        """The path of one of our recordings, or None for anything else (no path tricks)."""
+        if not RECORDING_NAME.match(name) or "/" in name or "\\" in name or ".." in name:
+            return None
+        path = (self.recordings_dir / name).resolve()
+        if path.parent != self.recordings_dir or not path.is_file():
+            return None
+        return path
+
+    # -- the loop ----------------------------------------------------------------------------
+    def _run(self) -> None:
+        cfg = self.config
+        dt = self.session.sim.dt_s
+        snap_every = 1.0 / cfg.snapshot_hz
+        budget = 0.0
+        wall_prev = time.perf_counter()
+        next_snap = wall_prev
+        log.info("lab loop started (speed ×%g)", self.speed)
+        while not self._stop.is_set():
+            try:
+                self._drain()
+                now = time.perf_counter()
+                if self.playing:
+                    budget += (now - wall_prev) * self.speed
+                wall_prev = now
+                burst_end = now + cfg.max_burst_wall_s
+                while self._step_ticks > 0 and time.perf_counter() < burst_end:
+                    self._tick()
+                    self._step_ticks -= 1
+                    self._drain()
+                while self.playing and budget >= dt and time.perf_counter() < burst_end:
+                    self._tick()
+                    budget -= dt
+                    if self._commands:
+                        self._drain()
+                if not self.playing:
+                    budget = 0.0
+                elif budget > cfg.max_backlog_s:
+                    # Slower than real time: drop what we could not do, never catch up later.
+                    self._stats.dropped_sim_s += budget - cfg.max_backlog_s
+                    budget = cfg.max_backlog_s
+                self._stats.lag_s.append(budget if self.playing else 0.0)
+                now = time.perf_counter()
+                w = self._stats.rtf_window
+                if not w or now - w[-1][0] >= 0.05:
+                    w.append((now, self._stats.sim_total_s))
+                self._housekeeping(now)
+                if now >= next_snap:
+                    self.snapshot = self._make_snapshot()
+                    next_snap = max(next_snap + snap_every, now)
+                # Sleep until a couple of ticks are owed, the next snapshot, or a command.
+                owed = (4 * dt - budget) / self.speed if self.playing else snap_every
+                pause = min(max(owed, 0.0), next_snap - now, snap_every)
+                if pause > 2e-4 and not self._step_ticks:
+                    self._wake.wait(pause)
+                    self._wake.clear()
+            except Exception as exc:  # noqa: BLE001 — the loop must never die
+                self._on_error(exc)
+                budget = 0.0
+                wall_prev = time.perf_counter()
+        log.info("lab loop stopped")
+
+    def _tick(self) -> None:
+        session = self.session
+        rec = self._pushes[-1] if self._pushes else None
+        t0 = time.perf_counter()
+        session.tick()
+        t1 = time.perf_counter()
+        stats = self._stats
+        stats.tick_s.append(t1 - t0)
+        stats.sim_total_s += session.sim.dt_s
+        if (
+            rec is not None
+            and rec.first_force_wall_s is None
+            and rec.push.start_s <= (session.time_s - session.sim.dt_s)
+        ):
+            rec.first_force_wall_s = t1
+        tel = session.telemetry
+        if session.ticks % self.config.ring_every_ticks == 0 and tel is not None:
+            self._sample(tel)
+        if session.sim.fallen and self._fall_wall_s is None:
+            self._fall_wall_s = t1
+            text = f"fell at t={session.sim.fell_at_s:.3f} s: {session.sim.fall_reason}"
+            log.warning("episode %d %s", self._episode, text)
+            self._event("fall", text)
+
+    def _sample(self, tel: Telemetry) -> None:
+        """100 Hz: plot ring, recording, per-step log, push outcome."""
+        row = (
+            tel.time_s,
+            *tel.cp_xy,
+            *tel.cp_ref_xy,
+            *tel.zmp_des_xy,
+            *tel.zmp_meas_xy,
+            *tel.zmp_lb_xy,
+            *tel.zmp_ub_xy,
+            tel.dsp_s,
+        )
+        with self._ring_lock:
+            self._ring[self._ring_n % len(self._ring)] = row
+            self._ring_n += 1
+        if self._recorder is not None:
+            try:
+                self._recorder.log_tick(tel)
+            except Exception as exc:  # noqa: BLE001 — a broken recorder must not stop the lab
+                log.exception("recorder failed; recording stopped")
+                self._event("error", f"recorder failed: {exc}")
+                self._recorder = None
+        k = tel.step_index
+        if k != self._last_step_index:
+            if self._last_step_index >= 0:
+                self._log_step(self._last_step_index, tel.dsp_s)
+            self._last_step_index = k
+            sched = getattr(self.session, "schedule", None)
+            if sched is not None and 0 <= k < sched.n_steps:
+                # The landing as planned when the step began, before the stepping QP moves it.
+                self._planned_landing = (k, sched.landing_xy(k))
+        self._update_push_outcome(tel)
+
+    def _log_step(self, k: int, dsp_s: float) -> None:
+        sched = getattr(self.session, "schedule", None)
+        if sched is None or not (0 <= k < sched.n_steps):
+            return
+        st = sched.step(k)
+        nxt = sched.step(k + 1) if k + 1 < sched.n_steps else None
+        t_dsp = st.t_dsp_out_s + (nxt.t_dsp_in_s if nxt is not None else st.t_dsp_out_s)
+        with self._ring_lock:
+            self._steps_log.append(
+                {"index": float(k), "t_ssp_s": st.t_ssp_s, "t_dsp_s": t_dsp, "dsp_s": dsp_s}
+            )
+
+    def _update_push_outcome(self, tel: Telemetry) -> None:
+        if not self._pushes:
+            return
+        rec = self._pushes[-1]
+        t = tel.time_s
+        if rec.outcome in ("recovered", "fell", "reset") or t < rec.push.start_s:
+            return
+        if rec.outcome == "scheduled":
+            rec.outcome = "acting"
+            rec.step_index_at_start = tel.step_index
+            rec._last_step = tel.step_index
+            sched = getattr(self.session, "schedule", None)
+            if sched is not None and 0 <= tel.step_index < sched.n_steps:
+                rec.support_at_start = sched.step(tel.step_index).support
+        if self.session.sim.fallen:
+            rec.outcome = "fell"
+            self._event("push", f"push {rec.id}: fell")
+            return
+        err = float(np.hypot(*(tel.cp_xy - tel.cp_ref_xy)))
+        rec.max_cp_error_m = max(rec.max_cp_error_m, err)
+        if tel.step_index != rec._last_step:
+            if rec.recovered_at_s is None:
+                rec.steps_taken += 1
+            rec._last_step = tel.step_index
+        if tel.phase == "ssp" and tel.f_des_xy is not None and self._planned_landing is not None:
+            k_planned, xy = self._planned_landing
+            if k_planned == tel.step_index:
+                shift = float(np.hypot(*(tel.f_des_xy - np.asarray(xy))))
+                rec.max_step_shift_m = max(rec.max_step_shift_m, shift)
+        if t >= rec.push.end_s:
+            if rec.outcome == "acting":
+                rec.outcome = "settling"
+            if rec.recovered_at_s is None and err < CP_RECOVERED_M:
+                rec.recovered_at_s = t
+            if t >= rec.push.end_s + PUSH_SETTLE_S:
+                rec.outcome = "recovered"
+                self._event("push", f"push {rec.id}: recovered, {rec.steps_taken} step(s) taken")
+
+    def _housekeeping(self, now: float) -> None:
+        if self._fall_wall_s is not None and now - self._fall_wall_s >= self.config.fall_reset_s:
+            self._reset("auto reset after a fall")
+
+    # -- commands ----------------------------------------------------------------------------
+    def _drain(self) -> None:
+        while self._commands:
+            ticket = self._commands.popleft()
+            try:
+                result = self._apply(ticket)
+                ticket.finish(None, **(result or {}))
+            except (PushError, LabError, ValueError, RuntimeError) as exc:
+                log.warning("command %s refused: %s", ticket.command, exc)
+                ticket.finish(str(exc))
+            except Exception as exc:  # noqa: BLE001
+                log.exception("command %s failed", ticket.command)
+                ticket.finish(f"{type(exc).__name__}: {exc}")
+
+    def _apply(self, ticket: Ticket) -> dict[str, Any] | None:
+        cmd = ticket.command
+        if isinstance(cmd, PushCommand):
+            return self._apply_push(cmd, ticket)
+        if isinstance(cmd, ConfigCommand):
+            changes = {
+                k: v
+                for k, v in (
+                    ("method", cmd.method),
+                    ("dsp_scaler", cmd.dsp_scaler),
+                    ("t_dsp_s", cmd.t_dsp_s),
+                )
+                if v is not None
+            }
+            self._pending.update(changes)
+            if cmd.apply == "now" and self._pending:
+                self._reset(f"config change {changes}")
+                return {"applied": "now", "episode": self._episode}
+            self._event("config", f"pending until the next reset: {self._pending}")
+            return {"applied": "at next reset", "pending": dict(self._pending)}
+        if isinstance(cmd, WalkCommand):
+            return self._apply_walk(cmd)
+        if isinstance(cmd, ResetCommand):
+            self._reset(cmd.reason)
+            return {"episode": self._episode}
+        if isinstance(cmd, PlayCommand):
+            self.playing = bool(cmd.playing)
+            return {"playing": self.playing}
+        if isinstance(cmd, StepCommand):
+            self.playing = False
+            self._step_ticks += cmd.ticks
+            return {"ticks": cmd.ticks}
+        if isinstance(cmd, SpeedCommand):
+            self.speed = float(cmd.speed)
+            return {"speed": self.speed}
+        raise LabError(f"command {cmd!r} is not a lab command")
+
+    def _apply_push(self, cmd: PushCommand, ticket: Ticket) -> dict[str, Any]:
+        session = self.session
+        t = session.time_s
+        start = t
+        if cmd.timing == "ssp":
+            start = self._ssp_time(t, cmd.remaining_fraction)
+        push = Push(cmd.force_n, cmd.direction_deg, start, cmd.duration_s)
+        session.add_push(push)
+        self._push_seq += 1
+        if self._pushes and self._pushes[-1].outcome in ("scheduled", "acting", "settling"):
+            self._pushes[-1].outcome = "superseded"
+        rec = PushRecord(
+            self._push_seq,
+            push,
+            str(ticket.result.get("source", "api")),
+            cmd.timing,
+            ticket.submitted_wall_s,
+        )
+        self._pushes.append(rec)
+        self._event(
+            "push",
+            f"push {rec.id}: {push.force_n:g} N at {push.direction_deg:g} deg for "
+            f"{push.duration_s:g} s from t={start:.3f} s ({push.impulse_ns:g} N s)",
+        )
+        return {"push": rec.to_dict()}
+
+    def _ssp_time(self, t: float, remaining: float) -> float:
+        sched = getattr(self.session, "schedule", None)
+        if sched is None:
+            raise LabError("timing='ssp' needs a walking episode (this one has no steps)")
+        k = max(sched.locate(t).k, 0)
+        for kk in (k, k + 1, k + 2):
+            if kk >= sched.n_steps:
+                break
+            start = sched.t_ssp_start_s(kk) + (1.0 - remaining) * sched.step(kk).t_ssp_s
+            if start >= t:
+                return start
+        raise LabError("no single support ahead: the walk has ended (walk again or reset)")
+
+    def _apply_walk(self, cmd: WalkCommand) -> dict[str, Any]:
+        planner = self.session.planner
+        self._walk = cmd
+        if cmd.mode == "stop":
+            if planner is not None:
+                planner.stop()
+            return {"walking": "stop"}
+        vel = (
+            (0.0, 0.0, 0.0)
+            if cmd.mode == "in_place"
+            else (
+                cmd.vx_mps,
+                cmd.vy_mps,
+                cmd.yaw_rate_radps,
+            )
+        )
+        if planner is None or planner.stopped:
+            self._reset("walking again after a stop")
+            return {"walking": cmd.mode, "restarted": True}
+        try:
+            planner.set_command(*vel)
+        except RuntimeError:  # a stop is pending in the planner: start afresh
+            self._reset("walking again after a stop")
+            return {"walking": cmd.mode, "restarted": True}
+        return {"walking": cmd.mode}
+
+    # -- episodes ----------------------------------------------------------------------------
+    def _session_config(self) -> SessionConfig:
+        walk = self._walk if self._walk.mode != "stop" else WalkCommand()
+        moving = walk.mode == "velocity"
+        return SessionConfig(
+            scenario="walk",
+            method=str(self._settings["method"]),
+            dsp_scaler=bool(self._settings["dsp_scaler"]),
+            t_dsp_s=float(self._settings["t_dsp_s"]),
+            vx_mps=walk.vx_mps if moving else 0.0,
+            vy_mps=walk.vy_mps if moving else 0.0,
+            yaw_rate_radps=walk.yaw_rate_radps if moving else 0.0,
+        )
+
+    def _new_session(self) -> Session:
+        self._settings.update(self._pending)
+        self._pending = {}
+        if self._walk.mode == "stop":
+            self._walk = WalkCommand()
+        try:
+            session = Session(self._session_config())
+        except Exception:  # noqa: BLE001 — fall back to the defaults rather than die
+            log.exception("could not build a session with %s; using defaults", self._settings)
+            self._settings = {"method": "proposed", "dsp_scaler": False, "t_dsp_s": 0.3}
+            session = Session(self._session_config())
+        self._episode += 1
+        self._fall_wall_s = None
+        self._last_step_index = -1
+        self._planned_landing = None
+        with self._ring_lock:
+            self._ring[:] = np.nan
+            self._ring_n = 0
+            self._steps_log.clear()
+        self._open_recording()
+        return session
+
+    def _reset(self, reason: str) -> None:
+        log.info("episode %d ends: %s", self._episode, reason)
+        self._event("reset", reason)
+        for rec in self._pushes:
+            if rec.outcome in ("scheduled", "acting", "settling"):
+                rec.outcome = "reset"
+        self._close_recording(reason)
+        self.session = self._new_session()
+        self.snapshot = self._make_snapshot()
+
+    def _open_recording(self) -> None:
+        self.recording_path = None
+        if not self.config.record:
+            return
+        try:
+            self.recordings_dir.mkdir(parents=True, exist_ok=True)
+            stamp = time.strftime("%Y%m%d-%H%M%S")
+            name = f"lab-{stamp}-ep{self._episode:03d}-{self._settings['method']}.rrd"
+            path = self.recordings_dir / name
+            meta = {"episode": self._episode, **self._settings, "walk": self._walk.mode}
+            self._recorder = self._recorder_factory(path, meta)
+            self.recording_path = path
+        except Exception as exc:  # noqa: BLE001 — no recording is better than no lab
+            log.exception("could not open a recording in %s", self.recordings_dir)
+            self._event("error", f"recording not started: {exc}")
+            self._recorder = None
+
+    def _close_recording(self, reason: str) -> None:
+        rec, self._recorder = self._recorder, None
+        if rec is None:
+            return
+        try:
+            rec.log_event(self.session.time_s, "episode_end", reason)
+            rec.close()
+        except Exception:  # noqa: BLE001
+            log.exception("could not close the recording %s", self.recording_path)
+
+    def _event(self, kind: str, text: str) -> None:
+        t = self.session.time_s if hasattr(self, "session") else 0.0
+        self._events.append({"t_s": t, "kind": kind, "text": text, "episode": self._episode})
+        if self._recorder is not None:
+            try:
+                self._recorder.log_event(t, kind, text)
+            except Exception:  # noqa: BLE001
+                log.exception("recorder failed on an event")
+
+    def _on_error(self, exc: Exception) -> None:
+        now = time.perf_counter()
+        self._errors.append(now)
+        t = self.session.time_s
+        self.last_error = f"{type(exc).__name__} at t={t:.3f} s: {exc}"
+        log.exception("lab loop error (episode %d), resetting", self._episode)
+        self._event("error", self.last_error)
+        recent = [e for e in self._errors if now - e <= self.config.error_window_s]
+        try:
+            self._reset(f"error: {self.last_error}")
+        except Exception:  # noqa: BLE001
+            log.exception("reset after an error failed")
+        if len(recent) >= self.config.max_errors:
+            self.playing = False
+            self.last_error += f" — {len(recent)} errors in a row: paused, press play or reset"
+
+    # -- snapshot ----------------------------------------------------------------------------
+    def _markers(self, tel: Telemetry | None) -> dict[str, tuple[float, float, float] | None]:
+        def at(xy: Any, z: float = 0.0) -> tuple[float, float, float] | None:
+            if xy is None:
+                return None
+            a = np.asarray(xy, dtype=float)
+            if not np.all(np.isfinite(a)):
+                return None
+            return (float(a[0]), float(a[1]), z)
+
+        if tel is None or tel.step_index < 0:
+            return {
+                k: None
+                for k in ("cp", "cp_ref", "zmp_des", "zmp_meas", "planned", "f_des", "f_fix")
+            }
+        planned = None
+        if tel.phase == "ssp" and self._planned_landing is not None:
+            k_planned, xy = self._planned_landing
+            planned = xy if k_planned == tel.step_index else None
+        return {
+            "cp": at(tel.cp_xy),
+            "cp_ref": at(tel.cp_ref_xy),
+            "zmp_des": at(tel.zmp_des_xy),
+            "zmp_meas": at(tel.zmp_meas_xy),
+            "planned": at(planned),
+            "f_des": at(tel.f_des_xy) if tel.phase == "ssp" else None,
+            "f_fix": at(tel.f_fix_xy) if tel.phase == "ssp" else None,
+        }
+
+    def _make_snapshot(self) -> LabSnapshot:
+        session = self.session
+        sim = session.sim
+        data, model = sim.data, sim.model
+        tel = session.telemetry
+        t = session.time_s
+        force = sim.push_force(t)
+        active = bool(np.any(force != 0.0))
+        contacts = sim.foot_contacts()
+        support = support_polygon_xy(model, data, contacts)
+        pelvis = sim.pelvis_position()
+        stats = self._stats
+        rtf = self._rtf()
+        lag = np.array(stats.lag_s) if stats.lag_s else np.zeros(1)
+        ticks = np.array(stats.tick_s) if stats.tick_s else np.zeros(1)
+        self._seq += 1
+        last_push = self._pushes[-1].to_dict() if self._pushes else None
+        info: dict[str, Any] = {
+            "seq": self._seq,
+            "episode": self._episode,
+            "time_s": t,
+            "playing": self.playing,
+            "speed": self.speed,
+            "realtime_factor": rtf,
+            "lag_ms_p50": float(np.percentile(lag, 50) * 1e3),
+            "lag_ms_p99": float(np.percentile(lag, 99) * 1e3),
+            "tick_us_p50": float(np.percentile(ticks, 50) * 1e6),
+            "dropped_sim_s": stats.dropped_sim_s,
+            "settings": dict(self._settings),
+            "pending": dict(self._pending),
+            "walking": {
+                "mode": self._walk.mode,
+                "vx_mps": self._walk.vx_mps,
+                "vy_mps": self._walk.vy_mps,
+                "yaw_rate_radps": self._walk.yaw_rate_radps,
+            },
+            "methods": method_names(),
+            "phase": tel.phase if tel is not None else "stand",
+            "step_index": tel.step_index if tel is not None else -1,
+            "contacts": {"left": contacts[0], "right": contacts[1]},
+            "pelvis_xyz": [float(v) for v in pelvis],
+            "cp_xy": None if tel is None else [float(v) for v in tel.cp_xy],
+            "cp_ref_xy": None if tel is None else [float(v) for v in tel.cp_ref_xy],
+            "zmp_des_xy": None if tel is None else [float(v) for v in tel.zmp_des_xy],
+            "dsp_s": None if tel is None else float(tel.dsp_s),
+            "fallen": sim.fallen,
+            "fall_reason": sim.fall_reason,
+            "fell_at_s": sim.fell_at_s,
+            "auto_reset_in_s": (
+                None
+                if self._fall_wall_s is None
+                else max(0.0, self.config.fall_reset_s - (time.perf_counter() - self._fall_wall_s))
+            ),
+            "push_active": active,
+            "push_force_xyz": [float(v) for v in force],
+            "last_push": last_push,
+            "pushes": [r.to_dict() for r in self._pushes],
+            "n_pushes_in_sim": len(sim.pushes),
+            "recording": None if self.recording_path is None else self.recording_path.name,
+            "last_error": self.last_error,
+            "events": list(self._events)[-10:],
+            "loop_alive": True,
+        }
+        return LabSnapshot(
+            seq=self._seq,
+            geom_xpos=data.geom_xpos.copy(),
+            geom_xmat=data.geom_xmat.copy(),
+            markers=self._markers(tel),
+            support_xy=support,
+            push_force=force.copy() if active else None,
+            push_point=data.xipos[sim.pelvis_id].copy(),
+            pelvis=pelvis,
+            info=info,
+        )
+
+    def _rtf(self) -> float:
+        w = self._stats.rtf_window
+        if len(w) < 2:
+            return 0.0
+        (w0, s0), (w1, s1) = w[0], w[-1]
+        return (s1 - s0) / (w1 - w0) if w1 > w0 else 0.0
+
+    def state(self) -> dict[str, Any]:
+        """GET /api/state: the last snapshot's info, plus whether the loop thread is alive."""
+        info = dict(self.snapshot.info)
+        info["loop_alive"] = self.alive
+        return info
+
+
+def replace_config(config: LabConfig, **changes: Any) -> LabConfig:
+    """A copy of `config` with `changes` (for the CLI and tests)."""
+    return replace(config, **changes)
