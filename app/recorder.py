@@ -1,0 +1,481 @@
+"""Rerun (.rrd) recordings of one episode: the paper's Fig. 3(a)/4(a) signals, events and pushes.
+
+Why it is built this way:
+
+- The control loop runs at 2 kHz and one `rec.log(path, rr.Scalars(v))` costs ≈ 37 µs, so
+  logging ~30 series per tick would eat most of the 0.5 ms budget. `log_tick` therefore only
+  *samples* every `decimation`-th tick (default 10 → 200 Hz, plenty for 0.6 s steps) and
+  appends one tuple of Python floats to a list (≈ 3 µs per sample, ≈ 0.1 µs on the other
+  ticks). Every `flush_every_samples` samples (default 200 = 1 s of sim time) the block is
+  turned into one numpy array and sent with one `send_columns` call per series.
+- Absent values (no stepping QP this tick, ZMP unknown in the air) are logged as NaN; ±inf
+  becomes NaN too so one bad number cannot wreck a plot's autoscale. Nothing in `log_tick`
+  raises into the control loop: a failing sample or flush is logged (`logging`) and dropped.
+- Series styles (names, colours) and the episode's metadata are logged once, as static.
+- One `RecordingStream` per episode writes one file; `default_blueprint()` is saved with it so
+  the file opens on the useful plots on the `sim_time` timeline.
+
+Usage in a loop (see `app/episode.py`)::
+
+    with EpisodeRecorder(path, episode_metadata(config)) as recorder:
+        for _ in range(n_ticks):
+            session.tick()
+            if session.telemetry is not None:
+                recorder.log_tick(session.telemetry)
+        recorder.log_footsteps(session.steps_report())
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import uuid
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from pathlib import Path
+from types import TracebackType
+from typing import Any, NamedTuple
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from controller.telemetry import Telemetry
+
+logger = logging.getLogger(__name__)
+
+APPLICATION_ID = "pushlab"
+TIMELINE = "sim_time"
+CONTROL_DT_S = 0.0005  # the control tick log_tick is called at [s]
+DEFAULT_DECIMATION = 10  # 2 kHz control ticks → 200 Hz samples
+DEFAULT_FLUSH_EVERY_SAMPLES = 200  # 1 s of sim time at 200 Hz
+PUSH_ARROW_M_PER_N = 0.002  # 225 N → a 0.45 m arrow
+# TOCABI sole box (models/README.md): 0.30 × 0.13 m.
+SOLE_HALF_SIZE_M = (0.15, 0.065, 0.005)
+
+# Layout of one sample (a tuple of floats); `_sample` must produce exactly this order.
+_ROW = (
+    "time_s",
+    "cp_x", "cp_y", "cp_ref_x", "cp_ref_y", "com_x", "com_y",
+    "zmp_des_x", "zmp_des_y", "zmp_ref_x", "zmp_ref_y", "zmp_meas_x", "zmp_meas_y",
+    "zmp_lb_x", "zmp_lb_y", "zmp_ub_x", "zmp_ub_y",
+    "df1_x", "df1_y", "f_opt_x", "f_opt_y", "f_fix_x", "f_fix_y", "f_des_x", "f_des_y",
+    "dsp_S_x", "dsp_S_y",
+    "t_ssp_opt_s", "dsp_s", "ssp_flag", "mpc_solve_s", "stepping_solve_s", "step_index",
+)  # fmt: skip
+_C = {name: i for i, name in enumerate(_ROW)}
+_NAN2 = (math.nan, math.nan)
+
+Block = np.ndarray  # (n_samples, len(_ROW)) float64
+
+
+class Series(NamedTuple):
+    """One plotted line: its entity path, legend name, colour and how to get it from a block."""
+
+    path: str
+    name: str
+    color: tuple[int, int, int]
+    values: Callable[[Block], np.ndarray]
+    width: float = 1.5
+    step: bool = False  # draw as a staircase (flags)
+
+
+def _col(name: str, scale: float = 1.0) -> Callable[[Block], np.ndarray]:
+    i = _C[name]
+    if scale == 1.0:
+        return lambda b: b[:, i]
+    return lambda b: b[:, i] * scale
+
+
+def _diff(a: str, b: str) -> Callable[[Block], np.ndarray]:
+    i, j = _C[a], _C[b]
+    return lambda blk: blk[:, i] - blk[:, j]
+
+
+_BLUE, _ORANGE, _GREEN, _RED = (31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40)
+_PURPLE, _GREY, _BLACK, _BROWN = (148, 103, 189), (150, 150, 150), (40, 40, 40), (140, 86, 75)
+
+
+def _axis_series(ax: str) -> list[Series]:
+    def col(name: str) -> Callable[[Block], np.ndarray]:
+        return _col(f"{name}_{ax}")
+
+    thin = 1.0
+    return [
+        Series(f"plots/cp/{ax}/measured", f"ξ_{ax} measured [m]", _BLUE, col("cp")),
+        Series(f"plots/cp/{ax}/ref", f"ξ_{ax} ref [m]", _ORANGE, col("cp_ref")),
+        Series(f"plots/cp/{ax}/error", f"ξ_err,{ax} [m]", _RED, _diff(f"cp_{ax}", f"cp_ref_{ax}")),
+        Series(f"plots/zmp/{ax}/desired", f"p_{ax} (MPC) [m]", _BLUE, col("zmp_des")),
+        Series(f"plots/zmp/{ax}/ref", f"p_{ax} ref [m]", _ORANGE, col("zmp_ref")),
+        Series(f"plots/zmp/{ax}/measured", f"p_{ax} measured (F/T) [m]", _GREEN, col("zmp_meas")),
+        Series(f"plots/zmp/{ax}/lower", f"p_{ax} lower bound [m]", _GREY, col("zmp_lb"), thin),
+        Series(f"plots/zmp/{ax}/upper", f"p_{ax} upper bound [m]", _GREY, col("zmp_ub"), thin),
+        Series(f"plots/step/dF1/{ax}", f"ΔF_{ax},1 [m]", _PURPLE, col("df1")),
+        Series(f"plots/step/f_opt/{ax}", f"F_{ax} opt [m]", _RED, col("f_opt")),
+        Series(f"plots/step/f_fix/{ax}", f"F_{ax} fix [m]", _BLACK, col("f_fix")),
+        Series(f"plots/step/f_des/{ax}", f"F_{ax} des [m]", _GREEN, col("f_des")),
+        Series(f"plots/dsp/S/{ax}", f"S_{ax} [m]", _PURPLE if ax == "x" else _BROWN, col("dsp_S")),
+    ]
+
+
+SERIES: tuple[Series, ...] = (
+    *_axis_series("x"),
+    *_axis_series("y"),
+    Series("plots/step/t_ssp_opt", "T_ssp opt [s]", _RED, _col("t_ssp_opt_s")),
+    Series("plots/dsp/s", "s (DSP scale)", _GREEN, _col("dsp_s")),
+    Series("plots/phase/ssp_flag", "SSP flag", _BLACK, _col("ssp_flag"), step=True),
+    Series("plots/phase/step_index", "step index", _GREY, _col("step_index"), step=True),
+    Series("plots/solver/mpc_ms", "CP-MPC solve [ms]", _BLUE, _col("mpc_solve_s", 1e3)),
+    Series("plots/solver/stepping_us", "stepping QP [µs]", _ORANGE, _col("stepping_solve_s", 1e6)),
+)
+# Ground projections in the 3D view, one point per sample (x column, y column, colour).
+POINTS: tuple[tuple[str, str, str, tuple[int, int, int]], ...] = (
+    ("world/robot/cp", "cp_x", "cp_y", _BLUE),
+    ("world/robot/com", "com_x", "com_y", _BLACK),
+    ("world/robot/zmp_des", "zmp_des_x", "zmp_des_y", _ORANGE),
+)
+
+_EVENT_LEVELS = {
+    "fall": rr.TextLogLevel.ERROR,
+    "solver_failure": rr.TextLogLevel.WARN,
+    "push_start": rr.TextLogLevel.WARN,
+    "push_end": rr.TextLogLevel.INFO,
+}
+
+
+def default_blueprint() -> rrb.Blueprint:
+    """The paper's plots on top (CP/ZMP per axis, step location and timing), world + log below."""
+    plots = rrb.Grid(
+        rrb.TimeSeriesView(origin="plots/cp/x", name="CP x"),
+        rrb.TimeSeriesView(origin="plots/zmp/x", name="ZMP x with bounds"),
+        rrb.TimeSeriesView(origin="plots/cp/y", name="CP y"),
+        rrb.TimeSeriesView(origin="plots/zmp/y", name="ZMP y with bounds"),
+        rrb.TimeSeriesView(
+            name="Step location x (ΔF, F_opt, F_fix, F_des)",
+            contents=[f"plots/step/{k}/x" for k in ("dF1", "f_opt", "f_fix", "f_des")],
+        ),
+        rrb.TimeSeriesView(
+            name="Step timing (T_ssp opt, SSP flag, s)",
+            contents=["plots/step/t_ssp_opt", "plots/phase/ssp_flag", "plots/dsp/s"],
+        ),
+        grid_columns=2,
+        name="Paper figures",
+    )
+    below = rrb.Horizontal(
+        rrb.Spatial3DView(origin="world", name="Footsteps, CP, push"),
+        rrb.TextLogView(origin="events", name="Events"),
+        rrb.Tabs(
+            rrb.TextDocumentView(origin="episode", name="Episode"),
+            rrb.TimeSeriesView(origin="plots/solver", name="Solver times"),
+            rrb.TimeSeriesView(origin="plots/dsp/S", name="DSP scaler S"),
+        ),
+    )
+    return rrb.Blueprint(
+        rrb.Vertical(plots, below, row_shares=[3.0, 1.0]),
+        rrb.TimePanel(timeline=TIMELINE),
+        collapse_panels=True,
+    )
+
+
+def episode_metadata(config: Any) -> dict[str, Any]:
+    """Title fields of a `SessionConfig` (duck-typed to keep this module import-light)."""
+    return {
+        "scenario": config.scenario,
+        "method": config.method,
+        "dsp_scaler": config.dsp_scaler,
+        "t_dsp_s": config.t_dsp_s,
+        "t_ssp_s": config.t_ssp_s,
+        "pushes": [p.to_dict() for p in config.pushes],
+    }
+
+
+def metadata_markdown(metadata: Mapping[str, Any]) -> str:
+    """A small markdown document: one bullet per field, lists (pushes) as nested bullets."""
+    title = " / ".join(str(metadata[k]) for k in ("scenario", "method") if k in metadata)
+    lines = [f"# pushlab episode{': ' + title if title else ''}", ""]
+    for key, value in metadata.items():
+        if isinstance(value, list | tuple):
+            lines.append(f"- **{key}**: {len(value)}" if value else f"- **{key}**: none")
+            lines.extend(f"  - {_fmt(v)}" for v in value)
+        else:
+            lines.append(f"- **{key}**: {_fmt(value)}")
+    return "\n".join(lines) + "\n"
+
+
+def _fmt(value: Any) -> str:
+    if isinstance(value, Mapping):
+        return ", ".join(f"{k}={_fmt(v)}" for k, v in value.items())
+    if isinstance(value, float):
+        return f"{value:g}"
+    return str(value)
+
+
+def _sample(tel: Telemetry) -> tuple[float, ...]:
+    """One sample in `_ROW` order. `.tolist()` + one tuple is ~2× faster than numpy writes."""
+    f_opt, f_fix, f_des, t_ssp = tel.f_opt_xy, tel.f_fix_xy, tel.f_des_xy, tel.t_ssp_opt_s
+    return (
+        tel.time_s,
+        *tel.cp_xy.tolist(), *tel.cp_ref_xy.tolist(), *tel.com_xy.tolist(),
+        *tel.zmp_des_xy.tolist(), *tel.zmp_ref_xy.tolist(), *tel.zmp_meas_xy.tolist(),
+        *tel.zmp_lb_xy.tolist(), *tel.zmp_ub_xy.tolist(), *tel.df_xy[0].tolist(),
+        *(_NAN2 if f_opt is None else f_opt.tolist()),
+        *(_NAN2 if f_fix is None else f_fix.tolist()),
+        *(_NAN2 if f_des is None else f_des.tolist()),
+        *tel.dsp_S.tolist(),
+        math.nan if t_ssp is None else t_ssp,
+        tel.dsp_s, tel.phase == "ssp", tel.mpc_solve_time_s, tel.stepping_solve_time_s,
+        tel.step_index,
+    )  # fmt: skip
+
+
+def to_block(samples: Sequence[tuple[float, ...]]) -> Block:
+    """Samples → (n, len(_ROW)) float64 with ±inf → NaN; rows without a finite time dropped."""
+    block = np.array(samples, dtype=np.float64).reshape(len(samples), len(_ROW))
+    block[np.isinf(block)] = np.nan
+    return block[np.isfinite(block[:, 0])]
+
+
+class EpisodeRecorder:
+    """Writes one episode to one .rrd file. Owned by the loop's thread; not thread-safe.
+
+    path: the .rrd file (parent folders are created); metadata: title fields (scenario,
+    method, dsp_scaler, pushes, ...) shown as a static markdown document at `episode`;
+    decimation: sample every n-th `log_tick` call; flush_every_samples: samples per
+    `send_columns` batch.
+    """
+
+    def __init__(
+        self,
+        path: str | Path,
+        metadata: Mapping[str, Any] | None = None,
+        *,
+        decimation: int = DEFAULT_DECIMATION,
+        flush_every_samples: int = DEFAULT_FLUSH_EVERY_SAMPLES,
+        recording_id: str | None = None,
+    ) -> None:
+        if decimation < 1:
+            raise ValueError(f"decimation={decimation} must be >= 1 (1 = every tick)")
+        if flush_every_samples < 1:
+            raise ValueError(f"flush_every_samples={flush_every_samples} must be >= 1")
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.decimation = decimation
+        self.flush_every_samples = flush_every_samples
+        self.samples_logged = 0
+        self._countdown = 1  # sample the first tick
+        self._samples: list[tuple[float, ...]] = []
+        self._closed = False
+        self._push_shown_until_s: float | None = None
+        self._mpc_failing = False
+        self._stepping_failing = False
+        self._errors = 0
+        self._rec = rr.RecordingStream(
+            APPLICATION_ID, recording_id=recording_id or f"pushlab-{uuid.uuid4().hex[:12]}"
+        )
+        # Only sim time matters; wall-clock `log_time`/`log_tick` would clutter the timelines.
+        self._rec.set_log_time_enabled(False)
+        self._rec.set_log_tick_enabled(False)
+        self._rec.save(self.path)
+        # Active, not only default: the viewer would otherwise reuse a layout it remembers
+        # for the "pushlab" application id from an earlier session.
+        self._rec.send_blueprint(default_blueprint(), make_active=True, make_default=True)
+        meta = dict(metadata or {})
+        name = " / ".join(str(meta[k]) for k in ("scenario", "method") if k in meta)
+        self._rec.send_recording_name(name or self.path.stem)
+        self._rec.log(
+            "episode",
+            rr.TextDocument(metadata_markdown(meta), media_type=rr.MediaType.MARKDOWN),
+            static=True,
+        )
+        self._log_styles()
+
+    # -- context manager ---------------------------------------------------------------------
+    def __enter__(self) -> EpisodeRecorder:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        if exc is not None:
+            self.log_event(self._last_time_s(), "error", f"{type(exc).__name__}: {exc}")
+        self.close()
+
+    # -- the hot path ------------------------------------------------------------------------
+    def log_tick(self, tel: Telemetry | None) -> None:
+        """Call every control tick. Buffers every `decimation`-th; never raises."""
+        self._countdown -= 1
+        if self._countdown > 0 or tel is None or self._closed:
+            return
+        self._countdown = self.decimation
+        try:
+            self._samples.append(_sample(tel))
+            self._watch_solvers(tel)
+            if self._push_shown_until_s is not None and tel.time_s > self._push_shown_until_s:
+                self._clear_push(self._push_shown_until_s)
+        except Exception as exc:  # noqa: BLE001 - a bad sample must not stop the robot
+            self._report("sample dropped", exc)
+        if len(self._samples) >= self.flush_every_samples:
+            self.flush()
+
+    def flush(self) -> None:
+        """Send the buffered samples (one `send_columns` per series); never raises."""
+        samples, self._samples = self._samples, []
+        if not samples or self._closed:
+            return
+        try:
+            self._send_block(to_block(samples))
+            self.samples_logged += len(samples)
+        except Exception as exc:  # noqa: BLE001 - losing 1 s of plots beats a crash
+            self._report(f"{len(samples)} samples dropped", exc)
+
+    def _send_block(self, block: Block) -> None:
+        if len(block) == 0:
+            return
+        times = [rr.TimeColumn(TIMELINE, duration=block[:, 0])]
+        for s in SERIES:
+            self._rec.send_columns(
+                s.path, indexes=times, columns=rr.Scalars.columns(scalars=s.values(block))
+            )
+        zeros = np.zeros(len(block))
+        for path, cx, cy, _ in POINTS:
+            xyz = np.column_stack((block[:, _C[cx]], block[:, _C[cy]], zeros))
+            self._rec.send_columns(path, indexes=times, columns=rr.Points3D.columns(positions=xyz))
+
+    def _watch_solvers(self, tel: Telemetry) -> None:
+        """A solver failure becomes an event when it starts, not on every failing sample."""
+        if tel.mpc_found == self._mpc_failing:
+            self._mpc_failing = not tel.mpc_found
+            if self._mpc_failing:
+                self.log_event(
+                    tel.time_s, "solver_failure", f"CP-MPC failed at step {tel.step_index}"
+                )
+        if tel.stepping_found == self._stepping_failing:
+            self._stepping_failing = not tel.stepping_found
+            if self._stepping_failing:
+                self.log_event(
+                    tel.time_s, "solver_failure", f"stepping QP failed at step {tel.step_index}"
+                )
+
+    # -- discrete things (tens of µs each: call them at events or the sample rate) -----------
+    def log_event(self, time_s: float, kind: str, text: str) -> None:
+        """A text line on `events` at `time_s` (push_start/push_end/method_switch/fall/...)."""
+        if self._closed:
+            return
+        level = _EVENT_LEVELS.get(kind, rr.TextLogLevel.INFO)
+        self._safe(self._log_at, time_s, "events", rr.TextLog(f"[{kind}] {text}", level=level))
+
+    def log_push(
+        self, time_s: float, force_vector_xyz: Iterable[float], pelvis_xyz: Iterable[float]
+    ) -> None:
+        """An arrow at `world/push` ending at the pelvis, 2 mm per N; call while a push acts.
+
+        The arrow is cleared automatically one sample period after the last call.
+        """
+        if self._closed:
+            return
+        force = np.asarray(force_vector_xyz, dtype=np.float64).reshape(3)
+        pelvis = np.asarray(pelvis_xyz, dtype=np.float64).reshape(3)
+        magnitude_n = float(np.linalg.norm(force))
+        if not (math.isfinite(magnitude_n) and np.all(np.isfinite(pelvis))) or magnitude_n == 0:
+            self._clear_push(time_s)
+            return
+        vector = force * PUSH_ARROW_M_PER_N
+        arrow = rr.Arrows3D(
+            origins=[pelvis - vector],
+            vectors=[vector],
+            colors=[_RED],
+            radii=0.01,
+            labels=[f"{magnitude_n:.0f} N"],
+        )
+        if self._safe(self._log_at, time_s, "world/push", arrow):
+            self._push_shown_until_s = time_s + 1.5 * self.decimation * CONTROL_DT_S
+
+    def _clear_push(self, time_s: float) -> None:
+        self._push_shown_until_s = None
+        self._safe(self._log_at, time_s, "world/push", rr.Clear(recursive=False))
+
+    def log_footsteps(self, steps_report: Sequence[Mapping[str, Any]]) -> None:
+        """Planned (wireframe) and landed (solid) sole boxes, static: call at the end (or again)."""
+        if self._closed:
+            return
+        self._safe(self._log_feet, "world/footsteps/planned", steps_report, "planned_xy", False)
+        self._safe(self._log_feet, "world/footsteps/landed", steps_report, "landed_xy", True)
+
+    def _log_feet(
+        self, path: str, steps: Sequence[Mapping[str, Any]], key: str, solid: bool
+    ) -> None:
+        rows = [s for s in steps if s.get(key) is not None and np.all(np.isfinite(s[key]))]
+        if not rows:
+            return
+        hz = SOLE_HALF_SIZE_M[2]
+        centers = [(float(s[key][0]), float(s[key][1]), hz) for s in rows]
+        # The swing foot lands: support "L" means the right foot stepped.
+        colors = [(_RED if s.get("support") == "L" else _BLUE) for s in rows]
+        self._rec.log(
+            path,
+            rr.Boxes3D(
+                centers=centers,
+                half_sizes=[SOLE_HALF_SIZE_M] * len(rows),
+                colors=colors if solid else [_GREY] * len(rows),
+                labels=[f"step {s.get('index', '?')}" for s in rows],
+                fill_mode=rr.components.FillMode.Solid
+                if solid
+                else rr.components.FillMode.MajorWireframe,
+                show_labels=not solid,
+            ),
+            static=True,
+        )
+
+    # -- end ---------------------------------------------------------------------------------
+    def close(self) -> None:
+        """Flush the buffers and finish the file (footer). Idempotent; never raises."""
+        if self._closed:
+            return
+        self.flush()
+        self._closed = True
+        try:
+            self._rec.flush(timeout_sec=10.0)
+            self._rec.disconnect()
+        except Exception as exc:  # noqa: BLE001 - also called on error paths
+            self._report("closing the recording failed", exc)
+
+    @property
+    def closed(self) -> bool:
+        return self._closed
+
+    # -- helpers -----------------------------------------------------------------------------
+    def _log_styles(self) -> None:
+        for s in SERIES:
+            interpolation = rr.components.InterpolationMode.StepAfter if s.step else None
+            self._rec.log(
+                s.path,
+                rr.SeriesLines(
+                    colors=[s.color], names=[s.name], widths=[s.width],
+                    interpolation_mode=interpolation,
+                ),
+                static=True,
+            )  # fmt: skip
+        for path, _, _, color in POINTS:
+            self._rec.log(path, rr.Points3D.from_fields(colors=[color], radii=[0.015]), static=True)
+
+    def _log_at(self, time_s: float, path: str, entity: Any) -> None:
+        self._rec.set_time(TIMELINE, duration=float(time_s) if math.isfinite(time_s) else 0.0)
+        self._rec.log(path, entity)
+
+    def _last_time_s(self) -> float:
+        return self._samples[-1][0] if self._samples else 0.0
+
+    def _safe(self, fn: Callable[..., None], *args: Any) -> bool:
+        try:
+            fn(*args)
+        except Exception as exc:  # noqa: BLE001 - recording is best effort by design
+            self._report(f"{getattr(fn, '__name__', fn)} failed", exc)
+            return False
+        return True
+
+    def _report(self, what: str, exc: BaseException) -> None:
+        self._errors += 1
+        if self._errors <= 10:  # a broken stream would otherwise flood the log at 200 Hz
+            logger.warning("recorder %s: %s: %r", self.path, what, exc)
