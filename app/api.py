@@ -1,0 +1,184 @@
+"""REST API of the live lab (FastAPI): state out, commands in, recordings, and static/.
+
+Handlers, like viser callbacks, only validate and *submit* commands to the `Lab`; the loop
+thread applies them between ticks. Inputs are pydantic models with ranges, so a bad value is a
+422 naming the field before it gets anywhere near the simulation. Recordings are served by
+name from the lab's own folder only: anything that is not one of our .rrd files is a 404.
+OpenAPI docs at /docs.
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+from typing import Any, Literal
+
+from fastapi import FastAPI, HTTPException
+from fastapi.responses import FileResponse
+from fastapi.staticfiles import StaticFiles
+from pydantic import BaseModel, ConfigDict, Field, StrictBool, field_validator
+
+from app.lab import (
+    SPEED_MAX,
+    SPEED_MIN,
+    T_DSP_RANGE_S,
+    ConfigCommand,
+    Lab,
+    LabError,
+    PlayCommand,
+    PushCommand,
+    ResetCommand,
+    SpeedCommand,
+    Ticket,
+    WalkCommand,
+)
+from app.pushes import MAX_DURATION_S, MAX_FORCE_N, PushError
+from controller.footsteps import StepLimits
+from controller.methods import method_names
+
+log = logging.getLogger(__name__)
+
+STATIC_DIR = Path(__file__).resolve().parents[1] / "static"
+_LIM = StepLimits()
+
+
+class PushRequest(BaseModel):
+    """A push on the pelvis; direction θ as in the paper: force = F (sin θ, −cos θ, 0)."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+    force_n: float = Field(ge=0.0, le=MAX_FORCE_N, description="force [N]")
+    direction_deg: float = Field(
+        90.0, ge=-360.0, le=720.0, description="θ [deg]; 90 pushes toward +x, 270 toward −x"
+    )
+    duration_s: float = Field(0.2, gt=0.0, le=MAX_DURATION_S, description="duration [s]")
+    timing: Literal["now", "ssp"] = Field(
+        "now", description="'now', or 'ssp': when remaining_fraction of the next SSP is left"
+    )
+    remaining_fraction: float = Field(0.7, gt=0.0, le=1.0, description="for timing='ssp'")
+
+
+class WalkingRequest(BaseModel):
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+    mode: Literal["in_place", "velocity", "stop"] = "in_place"
+    vx_mps: float = Field(0.0, ge=-_LIM.max_vx_mps, le=_LIM.max_vx_mps)
+    vy_mps: float = Field(0.0, ge=-_LIM.max_vy_mps, le=_LIM.max_vy_mps)
+    yaw_rate_radps: float = Field(0.0, ge=-_LIM.max_yaw_rate_radps, le=_LIM.max_yaw_rate_radps)
+
+
+class ConfigRequest(BaseModel):
+    """Fields left out are unchanged. method / dsp_scaler / t_dsp_s define an episode:
+    apply='now' restarts with a fresh robot, apply='reset' waits for the next reset."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+    method: str | None = Field(None, description="one of GET /api/config 'methods'")
+    dsp_scaler: StrictBool | None = None
+    t_dsp_s: float | None = Field(None, ge=T_DSP_RANGE_S[0], le=T_DSP_RANGE_S[1])
+    apply: Literal["now", "reset"] = "now"
+    walking: WalkingRequest | None = None
+    speed: float | None = Field(None, ge=SPEED_MIN, le=SPEED_MAX)
+    playing: StrictBool | None = None
+
+    @field_validator("method")
+    @classmethod
+    def _known_method(cls, v: str | None) -> str | None:
+        if v is not None and v not in method_names():
+            raise ValueError(f"method={v!r} is unknown; valid methods: {', '.join(method_names())}")
+        return v
+
+
+def _wait(ticket: Ticket, timeout_s: float = 3.0) -> dict[str, Any]:
+    """Wait for the loop to apply a command; a refusal there is a 409 with its message."""
+    if not ticket.wait(timeout_s):
+        return {"queued": True, "applied": False}
+    if ticket.error is not None:
+        raise HTTPException(status_code=409, detail=ticket.error)
+    return {"queued": True, "applied": True, **ticket.result}
+
+
+def _submit(lab: Lab, command: Any) -> Ticket:
+    try:
+        return lab.submit(command, source="api")
+    except (PushError, LabError, ValueError) as exc:
+        raise HTTPException(status_code=422, detail=str(exc)) from exc
+
+
+def create_app(lab: Lab, viser_url: str | None = None, static_dir: Path = STATIC_DIR) -> FastAPI:
+    """The FastAPI app for one running `lab`; `viser_url` is linked from the landing page."""
+    app = FastAPI(
+        title="pushlab live lab",
+        description="TOCABI push recovery (Kim et al.): state, pushes, controller switches.",
+        version="0.1.0",
+    )
+
+    @app.get("/api/state")
+    def get_state() -> dict[str, Any]:
+        """The lab's last published state (~30 Hz): time, RTF, phase, CP/ZMP, pushes, falls."""
+        return lab.state()
+
+    @app.post("/api/push", status_code=202)
+    def post_push(req: PushRequest) -> dict[str, Any]:
+        """Queue a push; answers once the loop has scheduled it (with its start time)."""
+        cmd = PushCommand(
+            req.force_n, req.direction_deg, req.duration_s, req.timing, req.remaining_fraction
+        )
+        return _wait(_submit(lab, cmd))
+
+    @app.get("/api/config")
+    def get_config() -> dict[str, Any]:
+        info = lab.state()
+        return {
+            **info["settings"],
+            "walking": info["walking"],
+            "pending": info["pending"],
+            "speed": info["speed"],
+            "playing": info["playing"],
+            "methods": method_names(),
+        }
+
+    @app.put("/api/config")
+    def put_config(req: ConfigRequest) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        if req.walking is not None:
+            w = req.walking
+            out["walking"] = _wait(
+                _submit(lab, WalkCommand(w.mode, w.vx_mps, w.vy_mps, w.yaw_rate_radps))
+            )
+        if req.speed is not None:
+            out["speed"] = _wait(_submit(lab, SpeedCommand(req.speed)))
+        if req.playing is not None:
+            out["playing"] = _wait(_submit(lab, PlayCommand(req.playing)))
+        if req.method is not None or req.dsp_scaler is not None or req.t_dsp_s is not None:
+            cmd = ConfigCommand(req.method, req.dsp_scaler, req.t_dsp_s, req.apply)
+            out["controller"] = _wait(_submit(lab, cmd))
+        return out
+
+    @app.post("/api/reset")
+    def post_reset() -> dict[str, Any]:
+        """End this episode (its recording is closed) and start a fresh one."""
+        return _wait(_submit(lab, ResetCommand("reset from the API")))
+
+    @app.get("/api/recordings")
+    def get_recordings() -> list[dict[str, Any]]:
+        """Our .rrd files, newest first; the current episode's is still being written."""
+        return lab.recordings()
+
+    @app.get("/api/recordings/{name}")
+    def get_recording(name: str) -> FileResponse:
+        path = lab.recording_file(name)
+        if path is None:
+            raise HTTPException(status_code=404, detail=f"no recording named {name!r}")
+        return FileResponse(path, media_type="application/octet-stream", filename=path.name)
+
+    @app.get("/api/links")
+    def get_links() -> dict[str, Any]:
+        """Where the viser UI, the docs and the recordings are (for the landing page)."""
+        return {"viser": viser_url, "docs": "/docs", "recordings": "/api/recordings"}
+
+    if static_dir.is_dir():
+        app.mount("/", StaticFiles(directory=static_dir, html=True), name="static")
+    else:
+        log.warning("static folder %s is missing: no landing page", static_dir)
+    return app

@@ -1,0 +1,125 @@
+"""`pushlab serve`: the live lab in one process.
+
+Threads: uvicorn (FastAPI + static/) in the main thread, because it owns the signals; viser on
+its own port and threads; the lab loop thread that owns the simulation; the UI drawing
+thread. SIGINT/SIGTERM stop uvicorn, then the loop (closing the current episode's .rrd, so
+the file is complete) and viser, and the process exits 0.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import signal
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class ServeConfig:
+    host: str = "127.0.0.1"
+    port: int = 8000  # FastAPI
+    viser_port: int = 8080
+    recordings_dir: str = "recordings"
+    method: str = "proposed"
+    dsp_scaler: bool = False
+    t_dsp_s: float = 0.3
+
+
+def add_serve_parser(subparsers: Any) -> None:
+    """Register `serve` on the CLI's subparsers (`argparse._SubParsersAction`)."""
+    p = subparsers.add_parser(
+        "serve",
+        help="live lab: TOCABI in the browser (viser), REST API (FastAPI), rerun recordings",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("--host", default="127.0.0.1", help="bind address (default 127.0.0.1)")
+    p.add_argument("--port", type=int, default=8000, help="FastAPI port (default 8000)")
+    p.add_argument("--viser-port", type=int, default=8080, help="viser port (default 8080)")
+    p.add_argument(
+        "--recordings",
+        default="recordings",
+        metavar="DIR",
+        help="folder for the episodes' .rrd files (default ./recordings)",
+    )
+    p.add_argument("--method", default="proposed", help="controller method at start")
+    p.set_defaults(func=cmd_serve)
+
+
+def cmd_serve(args: argparse.Namespace) -> int:
+    config = ServeConfig(
+        host=args.host,
+        port=args.port,
+        viser_port=args.viser_port,
+        recordings_dir=args.recordings,
+        method=getattr(args, "method", "proposed"),
+    )
+    return serve(config, announce=lambda text: print(text, flush=True))
+
+
+def serve(config: ServeConfig, announce: Any = None) -> int:
+    """Run the lab until SIGINT/SIGTERM; returns 0 after a clean shutdown."""
+    import uvicorn
+
+    from app.api import create_app
+    from app.lab import Lab, LabConfig
+    from app.ui import LabUi
+
+    lab = Lab(
+        LabConfig(
+            method=config.method,
+            dsp_scaler=config.dsp_scaler,
+            t_dsp_s=config.t_dsp_s,
+            recordings_dir=config.recordings_dir,
+        )
+    )
+    ui: LabUi | None = None
+    try:
+        lab.start()
+        api_url = f"http://{config.host}:{config.port}"
+        ui = LabUi(lab, host=config.host, port=config.viser_port, api_url=api_url)
+        ui.start()
+        viser_url = f"http://{config.host}:{ui.port}/"
+        app = create_app(lab, viser_url=viser_url)
+        server = uvicorn.Server(
+            uvicorn.Config(app, host=config.host, port=config.port, log_level="warning")
+        )
+        text = (
+            f"pushlab live lab\n"
+            f"  3D lab (viser):  {viser_url}\n"
+            f"  landing page:    {api_url}/\n"
+            f"  REST API docs:   {api_url}/docs\n"
+            f"  recordings:      {Path(config.recordings_dir).resolve()}\n"
+            f"Ctrl-C (or SIGTERM) stops the lab and closes the current recording."
+        )
+        (announce or log.info)(text)
+        # uvicorn restores the previous handlers on exit and re-raises the signal it caught;
+        # these make that re-raise harmless so we get to close the recording and exit 0.
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, lambda s, f: log.info("signal %d: shutting down", s))
+        server.run()
+    finally:
+        if ui is not None:
+            ui.stop()
+        lab.stop()
+        log.info("lab stopped; last recording %s", lab.recording_path)
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Stand-alone entry (`python -m app.serve`) until the CLI wires `serve`."""
+    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    parser = argparse.ArgumentParser(prog="pushlab")
+    sub = parser.add_subparsers(dest="command", required=True)
+    add_serve_parser(sub)
+    args = parser.parse_args(["serve", *(argv if argv is not None else sys.argv[1:])])
+    return int(args.func(args))
+
+
+if __name__ == "__main__":
+    sys.exit(main())
