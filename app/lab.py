@@ -639,17 +639,27 @@ class Lab:
 
     # -- commands ----------------------------------------------------------------------------
     def _drain(self) -> None:
+        if not self._commands:
+            return
+        done: list[tuple[Ticket, str | None, dict[str, Any]]] = []
         while self._commands:
             ticket = self._commands.popleft()
+            error: str | None = None
+            result: dict[str, Any] = {}
             try:
-                result = self._apply(ticket)
-                ticket.finish(None, **(result or {}))
+                result = self._apply(ticket) or {}
+                result.update(applied_tick=self.session.ticks, applied_time_s=self.session.time_s)
             except (PushError, LabError, ValueError, RuntimeError) as exc:
                 log.warning("command %s refused: %s", ticket.command, exc)
-                ticket.finish(str(exc))
+                error = str(exc)
             except Exception as exc:  # noqa: BLE001
                 log.exception("command %s failed", ticket.command)
-                ticket.finish(f"{type(exc).__name__}: {exc}")
+                error = f"{type(exc).__name__}: {exc}"
+            done.append((ticket, error, result))
+        # Publish first, so a reader right after `ticket.wait()` sees the command's effect.
+        self.snapshot = self._make_snapshot()
+        for ticket, error, result in done:
+            ticket.finish(error, **result)
 
     def _apply(self, ticket: Ticket) -> dict[str, Any] | None:
         cmd = ticket.command
