@@ -1,0 +1,204 @@
+"""The REST API against a real uvicorn on a free port: state, push, config, reset and
+recordings work; bad inputs get a 4xx naming the problem; and the lab keeps walking."""
+
+from __future__ import annotations
+
+import json
+import socket
+import threading
+import time
+import urllib.error
+import urllib.request
+from typing import Any
+
+import pytest
+import uvicorn
+
+from app.api import create_app
+from app.lab import Lab, LabConfig
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory):
+    mp = pytest.MonkeyPatch()
+    home = tmp_path_factory.mktemp("home")
+    mp.setenv("HOME", str(home))
+    for var in ("XDG_CONFIG_HOME", "XDG_DATA_HOME", "XDG_CACHE_HOME"):
+        mp.setenv(var, str(home / var.lower()))
+    rec = tmp_path_factory.mktemp("rec")
+    lab = Lab(LabConfig(recordings_dir=str(rec)))
+    lab.start()
+    port = free_port()
+    srv = uvicorn.Server(
+        uvicorn.Config(create_app(lab), host="127.0.0.1", port=port, log_level="warning")
+    )
+    thread = threading.Thread(target=srv.run, daemon=True)
+    thread.start()
+    t0 = time.perf_counter()
+    while not srv.started:
+        assert time.perf_counter() - t0 < 20, "uvicorn did not start"
+        time.sleep(0.05)
+    yield f"http://127.0.0.1:{port}", lab
+    srv.should_exit = True
+    thread.join(10)
+    lab.stop()
+    mp.undo()
+
+
+def call(base: str, method: str, path: str, body: Any = None, raw: bytes | None = None):
+    data = raw if raw is not None else (None if body is None else json.dumps(body).encode())
+    req = urllib.request.Request(base + path, data=data, method=method)
+    if data is not None:
+        req.add_header("Content-Type", "application/json")
+    try:
+        with urllib.request.urlopen(req, timeout=20) as resp:
+            payload = resp.read()
+            ctype = resp.headers.get("content-type", "")
+            return resp.status, json.loads(payload) if "json" in ctype else payload
+    except urllib.error.HTTPError as err:
+        payload = err.read()
+        try:
+            return err.code, json.loads(payload)
+        except ValueError:
+            return err.code, payload
+
+
+def still_walking(base: str, lab: Lab) -> None:
+    _, s0 = call(base, "GET", "/api/state")
+    time.sleep(0.4)
+    _, s1 = call(base, "GET", "/api/state")
+    assert s1["loop_alive"] and s1["time_s"] > s0["time_s"]
+
+
+def test_state_reports_the_lab(server):
+    base, _ = server
+    status, s = call(base, "GET", "/api/state")
+    assert status == 200
+    for key in ("time_s", "realtime_factor", "phase", "settings", "methods", "fallen"):
+        assert key in s
+    assert s["settings"]["method"] in s["methods"]
+
+
+def test_push_arrives_in_state(server):
+    base, lab = server
+    status, out = call(base, "POST", "/api/push", {"force_n": 80, "direction_deg": 270})
+    assert status == 202 and out["applied"]
+    pid = out["push"]["id"]
+    t0 = time.perf_counter()
+    while True:
+        _, s = call(base, "GET", "/api/state")
+        if s["last_push"]["id"] == pid and s["last_push"]["latency_ms"] is not None:
+            break
+        assert time.perf_counter() - t0 < 10, s["last_push"]
+        time.sleep(0.05)
+    assert s["last_push"]["force_n"] == 80 and s["last_push"]["direction_deg"] == 270
+    assert lab.session.sim.pushes[-1].force_n == 80
+
+
+@pytest.mark.parametrize(
+    ("body", "field"),
+    [
+        ({"force_n": "abc"}, "force_n"),
+        ({"force_n": 5000}, "force_n"),
+        ({"force_n": -1}, "force_n"),
+        ({"force_n": 100, "duration_s": 0}, "duration_s"),
+        ({"force_n": 100, "direction_deg": "north"}, "direction_deg"),
+        ({"force_n": 100, "timing": "later"}, "timing"),
+        ({"force_n": 100, "remaining_fraction": 2}, "remaining_fraction"),
+        ({"force_n": 100, "bogus": 1}, "bogus"),
+    ],
+)
+def test_bad_push_is_422_naming_the_field(server, body, field):
+    base, _ = server
+    status, out = call(base, "POST", "/api/push", body)
+    assert status == 422
+    assert any(field in err["loc"] for err in out["detail"]), out
+
+
+def test_non_json_push_is_4xx(server):
+    base, lab = server
+    status, _ = call(base, "POST", "/api/push", raw=b"force=lots")
+    assert 400 <= status < 500
+    still_walking(base, lab)
+
+
+def test_config_get_put_and_unknown_method(server):
+    base, lab = server
+    status, cfg = call(base, "GET", "/api/config")
+    assert status == 200 and "proposed" in cfg["methods"]
+    status, out = call(base, "PUT", "/api/config", {"method": "no-such-method"})
+    assert status == 422
+    err = out["detail"][0]
+    assert "method" in err["loc"] and "valid methods" in err["msg"]
+    status, out = call(base, "PUT", "/api/config", {"t_dsp_s": 5})
+    assert status == 422 and "t_dsp_s" in out["detail"][0]["loc"]
+    status, out = call(base, "PUT", "/api/config", {"dsp_scaler": "maybe"})
+    assert status == 422 and "dsp_scaler" in out["detail"][0]["loc"]
+    status, out = call(base, "PUT", "/api/config", {"walking": {"mode": "velocity", "vx_mps": 9}})
+    assert status == 422 and "vx_mps" in out["detail"][0]["loc"]
+    other = [m for m in cfg["methods"] if m != cfg["method"]][0]
+    status, out = call(base, "PUT", "/api/config", {"method": other, "dsp_scaler": True})
+    assert status == 200 and out["controller"]["applied"]
+    _, cfg2 = call(base, "GET", "/api/config")
+    assert cfg2["method"] == other and cfg2["dsp_scaler"] is True
+    assert lab.session.config.method == other
+    still_walking(base, lab)
+
+
+def test_reset_and_recordings(server):
+    base, lab = server
+    _, s0 = call(base, "GET", "/api/state")
+    status, out = call(base, "POST", "/api/reset")
+    assert status == 200 and out["episode"] == s0["episode"] + 1
+    status, recs = call(base, "GET", "/api/recordings")
+    assert status == 200 and len(recs) >= 2
+    done = [r for r in recs if not r["current"]][0]
+    status, payload = call(base, "GET", f"/api/recordings/{done['name']}")
+    assert status == 200 and isinstance(payload, bytes) and len(payload) == done["bytes"]
+
+
+@pytest.mark.parametrize(
+    "name",
+    [
+        "..%2F..%2Fetc%2Fpasswd",
+        "%2Fetc%2Fpasswd",
+        "..",
+        "...rrd",
+        "..%2Fsecret.rrd",
+        "not-ours.txt",
+        "missing.rrd",
+        "%2E%2E%2Frec.rrd",
+    ],
+)
+def test_recording_names_that_are_not_ours_are_404(server, name):
+    base, lab = server
+    status, _ = call(base, "GET", f"/api/recordings/{name}")
+    assert status == 404
+
+
+def test_traversal_next_to_the_folder_is_404(server, tmp_path):
+    base, lab = server
+    outside = lab.recordings_dir.parent / "outside.rrd"
+    outside.write_bytes(b"secret")
+    try:
+        status, _ = call(base, "GET", "/api/recordings/..%2Foutside.rrd")
+        assert status == 404
+    finally:
+        outside.unlink()
+    still_walking(base, lab)
+
+
+def test_docs_and_landing_page(server):
+    base, _ = server
+    status, page = call(base, "GET", "/docs")
+    assert status == 200 and b"swagger" in page.lower()
+    status, spec = call(base, "GET", "/openapi.json")
+    assert status == 200 and "/api/push" in spec["paths"]
+    status, page = call(base, "GET", "/")
+    assert status == 200 and b"/docs" in page and b"/api/recordings" in page
