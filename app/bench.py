@@ -49,7 +49,33 @@ def bench_standing_tick(seconds: float) -> np.ndarray:
     return out
 
 
+def bench_walking(seconds: float) -> dict[str, np.ndarray]:
+    """The full walking loop (proposed method), in place, from the 2 s stand into walking."""
+    from app.session import Session, SessionConfig
+
+    session = Session(SessionConfig(scenario="walk-in-place", method="proposed"))
+    # Skip the stand; time walking ticks (SSP and DSP alike).
+    while session.time_s < 2.0:
+        session.tick()
+    n = int(seconds / session.sim.dt_s)
+    tick = np.empty(n)
+    mpc: list[float] = []
+    stepping: list[float] = []
+    for i in range(n):
+        t0 = time.perf_counter()
+        session.tick()
+        tick[i] = time.perf_counter() - t0
+        tel = session.telemetry
+        assert tel is not None
+        if (session.ticks - 1) % 40 == 0:
+            mpc.append(tel.mpc_solve_time_s)
+        if tel.f_opt_xy is not None:
+            stepping.append(tel.stepping_solve_time_s)
+    return {"tick": tick, "mpc": np.array(mpc), "stepping": np.array(stepping)}
+
+
 def run_bench(seconds: float = 2.0) -> str:
+    walking = bench_walking(max(seconds, 2.0))
     physics = bench_physics(seconds)
     physics_noslip = bench_physics(seconds, noslip_iterations=30)
     standing = bench_standing_tick(seconds)
@@ -64,5 +90,15 @@ def run_bench(seconds: float = 2.0) -> str:
         f"ratio noslip 30 / no noslip (p50): {p50_ns / p50_phys:.2f}",
         f"ratio standing tick / physics step (p50): {p50_stand / p50_phys:.2f}",
         f"standing real-time factor at 2 kHz (mean): {5e-4 / standing.mean():.2f}",
+    ]
+    p50_walk, p99_walk = _percentiles_us(walking["tick"])
+    p50_mpc, p99_mpc = _percentiles_us(walking["mpc"])
+    p50_step, p99_step = _percentiles_us(walking["stepping"])
+    lines += [
+        f"{'walking tick, full loop (proposed)':<34}{p50_walk:>10.1f}{p99_walk:>10.1f}",
+        f"{'  CP-MPC solve (50 Hz, both axes)':<34}{p50_mpc:>10.1f}{p99_mpc:>10.1f}",
+        f"{'  stepping QP solve (SSP ticks)':<34}{p50_step:>10.1f}{p99_step:>10.1f}",
+        f"ratio walking tick / physics step (mean): {walking['tick'].mean() / physics.mean():.2f}",
+        f"walking real-time factor at 2 kHz, one core (mean): {5e-4 / walking['tick'].mean():.2f}",
     ]
     return "\n".join(lines)

@@ -58,6 +58,24 @@ class EpisodeResult:
         return asdict(self)
 
 
+def _record(recorder: Any, session: Session, tick: int) -> None:
+    """Telemetry every tick (the recorder decimates); pushes at 200 Hz and as events."""
+    sim = session.sim
+    t = sim.time_s
+    recorder.log_tick(session.telemetry)
+    for push in sim.pushes:
+        if push.start_s <= t < push.start_s + sim.dt_s:
+            recorder.log_event(
+                t,
+                "push_start",
+                f"{push.force_n:g} N at {push.direction_deg:g} deg for {push.duration_s:g} s",
+            )
+        elif push.end_s <= t < push.end_s + sim.dt_s:
+            recorder.log_event(t, "push_end", f"{push.impulse_ns:g} N s delivered")
+    if tick % 10 == 0 and any(p.active(t) for p in sim.pushes):
+        recorder.log_push(t, sim.push_force(t), sim.pelvis_position())
+
+
 def _duration(config: EpisodeConfig, session: Session) -> float:
     if config.duration_s is not None:
         return config.duration_s
@@ -73,6 +91,17 @@ def _duration(config: EpisodeConfig, session: Session) -> float:
 
 def run_episode(config: EpisodeConfig) -> EpisodeResult:
     session = Session(config.session)
+    if config.rrd_path is None:
+        return _run(config, session, None)
+    from app.recorder import EpisodeRecorder, episode_metadata
+
+    with EpisodeRecorder(config.rrd_path, episode_metadata(config.session)) as recorder:
+        result = _run(config, session, recorder)
+        recorder.log_footsteps(session.steps_report())
+    return result
+
+
+def _run(config: EpisodeConfig, session: Session, recorder: Any) -> EpisodeResult:
     sim = session.sim
     duration = _duration(config, session)
     first_push = config.session.pushes[0] if config.session.pushes else None
@@ -95,6 +124,8 @@ def run_episode(config: EpisodeConfig) -> EpisodeResult:
         tick_s[i] = time.perf_counter() - t0
         ticks_run = i + 1
         tel = session.telemetry
+        if recorder is not None:
+            _record(recorder, session, i)
         if tel is not None:
             max_cp_err = max(max_cp_err, float(np.linalg.norm(tel.cp_xy - tel.cp_ref_xy)))
             if i % 40 == 0:
@@ -111,6 +142,8 @@ def run_episode(config: EpisodeConfig) -> EpisodeResult:
             assert push_dir is not None
             peak = max(peak, float((sim.pelvis_position() - pelvis_at_push) @ push_dir))
         if sim.fallen:
+            if recorder is not None:
+                recorder.log_event(sim.time_s, "fall", sim.fall_reason or "fell")
             break
     wall = time.perf_counter() - wall0
 

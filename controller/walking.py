@@ -58,6 +58,7 @@ class WalkingConfig:
     zmp_half_y_m: float = 0.07
     # ΔF bounds [m]: x around the swing foot, y never toward the other leg.
     df_half_x_m: float = 0.15
+    max_step_x_m: float = 0.25
     df_y_outward_m: float = 0.08
     df_y_inward_m: float = 0.03
     swing_height_m: float = 0.055
@@ -68,7 +69,9 @@ class WalkingConfig:
     # The authors use 0.7 and no velocity term; with our servo that lags the lateral sway by
     # ~0.1 s (CP error 3.5 cm RMS); 1.0 and 0.4 s bring it to 1.4 cm (measured, in place).
     com_feedback_gain: float = 1.0
+    com_correction_max_m: float = 1.0
     com_lead_s: float = 0.0
+    com_ref_from_mpc: bool = False
     com_velocity_gain_s: float = 0.4
     zmp_measure_every_ticks: int = 10
     velocity_ff_step_s: float = 0.005  # finite-difference step of the joint velocity feed-forward
@@ -197,8 +200,13 @@ class WalkingController:
             side = "l" if swing == "L" else "r"
             planned = np.asarray(self.schedule.landing_xy(kk))
             now_x = self._sole_xy(side)[0] if j == 0 else planned[0]
-            lb[j, 0] = now_x - cfg.df_half_x_m - planned[0]
-            ub[j, 0] = now_x + cfg.df_half_x_m - planned[0]
+            # Leg reach: a landing more than max_step_x_m from its support foot straightens
+            # the legs (the paper's "kinematic constraints to avoid the singularity of legs").
+            support_x = float(self.schedule.step(kk).support_xy[0])
+            lo = max(now_x - cfg.df_half_x_m, support_x - cfg.max_step_x_m)
+            hi = min(now_x + cfg.df_half_x_m, support_x + cfg.max_step_x_m)
+            lb[j, 0] = min(lo, hi) - planned[0]
+            ub[j, 0] = hi - planned[0]
             if swing == "R":
                 lb[j, 1], ub[j, 1] = -cfg.df_y_outward_m, cfg.df_y_inward_m
             else:
@@ -252,7 +260,11 @@ class WalkingController:
         cp_ref = (1 - frac) * ref.cp_ref_xy[0] + frac * ref.cp_ref_xy[1]
         # CoM reference consistent with the CP reference: ċ = ω (ξ_ref − c), evaluated
         # `com_lead_s` ahead to make up for the lag of the joint servos.
-        cp_lead = self._ref_at(ref.cp_ref_xy, t + cfg.com_lead_s)
+        if cfg.com_ref_from_mpc:
+            assert self._mpc is not None
+            cp_lead = self._ref_at(self._mpc.cp_pred_xy, t + cfg.com_lead_s)
+        else:
+            cp_lead = self._ref_at(ref.cp_ref_xy, t + cfg.com_lead_s)
         self._c_ref += cfg.dt_s * self.omega * (cp_lead - self._c_ref)
 
         in_ssp = phase.name == "ssp"
@@ -314,9 +326,15 @@ class WalkingController:
         pelvis_rot = rot_z(yaw)
         pelvis_pos = pelvis_meas.translation.copy()
         v_ref = self.omega * (cp_lead - self._c_ref)
-        pelvis_pos[:2] += cfg.com_feedback_gain * (self._c_ref - c) + cfg.com_velocity_gain_s * (
+        correction = cfg.com_feedback_gain * (self._c_ref - c) + cfg.com_velocity_gain_s * (
             v_ref - self._v_com_f
         )
+        # Saturated: after a big push the CoM is far from the nominal pattern and recovers by
+        # stepping; an unbounded servo would yank the pelvis toward the old plan instead.
+        norm = math.hypot(float(correction[0]), float(correction[1]))
+        if norm > cfg.com_correction_max_m:
+            correction *= cfg.com_correction_max_m / norm
+        pelvis_pos[:2] += correction
         pelvis_pos[2] = self._pelvis_z
         q_ref = self.q_stand.copy()
         qd_ref = np.zeros_like(q_ref)
@@ -473,6 +491,9 @@ class WalkingController:
             self.omega,
         )
         f_lb, f_ub, b_lb, b_ub = stepping_bounds(self.spec, f_nom, b_nom, self._sole_xy(swing_side))
+        reach = self.config.max_step_x_m
+        f_lb[0] = min(max(f_lb[0], u0[0] - reach), u0[0] + reach)
+        f_ub[0] = max(min(f_ub[0], u0[0] + reach), f_lb[0])
         sol = self.stepping.solve(xi, u0, t_sw, f_nom, t_nom, b_nom, f_lb, f_ub, b_lb, b_ub)
         if not sol.found:
             # Under a large push the nominal offset (from the MPC, which plans ZMP motion the

@@ -1,0 +1,85 @@
+"""Largest endurable push by bisection: the measure behind the paper's disturbance polygons.
+
+A trial pushes the pelvis for `duration_s` at a given moment of step 4's SSP and counts as
+survived when the robot has not fallen `SURVIVE_AFTER_S` after the push ended. Bisection on
+the force assumes every weaker push is survived too; callers that care (the sweep) re-check a
+few forces below the answer.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+from app.episode import EpisodeConfig, run_episode
+from app.pushes import Push
+from app.session import SessionConfig, paper_push_start_s
+
+SURVIVE_AFTER_S = 3.0
+
+
+@dataclass(frozen=True)
+class PushTrial:
+    """One push on the in-place walk: direction θ [deg], force [N], fraction of SSP left."""
+
+    base: SessionConfig
+    direction_deg: float
+    remaining_fraction: float
+    force_n: float
+    duration_s: float = 0.2
+
+    def session(self) -> SessionConfig:
+        start = paper_push_start_s(self.base, self.remaining_fraction)
+        push = Push(self.force_n, self.direction_deg, start, self.duration_s)
+        return dataclasses.replace(self.base, scenario="walk-in-place", pushes=(push,))
+
+    def episode(self) -> EpisodeConfig:
+        s = self.session()
+        return EpisodeConfig(session=s, duration_s=s.pushes[0].end_s + SURVIVE_AFTER_S)
+
+
+def survives(trial: PushTrial) -> bool:
+    return run_episode(trial.episode()).survived
+
+
+@dataclass
+class Bisection:
+    """Result of a bisection: the largest survived and smallest failed force [N]."""
+
+    survived_n: float
+    failed_n: float | None
+    trials: list[tuple[float, bool]] = field(default_factory=list)
+
+    @property
+    def impulse_ns(self) -> float:
+        return self.survived_n * 0.2
+
+
+def max_endurable_force(
+    base: SessionConfig,
+    direction_deg: float,
+    remaining_fraction: float,
+    *,
+    lo_n: float = 0.0,
+    hi_n: float = 800.0,
+    resolution_n: float = 5.0,
+    duration_s: float = 0.2,
+) -> Bisection:
+    """Bisect the force in [lo_n, hi_n] to `resolution_n` (lo is assumed survived)."""
+    trials: list[tuple[float, bool]] = []
+
+    def ok(force: float) -> bool:
+        result = survives(PushTrial(base, direction_deg, remaining_fraction, force, duration_s))
+        trials.append((force, result))
+        return result
+
+    if ok(hi_n):
+        return Bisection(hi_n, None, trials)
+    lo, hi = lo_n, hi_n
+    while hi - lo > resolution_n:
+        mid = 0.5 * (lo + hi)
+        if ok(mid):
+            lo = mid
+        else:
+            hi = mid
+    return Bisection(lo, hi, trials)

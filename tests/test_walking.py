@@ -1,0 +1,93 @@
+"""The walking controller on the real MuJoCo model: in-place walk, the paper's Fig. 3(a) push,
+a lateral push, and that stepping (not just ZMP control) is what saves the robot.
+
+Episodes are run once per module; the assertions pin numbers measured on real runs.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from app.episode import EpisodeConfig, EpisodeResult, run_episode
+from app.pushes import Push
+from app.session import SessionConfig, paper_push_start_s, scenario_pushes
+from app.thresholds import PushTrial, survives
+
+
+@pytest.fixture(scope="module")
+def in_place() -> EpisodeResult:
+    return run_episode(EpisodeConfig(SessionConfig(scenario="walk-in-place", method="proposed")))
+
+
+@pytest.fixture(scope="module")
+def fig3a() -> EpisodeResult:
+    base = SessionConfig(scenario="paper-fig3a", method="proposed")
+    pushes = scenario_pushes("paper-fig3a", base)
+    return run_episode(
+        EpisodeConfig(dataclasses.replace(base, pushes=pushes), duration_s=pushes[0].end_s + 3.0)
+    )
+
+
+def test_in_place_walk_takes_all_14_steps_on_plan(in_place):
+    assert in_place.survived
+    assert len(in_place.steps) == 14
+    errors = [np.linalg.norm(np.subtract(s["landed_xy"], s["planned_xy"])) for s in in_place.steps]
+    # Measured: at most ~5 mm (2 cm is the requirement).
+    assert max(errors) < 0.02, errors
+    # Without a push the stepping QP keeps the nominal timing.
+    assert all(abs(s["t_ssp_s"] - 0.6) < 0.01 for s in in_place.steps)
+    assert in_place.max_cp_error_m is not None and in_place.max_cp_error_m < 0.05
+    assert in_place.mpc_failures <= 2 and in_place.stepping_failures == 0
+
+
+def test_paper_fig3a_push_is_survived_by_stepping_back(fig3a):
+    assert fig3a.survived
+    assert fig3a.push is not None
+    assert fig3a.push["impulse_ns"] == pytest.approx(45.0)
+    assert fig3a.push["start_s"] == pytest.approx(5.93)
+    pushed = fig3a.steps[4]
+    assert pushed["support"] == "L"
+    back_m = pushed["landed_xy"][0] - pushed["planned_xy"][0]
+    # Measured: the right foot lands ~15 cm behind its plan (the paper shows a few cm).
+    assert back_m < -0.05
+    # The stepping QP retimed the pushed step (measured 0.591 s).
+    assert abs(pushed["t_ssp_s"] - 0.6) > 0.002
+
+
+def test_lateral_push_at_half_ssp_is_survived():
+    base = SessionConfig(method="proposed")
+    trial = PushTrial(base, direction_deg=0.0, remaining_fraction=0.5, force_n=100.0)
+    assert survives(trial)
+
+
+def test_stepping_matters_the_fixed_controller_falls_where_the_proposed_one_recovers():
+    """Bisection (10 N, 70 % left, toward −x) measured: without stepping the robot survives
+    270 N and falls at 280 N (56 N s); the full controller survives 280 … 400 N (but not
+    240-260 N: survival is not monotonic in the force, see the closing notes)."""
+    fixed = PushTrial(SessionConfig(method="fixed"), 270.0, 0.7, 280.0)
+    proposed = PushTrial(SessionConfig(method="proposed"), 270.0, 0.7, 280.0)
+    assert not survives(fixed)
+    assert survives(proposed)
+
+
+def test_walks_forward_on_a_velocity_command():
+    cfg = SessionConfig(scenario="walk", method="proposed", vx_mps=0.2)
+    result = run_episode(EpisodeConfig(cfg, duration_s=10.0))
+    assert result.survived
+    landed = [s["landed_xy"] for s in result.steps if s["landed_xy"] is not None]
+    assert len(landed) >= 7
+    # About 0.2 m/s x 0.9 s per step forward once walking.
+    advance = landed[-1][0] - landed[1][0]
+    assert 0.1 * (len(landed) - 2) < advance < 0.3 * (len(landed) - 2)
+
+
+def test_push_timing_follows_the_paper():
+    base = SessionConfig()
+    assert paper_push_start_s(base, 0.7) == pytest.approx(5.93)
+    assert paper_push_start_s(base, 0.3) == pytest.approx(6.17)
+    with pytest.raises(ValueError, match=r"remaining_fraction=1.5 is outside the allowed range"):
+        paper_push_start_s(base, 1.5)
+    assert Push(225, 270, 5.93).impulse_ns == pytest.approx(45.0)
