@@ -14,7 +14,8 @@ State out: at ~30 Hz the loop publishes an immutable `LabSnapshot` (geom poses, 
 JSON-able info dict); a lock-guarded ring buffer keeps a few seconds of decimated telemetry
 for the plots. Readers (viser UI, FastAPI) only ever read those.
 
-Each episode (reset to reset) is recorded to its own .rrd (see `make_recorder`).
+Each episode (reset to reset) is recorded to its own .rrd by app/recorder.py's
+EpisodeRecorder, closed (complete file) when the episode ends and on `stop()`.
 """
 
 from __future__ import annotations
@@ -25,7 +26,6 @@ import math
 import re
 import threading
 import time
-import uuid
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -193,50 +193,24 @@ class Ticket:
 
 # --- recording hook ---------------------------------------------------------------------------
 class Recorder(Protocol):
-    def log_tick(self, tel: Telemetry) -> None: ...
-    def log_event(self, t_s: float, kind: str, text: str) -> None: ...
+    """What the lab needs of app/recorder.py's EpisodeRecorder (tests may pass their own)."""
+
+    def log_tick(self, tel: Telemetry | None) -> None: ...
+    def log_event(self, time_s: float, kind: str, text: str) -> None: ...
+    def log_push(self, time_s: float, force_vector_xyz: Any, pelvis_xyz: Any) -> None: ...
+    def log_footsteps(self, steps_report: Any) -> None: ...
     def close(self) -> None: ...
 
 
 RecorderFactory = Callable[[Path, dict[str, Any]], Recorder]
 
 
-class _StandInRecorder:
-    """HOOK: a minimal .rrd writer used only while `app/recorder.py` (EpisodeRecorder, written
-    by another engineer) is missing. It logs CP, ZMP and DSP scale at the rate it is fed."""
-
-    def __init__(self, path: Path, metadata: dict[str, Any]) -> None:
-        import rerun as rr
-
-        self._rr = rr
-        self._rec = rr.RecordingStream("pushlab-lab", recording_id=str(uuid.uuid4()))
-        self._rec.save(str(path))
-        self._rec.log("meta", rr.TextDocument(repr(metadata)), static=True)
-
-    def log_tick(self, tel: Telemetry) -> None:
-        rr, rec = self._rr, self._rec
-        rec.set_time("sim_time", duration=tel.time_s)
-        for name, v in (("cp", tel.cp_xy), ("cp_ref", tel.cp_ref_xy), ("zmp", tel.zmp_des_xy)):
-            rec.log(f"plots/{name}", rr.Scalars(np.asarray(v, dtype=float)))
-        rec.log("plots/dsp_s", rr.Scalars(float(tel.dsp_s)))
-
-    def log_event(self, t_s: float, kind: str, text: str) -> None:
-        self._rec.set_time("sim_time", duration=t_s)
-        self._rec.log(f"events/{kind}", self._rr.TextLog(text))
-
-    def close(self) -> None:
-        self._rec.flush()
-        self._rec.disconnect()
-
-
 def make_recorder(path: Path, metadata: dict[str, Any]) -> Recorder:
-    """app/recorder.py's EpisodeRecorder if it exists, else the stand-in above."""
-    try:
-        from app.recorder import EpisodeRecorder  # type: ignore[import-not-found, unused-ignore]
-    except ImportError:
-        return _StandInRecorder(path, metadata)
-    recorder: Recorder = EpisodeRecorder(path, metadata)
-    return recorder
+    """One episode's .rrd: app/recorder.py's EpisodeRecorder (fed every tick, it samples at
+    200 Hz and batches with send_columns)."""
+    from app.recorder import EpisodeRecorder
+
+    return EpisodeRecorder(path, metadata)
 
 
 # --- configuration and published state -------------------------------------------------------
@@ -542,6 +516,8 @@ class Lab:
         ):
             rec.first_force_wall_s = t1
         tel = session.telemetry
+        if self._recorder is not None:
+            self._recorder.log_tick(tel)  # decimates by itself; never raises
         if session.ticks % self.config.ring_every_ticks == 0 and tel is not None:
             self._sample(tel)
         if session.sim.fallen and self._fall_wall_s is None:
@@ -565,13 +541,10 @@ class Lab:
         with self._ring_lock:
             self._ring[self._ring_n % len(self._ring)] = row
             self._ring_n += 1
-        if self._recorder is not None:
-            try:
-                self._recorder.log_tick(tel)
-            except Exception as exc:  # noqa: BLE001 — a broken recorder must not stop the lab
-                log.exception("recorder failed; recording stopped")
-                self._event("error", f"recorder failed: {exc}")
-                self._recorder = None
+        if self._recorder is not None and self.session.sim.pushes:
+            force = self.session.sim.push_force(tel.time_s)
+            if np.any(force != 0.0):
+                self._recorder.log_push(tel.time_s, force, self.session.sim.pelvis_position())
         k = tel.step_index
         if k != self._last_step_index:
             if self._last_step_index >= 0:
@@ -818,7 +791,12 @@ class Lab:
             stamp = time.strftime("%Y%m%d-%H%M%S")
             name = f"lab-{stamp}-ep{self._episode:03d}-{self._settings['method']}.rrd"
             path = self.recordings_dir / name
-            meta = {"episode": self._episode, **self._settings, "walk": self._walk.mode}
+            meta = {
+                "scenario": "walk (live lab)",
+                **self._settings,
+                "episode": self._episode,
+                "walking": self._walk.mode,
+            }
             self._recorder = self._recorder_factory(path, meta)
             self.recording_path = path
         except Exception as exc:  # noqa: BLE001 — no recording is better than no lab
@@ -832,6 +810,7 @@ class Lab:
             return
         try:
             rec.log_event(self.session.time_s, "episode_end", reason)
+            rec.log_footsteps(self.session.steps_report())
             rec.close()
         except Exception:  # noqa: BLE001
             log.exception("could not close the recording %s", self.recording_path)

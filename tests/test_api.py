@@ -4,11 +4,16 @@ recordings work; bad inputs get a 4xx naming the problem; and the lab keeps walk
 from __future__ import annotations
 
 import json
+import os
+import signal
 import socket
+import subprocess
+import sys
 import threading
 import time
 import urllib.error
 import urllib.request
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -202,3 +207,50 @@ def test_docs_and_landing_page(server):
     assert status == 200 and "/api/push" in spec["paths"]
     status, page = call(base, "GET", "/")
     assert status == 200 and b"/docs" in page and b"/api/recordings" in page
+
+
+def test_serve_process_exits_0_on_sigterm_with_a_complete_recording(tmp_path):
+    root = Path(__file__).resolve().parents[1]
+    home = tmp_path / "home"
+    env = dict(os.environ, HOME=str(home), XDG_CONFIG_HOME=str(home / "config"))
+    env["XDG_DATA_HOME"], env["XDG_CACHE_HOME"] = str(home / "data"), str(home / "cache")
+    rec = tmp_path / "rec"
+    port, viser_port = free_port(), free_port()
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "app.serve", "--port", str(port), "--viser-port", str(viser_port)]
+        + ["--recordings", str(rec)],
+        cwd=root,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    try:
+        base = f"http://127.0.0.1:{port}"
+        t0 = time.perf_counter()
+        while True:
+            assert proc.poll() is None, proc.stdout.read() if proc.stdout else ""
+            try:
+                if call(base, "GET", "/api/state")[1]["time_s"] > 0.5:
+                    break
+            except OSError:
+                pass
+            assert time.perf_counter() - t0 < 60, "serve did not come up"
+            time.sleep(0.2)
+        proc.send_signal(signal.SIGTERM)
+        out, _ = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, out
+    assert f"http://127.0.0.1:{viser_port}/" in out  # the URLs are printed at start
+    files = sorted(rec.glob("*.rrd"))
+    assert len(files) == 1
+    verify = subprocess.run(
+        [str(Path(sys.executable).parent / "rerun"), "rrd", "verify", str(files[0])],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        env=env,
+    )
+    assert verify.returncode == 0, verify.stdout + verify.stderr
