@@ -1,4 +1,4 @@
-"""`pushlab` command line: run | bench (serve and sweep join as they land)."""
+"""`pushlab` command line: serve | run | compare | bench."""
 
 from __future__ import annotations
 
@@ -76,6 +76,10 @@ def cmd_bench(args: argparse.Namespace) -> int:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="pushlab", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
+
+    from app.serve import add_serve_parser
+
+    add_serve_parser(sub)
 
     run = sub.add_parser("run", help="run one headless episode and report it")
     run.add_argument(

@@ -17,6 +17,7 @@ THIGH_M = 0.35
 SHANK_M = 0.35
 # Hip point in the pelvis frame, per side.
 HIP_OFFSET_M = {"l": np.array([0.11, 0.1025, -0.1025]), "r": np.array([0.11, -0.1025, -0.1025])}
+_SOLE_TUPLE = (0.03, 0.0, -0.1585)  # = SOLE_IN_ANKLE_M, as floats for the hot path
 _HIP_OFFSET_TUPLE = {s: tuple(float(v) for v in o) for s, o in HIP_OFFSET_M.items()}
 # Sole centre (on the ground) in the ankle frame; the ankle is 0.1585 m above the sole.
 SOLE_IN_ANKLE_M = np.array([0.03, 0.0, -0.1585])
@@ -102,7 +103,12 @@ def leg_ik(
     return np.array([hip_yaw, hip_roll, hip_pitch, knee, ankle_pitch, ankle_roll])
 
 
-def ankle_pose_for_sole(sole_xyz: np.ndarray, yaw_rad: float) -> tuple[np.ndarray, np.ndarray]:
+def ankle_pose_for_sole(
+    sole_xyz: np.ndarray | tuple[float, float, float], yaw_rad: float
+) -> tuple[np.ndarray, np.ndarray]:
     """Ankle frame pose for a flat foot whose sole centre is at sole_xyz with the given yaw."""
-    rot = rot_z(yaw_rad)
-    return np.asarray(sole_xyz, dtype=float) - rot @ SOLE_IN_ANKLE_M, rot
+    c, s = math.cos(yaw_rad), math.sin(yaw_rad)
+    ox, oy, oz = _SOLE_TUPLE
+    x, y, z = (float(v) for v in sole_xyz)
+    pos = np.array([x - (c * ox - s * oy), y - (s * ox + c * oy), z - oz])
+    return pos, np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])

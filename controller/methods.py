@@ -13,7 +13,9 @@ from typing import Protocol
 import numpy as np
 
 from controller.cp_mpc import CpMpc, CpMpcConfig, MpcSolution
+from controller.instant_cp import InstantCp, InstantCpConfig
 from controller.stepping import SteppingConfig, khadiv_nominal_offset
+from controller.zmp_mpc import ZmpMpc, ZmpMpcConfig
 
 
 class BalanceMpc(Protocol):
@@ -71,6 +73,22 @@ METHODS: dict[str, MethodSpec] = {
         False,
         "Krause et al. 2012 CP-MPC and Khadiv's stepping QP 1:5:1000, solved independently",
     ),
+    "instant-cp": MethodSpec(
+        "instant-cp",
+        "instant-cp",
+        SteppingConfig.khadiv_baseline(),
+        False,
+        "instantaneous CP feedback (Joe & Oh 2019) and Khadiv's stepping QP 1:5:1000, "
+        "independently",
+    ),
+    "zmp-mpc": MethodSpec(
+        "zmp-mpc",
+        "zmp-mpc",
+        SteppingConfig.proposed(),
+        True,
+        "ZMP-tracking MPC with step adjustment (Joe & Oh 2018) feeding the stepping QP "
+        "500:1:1000 as the proposed method does",
+    ),
     "fixed": MethodSpec(
         "fixed",
         "cp-mpc",
@@ -101,6 +119,10 @@ def build_balance_mpc(spec: MethodSpec, omega: float, n: int, ts_s: float) -> Ba
                 use_footstep_variables=spec.mpc == "cp-mpc-df",
             )
         )
+    if spec.mpc == "zmp-mpc":
+        return ZmpMpc(ZmpMpcConfig(n_samples=n, ts_s=ts_s, omega_per_s=omega))
+    if spec.mpc == "instant-cp":
+        return InstantCp(InstantCpConfig(n_samples=n, ts_s=ts_s, omega_per_s=omega))
     raise ValueError(f"MPC kind {spec.mpc!r} of method {spec.name!r} is not available")
 
 
