@@ -81,6 +81,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_serve_parser(sub)
 
+    from app.compare import add_compare_parser
+
+    add_compare_parser(sub)
+
     run = sub.add_parser("run", help="run one headless episode and report it")
     run.add_argument(
         "--scenario",
