@@ -89,6 +89,7 @@ class DspScaler:
         self._k = np.asarray(self.config.k_s, dtype=float)
         self._d = np.asarray(self.config.d_s, dtype=float)
         self._state = np.zeros(2)
+        self._max_dt = 1.0 / float(np.max(self._d))
 
     @property
     def S(self) -> FloatArray:  # noqa: N802 -- the paper's symbol
@@ -112,17 +113,27 @@ class DspScaler:
 
         A non-finite step location counts as zero error (the state stays finite).
         """
-        max_dt = 1.0 / float(np.max(self._d))
-        if not 0.0 < dt_s < max_dt:
+        if not 0.0 < dt_s < self._max_dt:
             # beyond 1/D explicit Euler overshoots zero and S changes sign
-            raise ValueError(f"dt_s={dt_s!r} must be in (0, {max_dt:.4g}) s for stable Euler")
+            raise ValueError(f"dt_s={dt_s!r} must be in (0, {self._max_dt:.4g}) s for stable Euler")
         if not self.config.enabled:
             return
-        rate = -self._d * self._state
+        # Plain floats: this runs every 2 kHz tick, mostly with S ~ 0 outside the window.
+        sx, sy = self._state.tolist()
+        if not in_fix_window and sx == 0.0 and sy == 0.0:
+            return
+        (kx, ky), (dx, dy) = self.config.k_s, self.config.d_s
+        rx, ry = -dx * sx, -dy * sy
         if in_fix_window:
-            err = np.abs(np.asarray(f_opt_xy, dtype=float) - np.asarray(f_fix_xy, dtype=float))
-            rate += self._k * np.where(np.isfinite(err), err, 0.0)
-        self._state += dt_s * rate
+            ex = abs(float(f_opt_xy[0]) - float(f_fix_xy[0]))
+            ey = abs(float(f_opt_xy[1]) - float(f_fix_xy[1]))
+            rx += kx * (ex if math.isfinite(ex) else 0.0)
+            ry += ky * (ey if math.isfinite(ey) else 0.0)
+        sx += dt_s * rx
+        sy += dt_s * ry
+        # Below 1e-12 the decay is over: snap to zero so the idle fast path above applies.
+        self._state[0] = sx if abs(sx) > 1e-12 else 0.0
+        self._state[1] = sy if abs(sy) > 1e-12 else 0.0
 
     def t_dsp_scaled(self, t_dsp_nominal_s: float) -> float:
         """T_dsp_opt = T_dsp (1 - s) [s]."""

@@ -149,20 +149,25 @@ class WalkingController:
         self._started = True
 
     def _estimate(self) -> tuple[np.ndarray, np.ndarray]:
-        c = self.robot.com()[:2]
-        v = self.robot.com_velocity()[:2]
-        self._v_com_f += self._alpha_lpf * (v - self._v_com_f)
-        return c, c + self._v_com_f / self.omega
+        """CoM xy and CP = c + v_f / ω, v_f the CoM velocity low-passed at 3 Hz."""
+        cx, cy = self.robot.data.com[0][:2].tolist()
+        vx, vy = self.robot.data.vcom[0][:2].tolist()
+        a = self._alpha_lpf
+        fx, fy = self._v_com_f.tolist()
+        fx += a * (vx - fx)
+        fy += a * (vy - fy)
+        self._v_com_f[0], self._v_com_f[1] = fx, fy
+        return np.array([cx, cy]), np.array([cx + fx / self.omega, cy + fy / self.omega])
 
     # -- feet --------------------------------------------------------------------------------
     # A foot is planned by its sole centre on the ground (the ZMP reference sits there).
     # Both feet are read once per tick (`_read_feet`): the pose look-ups are ~4 µs each.
     def _read_feet(self) -> None:
         for side in ("l", "r"):
-            pose = self.robot.frame_pose(f"{side}_sole_site")
-            self._feet_xy[side] = pose.translation[:2].copy()
-            rot = pose.rotation
-            self._feet_yaw[side] = math.atan2(rot[1, 0], rot[0, 0])
+            # One homogeneous matrix per foot: pinocchio's SE3 accessors cost ~2 µs each.
+            m = self.robot.frame_pose(f"{side}_sole_site").homogeneous
+            self._feet_xy[side] = m[:2, 3].copy()
+            self._feet_yaw[side] = math.atan2(m[1, 0], m[0, 0])
 
     def _sole_xy(self, side: str) -> np.ndarray:
         return self._feet_xy[side]
