@@ -26,6 +26,7 @@ import itertools
 import json
 import logging
 import math
+import os
 import sys
 import time
 from collections.abc import Callable
@@ -308,6 +309,12 @@ class SweepResult:
         }
 
 
+def max_trials(cfg: SweepConfig) -> int:
+    """Upper bound on the episodes a fresh sweep runs (probe + bisection + re-checks per cell)."""
+    cells = len(cfg.variants()) * len(cfg.remaining_fractions) * cfg.n_directions
+    return cells * _Search(cfg).remaining_upper_bound()
+
+
 def _trial(cfg: SweepConfig, cell: Cell, force_n: float) -> SweepTrial:
     push = PushTrial(
         cell.variant.base(),
@@ -379,6 +386,8 @@ def run_sweep(
         "cache_entries_at_start": cached_at_start,
         "wall_s": wall,
         "trials_per_s": n_run / wall if wall > 0 else 0.0,
+        # The machine may be shared: the load says how much of it the sweep really had.
+        "load_avg_1min_at_end": os.getloadavg()[0],
     }
     return result
 
@@ -582,7 +591,7 @@ def add_sweep_parser(subparsers: Any) -> None:
         help="seconds upright after the push that count as survived",
     )
     p.add_argument("--out", type=Path, required=True, help="output directory (holds the cache)")
-    p.add_argument("--engine", choices=ENGINES, default="local")
+    p.add_argument("--engine", choices=ENGINES, help="local (default) or dask")
     p.add_argument("--address", help="Dask scheduler, e.g. tcp://host:8786 (implies dask)")
     p.add_argument("--workers", type=int, help="worker processes (default: one per core)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
@@ -606,13 +615,19 @@ def config_from_args(args: argparse.Namespace) -> SweepConfig:
 def cmd_sweep(args: argparse.Namespace) -> int:
     try:
         cfg = config_from_args(args)
-        engine_name = "dask" if args.address else args.engine
+        engine_name = args.engine or ("dask" if args.address else "local")
         engine = make_engine(engine_name, address=args.address, workers=args.workers)
     except (SweepError, EngineError, ScenarioError, PushError) as exc:
         print(f"pushlab sweep: {exc}", file=sys.stderr)
         return 2
     args.out.mkdir(parents=True, exist_ok=True)
     cache = TrialCache(args.out / "cache.jsonl")
+    print(
+        f"pushlab sweep: {len(cfg.variants())} controllers x {len(cfg.remaining_fractions)} "
+        f"cases x {cfg.n_directions} directions: at most {max_trials(cfg)} trials "
+        f"({len(cache.known)} in the cache) on {engine.name} x{engine.workers}",
+        file=sys.stderr,
+    )
     bar = None
     if not args.no_progress:
         from tqdm import tqdm

@@ -140,7 +140,8 @@ def test_cli_defaults_are_the_paper_protocol(tmp_path: Path) -> None:
     args = _parser().parse_args(["sweep", "--out", str(tmp_path)])
     assert args.methods == ("proposed", "krause", "instant-cp", "zmp-mpc")
     assert args.remaining == (0.7, 0.5, 0.3) and args.directions == 12
-    assert args.engine == "local" and args.func.__name__ == "cmd_sweep"
+    assert args.engine is None and args.address is None  # local pool unless an address is given
+    assert args.func.__name__ == "cmd_sweep"
 
 
 def test_bad_settings_name_the_value_and_the_range() -> None:
@@ -154,3 +155,5 @@ def test_bad_settings_name_the_value_and_the_range() -> None:
         LocalPoolEngine(workers=0)
     with pytest.raises(EngineError, match="valid engines: local, dask"):
         make_engine("ray")
+    with pytest.raises(EngineError, match="needs engine 'dask'"):
+        make_engine("local", address="tcp://127.0.0.1:8786")
