@@ -616,6 +616,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     try:
         cfg = config_from_args(args)
         engine_name = args.engine or ("dask" if args.address else "local")
+        # Dask narrates every worker start and client connect at INFO: keep the table readable.
+        logging.getLogger("distributed").setLevel(logging.WARNING)
         engine = make_engine(engine_name, address=args.address, workers=args.workers)
     except (SweepError, EngineError, ScenarioError, PushError) as exc:
         print(f"pushlab sweep: {exc}", file=sys.stderr)
