@@ -1,4 +1,4 @@
-"""`pushlab` command line: serve | run | compare | bench."""
+"""`pushlab` command line: serve | run | compare | sweep | bench."""
 
 from __future__ import annotations
 
@@ -80,6 +80,10 @@ def build_parser() -> argparse.ArgumentParser:
     from app.serve import add_serve_parser
 
     add_serve_parser(sub)
+
+    from app.sweep import add_sweep_parser
+
+    add_sweep_parser(sub)
 
     from app.compare import add_compare_parser
 

@@ -14,7 +14,7 @@ import numpy as np
 
 from controller.cp_mpc import CpMpc, CpMpcConfig, MpcSolution
 from controller.instant_cp import InstantCp, InstantCpConfig
-from controller.stepping import SteppingConfig, khadiv_nominal_offset
+from controller.stepping import SteppingConfig
 from controller.zmp_mpc import ZmpMpc, ZmpMpcConfig
 
 
@@ -131,20 +131,22 @@ def stepping_nominals(
     f_ref_xy: np.ndarray,
     df1_xy: np.ndarray,
     cp_pred_end_xy: np.ndarray,
-    support_xy: np.ndarray,
-    support_is_left: bool,
-    t_nom_s: float,
-    omega: float,
+    cp_ref_end_xy: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """(F_nom, b_nom) of the stepping QP for this method."""
+    """(F_nom, b_nom) of the stepping QP for this method.
+
+    Proposed (and zmp-mpc): F_ref + ΔF₁ and the MPC's predicted CP at SSP end minus it.
+    Baselines: the planned step and the CP offset of the *nominal* gait, b = ξ_ref(SSP end) −
+    F_ref, from the reference CP — the quantity Khadiv's closed form
+    (`khadiv_nominal_offset`) gives for a gait without double support. Our gait has 0.3 s of
+    double support, where that closed form is off by ~7 cm laterally and drags every step
+    ~8 cm off its plan (measured); the reference CP gives the same concept exactly for our
+    gait, still without any feedback from the MPC (the baselines stay "independent").
+    """
     if spec.footstep_from_mpc:
         f_nom = f_ref_xy + df1_xy
         return f_nom, cp_pred_end_xy - f_nom
-    step = f_ref_xy - support_xy
-    b_nom = khadiv_nominal_offset(
-        float(step[0]), abs(float(step[1])), t_nom_s, omega, support_is_left
-    )
-    return f_ref_xy.copy(), b_nom
+    return f_ref_xy.copy(), cp_ref_end_xy - f_ref_xy
 
 
 def stepping_bounds(

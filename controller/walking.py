@@ -489,15 +489,13 @@ class WalkingController:
         u0 = np.asarray(st.support_xy, dtype=float)
         f_ref = np.asarray(self.schedule.landing_xy(k), dtype=float)
         t_nom = self.t_ssp_nominal_s
+        t_end = self.schedule.t_ssp_end_s(k)
         f_nom, b_nom = stepping_nominals(
             self.spec,
             f_ref,
             df1,
-            self._cp_pred_at(self.schedule.t_ssp_end_s(k)),
-            u0,
-            st.support == "L",
-            t_nom,
-            self.omega,
+            self._cp_pred_at(t_end),
+            self._ref_at(self._mpc_ref.cp_ref_xy, t_end),
         )
         f_lb, f_ub, b_lb, b_ub = stepping_bounds(self.spec, f_nom, b_nom, self._sole_xy(swing_side))
         reach = self.config.max_step_x_m
