@@ -69,9 +69,6 @@ class WalkingConfig:
     # The authors use 0.7 and no velocity term; with our servo that lags the lateral sway by
     # ~0.1 s (CP error 3.5 cm RMS); 1.0 and 0.4 s bring it to 1.4 cm (measured, in place).
     com_feedback_gain: float = 1.0
-    com_correction_max_m: float = 1.0
-    com_lead_s: float = 0.0
-    com_ref_from_mpc: bool = False
     com_velocity_gain_s: float = 0.4
     zmp_measure_every_ticks: int = 10
     velocity_ff_step_s: float = 0.005  # finite-difference step of the joint velocity feed-forward
@@ -264,14 +261,10 @@ class WalkingController:
         frac = min(1.0, max(0.0, (t - self._mpc_t0) / cfg.mpc_ts_s))
         zmp_ref = (1 - frac) * ref.zmp_ref_xy[0] + frac * ref.zmp_ref_xy[1]
         cp_ref = (1 - frac) * ref.cp_ref_xy[0] + frac * ref.cp_ref_xy[1]
-        # CoM reference consistent with the CP reference: ċ = ω (ξ_ref − c), evaluated
-        # `com_lead_s` ahead to make up for the lag of the joint servos.
-        if cfg.com_ref_from_mpc:
-            assert self._mpc is not None
-            cp_lead = self._ref_at(self._mpc.cp_pred_xy, t + cfg.com_lead_s)
-        else:
-            cp_lead = self._ref_at(ref.cp_ref_xy, t + cfg.com_lead_s)
-        self._c_ref += cfg.dt_s * self.omega * (cp_lead - self._c_ref)
+        # CoM reference consistent with the CP reference: ċ = ω (ξ_ref − c). (Driving it with
+        # the MPC's predicted CP instead was tried: the servo then stops correcting and the
+        # robot falls within 8 s of walking.)
+        self._c_ref += cfg.dt_s * self.omega * (cp_ref - self._c_ref)
 
         in_ssp = phase.name == "ssp"
         support = self.schedule.step(k).support if 0 <= k < self.schedule.n_steps else None
@@ -332,16 +325,10 @@ class WalkingController:
         yaw = 0.5 * (self._foot_yaw("l") + self._foot_yaw("r"))
         pelvis_rot = rot_z(yaw)
         pelvis_pos = pelvis_meas.translation.copy()
-        v_ref = self.omega * (cp_lead - self._c_ref)
-        correction = cfg.com_feedback_gain * (self._c_ref - c) + cfg.com_velocity_gain_s * (
+        v_ref = self.omega * (cp_ref - self._c_ref)
+        pelvis_pos[:2] += cfg.com_feedback_gain * (self._c_ref - c) + cfg.com_velocity_gain_s * (
             v_ref - self._v_com_f
         )
-        # Saturated: after a big push the CoM is far from the nominal pattern and recovers by
-        # stepping; an unbounded servo would yank the pelvis toward the old plan instead.
-        norm = math.hypot(float(correction[0]), float(correction[1]))
-        if norm > cfg.com_correction_max_m:
-            correction *= cfg.com_correction_max_m / norm
-        pelvis_pos[:2] += correction
         pelvis_pos[2] = self._pelvis_z
         q_ref = self.q_stand.copy()
         qd_ref = np.zeros_like(q_ref)
