@@ -67,6 +67,11 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
+    if args.lab:
+        from app.lab_bench import run_lab_bench
+
+        print(run_lab_bench(seconds=args.lab_seconds))
+        return 0
     from app.bench import run_bench
 
     print(run_bench(seconds=args.seconds))
@@ -116,6 +121,15 @@ def build_parser() -> argparse.ArgumentParser:
 
     bench = sub.add_parser("bench", help="measure per-tick costs, as ratios from one run")
     bench.add_argument("--seconds", type=float, default=2.0, help="simulated seconds per item")
+    bench.add_argument(
+        "--lab",
+        action="store_true",
+        help="instead: the live lab end to end (pushlab serve + one headless Chromium): "
+        "real-time factor, lag of sim behind wall time, push latency (GUI and API)",
+    )
+    bench.add_argument(
+        "--lab-seconds", type=float, default=60.0, help="--lab: wall seconds measured (default 60)"
+    )
     bench.set_defaults(func=cmd_bench)
     return parser
 
