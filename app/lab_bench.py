@@ -55,17 +55,8 @@ from typing import Any
 
 import numpy as np
 
-CHROMIUM = "/usr/bin/chromium"
-CHROMIUM_ARGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-quic",
-    "--no-first-run",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-]
+from app.browser import CHROMIUM, launch_chromium
+
 TARGET_RTF = 0.99
 TARGET_LAG_P99_MS = 20.0
 TARGET_PUSH_MS = 50.0
@@ -485,13 +476,7 @@ def run_lab_bench(seconds: float = 60.0) -> str:
                 from playwright.sync_api import sync_playwright
 
                 pw = stack.enter_context(sync_playwright())
-                ctx = pw.chromium.launch_persistent_context(
-                    str(tmp / "chromium-profile"),
-                    executable_path=CHROMIUM,
-                    args=CHROMIUM_ARGS,
-                    headless=True,
-                    viewport={"width": 1100, "height": 750},
-                )
+                ctx = launch_chromium(pw, tmp / "chromium-profile")
                 stack.callback(ctx.close)
                 page = ctx.new_page()
                 page.set_default_timeout(60_000)

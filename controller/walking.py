@@ -317,8 +317,7 @@ class WalkingController:
                 if k + 1 < self.schedule.n_steps:
                     self.schedule.set_landing(k, landed)
                 if cfg.dsp_scaler:
-                    t_dsp = self.spec_t_dsp()
-                    self.schedule.set_next_dsp(k, self.scaler.t_dsp_scaled(t_dsp))
+                    self.schedule.set_next_dsp(k, self.scaler.t_dsp_scaled(self.t_dsp_nominal_s))
 
         # -- targets for the legs ------------------------------------------------------------
         pelvis_meas = self.robot.frame_pose("pelvis")
@@ -464,7 +463,9 @@ class WalkingController:
         self.load_left = shares.get("l", 0.0)
         return contact_wrench_torque(self.robot, frames, wrenches)
 
-    def spec_t_dsp(self) -> float:
+    @property
+    def t_dsp_nominal_s(self) -> float:
+        """The planned double support: step 0's halves, which the scaler never touches."""
         st = self.schedule.step(0)
         return st.t_dsp_in_s + st.t_dsp_out_s
 

@@ -90,3 +90,15 @@ def test_foot_jacobian_matches_mujoco(robot, mj_model):
     _, v_pin = Robot.to_pinocchio(data.qpos, data.qvel)
     np.testing.assert_allclose(jac[:3] @ v_pin, jacp @ data.qvel, atol=1e-9)
     np.testing.assert_allclose(jac[3:] @ v_pin, jacr @ data.qvel, atol=1e-9)
+
+
+def test_com_jacobian_matches_mujoco(robot, mj_model):
+    rng = np.random.default_rng(9)
+    data = _random_state(mj_model, rng)
+    robot.update(data.qpos, data.qvel)
+    jac = np.zeros((3, mj_model.nv))
+    mujoco.mj_jacSubtreeCom(mj_model, data, jac, mj_model.body("pelvis").id)
+    _, v_pin = Robot.to_pinocchio(data.qpos, data.qvel)
+    # Same CoM velocity from both Jacobians, whatever the base-velocity conventions are.
+    np.testing.assert_allclose(robot.com_jacobian() @ v_pin, jac @ data.qvel, atol=1e-9)
+    np.testing.assert_allclose(robot.com_jacobian() @ v_pin, robot.com_velocity(), atol=1e-9)
