@@ -10,6 +10,7 @@ rounding on reachable targets; an unreachable target is clamped to the straight 
 from __future__ import annotations
 
 import math
+from typing import cast
 
 import numpy as np
 
@@ -38,6 +39,10 @@ def rot_z(a: float) -> np.ndarray:
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
+Vec3 = tuple[float, float, float]
+Rot3 = tuple[Vec3, Vec3, Vec3]  # rows
+
+
 def leg_ik(
     side: str,
     pelvis_pos: np.ndarray,
@@ -48,22 +53,38 @@ def leg_ik(
     """Joint angles (hip yaw, roll, pitch, knee, ankle pitch, roll) [rad] for one leg.
 
     pelvis_pos/rot: pelvis frame in world; ankle_pos/rot: the ankle frame (= foot frame) in
-    world. Returns (6,). Plain float arithmetic on purpose: it runs twice per 2 kHz tick and
-    numpy's per-call overhead on 3-vectors would triple its cost.
+    world. Returns (6,). The array front end of :func:`leg_ik_floats`.
     """
-    pr = pelvis_rot.tolist()
-    ar = ankle_rot.tolist()
-    px, py, pz = pelvis_pos.tolist()
+    angles = leg_ik_floats(
+        side,
+        cast(Vec3, tuple(pelvis_pos.tolist())),
+        cast(Rot3, tuple(map(tuple, pelvis_rot.tolist()))),
+        cast(Vec3, tuple(ankle_pos.tolist())),
+        cast(Rot3, tuple(map(tuple, ankle_rot.tolist()))),
+    )
+    return np.array(list(angles))
+
+
+def leg_ik_floats(
+    side: str, pelvis_pos: Vec3, pelvis_rot: Rot3, ankle_pos: Vec3, ankle_rot: Rot3
+) -> tuple[float, float, float, float, float, float]:
+    """:func:`leg_ik` on plain floats (positions as 3-tuples, rotations as row tuples).
+
+    The walking loop calls this 2-3 times per 2 kHz tick; numpy's per-call overhead on
+    3-vectors would triple its cost.
+    """
+    (p00, p01, p02), (p10, p11, p12), (p20, p21, p22) = pelvis_rot
+    (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = ankle_rot
+    px, py, pz = pelvis_pos
     ox, oy, oz = _HIP_OFFSET_TUPLE[side]
-    hx = px + pr[0][0] * ox + pr[0][1] * oy + pr[0][2] * oz
-    hy = py + pr[1][0] * ox + pr[1][1] * oy + pr[1][2] * oz
-    hz = pz + pr[2][0] * ox + pr[2][1] * oy + pr[2][2] * oz
-    ax, ay, az = ankle_pos.tolist()
-    dx, dy, dz = hx - ax, hy - ay, hz - az
+    ax, ay, az = ankle_pos
+    dx = px + p00 * ox + p01 * oy + p02 * oz - ax
+    dy = py + p10 * ox + p11 * oy + p12 * oz - ay
+    dz = pz + p20 * ox + p21 * oy + p22 * oz - az
     # r = ankle_rotᵀ (hip − ankle): the hip seen from the ankle frame.
-    r0 = ar[0][0] * dx + ar[1][0] * dy + ar[2][0] * dz
-    r1 = ar[0][1] * dx + ar[1][1] * dy + ar[2][1] * dz
-    r2 = ar[0][2] * dx + ar[1][2] * dy + ar[2][2] * dz
+    r0 = a00 * dx + a10 * dy + a20 * dz
+    r1 = a01 * dx + a11 * dy + a21 * dz
+    r2 = a02 * dx + a12 * dy + a22 * dz
     a, b = THIGH_M, SHANK_M
     c = min(math.sqrt(r0 * r0 + r1 * r1 + r2 * r2), a + b - 1e-9)
     cos_knee = (c * c - a * a - b * b) / (2.0 * a * b)
@@ -78,29 +99,26 @@ def leg_ik(
     # rot = pelvis_rotᵀ · ankle_rot · Rx(−roll) · Ry(−(pitch + knee)); only 5 entries needed.
     cr, sr = math.cos(-ankle_roll), math.sin(-ankle_roll)
     cp, sp = math.cos(-ankle_pitch - knee), math.sin(-ankle_pitch - knee)
-    # m = pelvis_rotᵀ · ankle_rot
-    (p00, p01, p02), (p10, p11, p12), (p20, p21, p22) = pr
-    (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = ar
-
-    def m_row(i0: float, i1: float, i2: float) -> tuple[float, float, float]:
-        return (
-            i0 * a00 + i1 * a10 + i2 * a20,
-            i0 * a01 + i1 * a11 + i2 * a21,
-            i0 * a02 + i1 * a12 + i2 * a22,
-        )
-
-    # rows of m = pelvis_rotᵀ · ankle_rot (row i uses column i of pelvis_rot)
-    rows = (m_row(p00, p10, p20), m_row(p01, p11, p21), m_row(p02, p12, p22))
-    rot = []
-    for m0, m1, m2 in rows:
-        n1 = m1 * cr + m2 * sr  # · Rx(−roll)
-        n2 = -m1 * sr + m2 * cr
-        rot.append((m0 * cp - n2 * sp, n1, m0 * sp + n2 * cp))  # · Ry(θ)
-    hip_yaw = math.atan2(-rot[0][1], rot[1][1])
+    # Rows i of m = pelvis_rotᵀ · ankle_rot (row i uses column i of pelvis_rot), then
+    # n = m · Rx(−roll) (columns 1, 2) and rot = n · Ry(θ) (columns 0, 2).
+    m01 = p00 * a01 + p10 * a11 + p20 * a21
+    m02 = p00 * a02 + p10 * a12 + p20 * a22
+    m11 = p01 * a01 + p11 * a11 + p21 * a21
+    m12 = p01 * a02 + p11 * a12 + p21 * a22
+    m20 = p02 * a00 + p12 * a10 + p22 * a20
+    m21 = p02 * a01 + p12 * a11 + p22 * a21
+    m22 = p02 * a02 + p12 * a12 + p22 * a22
+    rot01 = m01 * cr + m02 * sr
+    rot11 = m11 * cr + m12 * sr
+    rot21 = m21 * cr + m22 * sr
+    n22 = -m21 * sr + m22 * cr
+    rot20 = m20 * cp - n22 * sp
+    rot22 = m20 * sp + n22 * cp
+    hip_yaw = math.atan2(-rot01, rot11)
     cz, sz = math.cos(hip_yaw), math.sin(hip_yaw)
-    hip_roll = math.atan2(rot[2][1], -rot[0][1] * sz + rot[1][1] * cz)
-    hip_pitch = math.atan2(-rot[2][0], rot[2][2])
-    return np.array([hip_yaw, hip_roll, hip_pitch, knee, ankle_pitch, ankle_roll])
+    hip_roll = math.atan2(rot21, -rot01 * sz + rot11 * cz)
+    hip_pitch = math.atan2(-rot20, rot22)
+    return (hip_yaw, hip_roll, hip_pitch, knee, ankle_pitch, ankle_roll)
 
 
 def ankle_pose_for_sole(
@@ -112,3 +130,21 @@ def ankle_pose_for_sole(
     x, y, z = (float(v) for v in sole_xyz)
     pos = np.array([x - (c * ox - s * oy), y - (s * ox + c * oy), z - oz])
     return pos, np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def ankle_pose_for_sole_floats(
+    x_m: float, y_m: float, z_m: float, yaw_rad: float
+) -> tuple[Vec3, Rot3]:
+    """:func:`ankle_pose_for_sole` on plain floats: (position, rotation rows)."""
+    c, s = math.cos(yaw_rad), math.sin(yaw_rad)
+    ox, oy, oz = _SOLE_TUPLE
+    return (
+        (x_m - (c * ox - s * oy), y_m - (s * ox + c * oy), z_m - oz),
+        ((c, -s, 0.0), (s, c, 0.0), (0.0, 0.0, 1.0)),
+    )
+
+
+def rot_z_rows(a: float) -> Rot3:
+    """Rotation about z as row tuples (for :func:`leg_ik_floats`)."""
+    c, s = math.cos(a), math.sin(a)
+    return ((c, -s, 0.0), (s, c, 0.0), (0.0, 0.0, 1.0))

@@ -21,7 +21,7 @@ from controller.cp_mpc import MpcSolution, selection_matrix
 from controller.dsp_scaler import DspScaler, DspScalerConfig
 from controller.footsteps import StepSchedule
 from controller.gravity import contact_wrench_torque, foot_wrench
-from controller.ik import ankle_pose_for_sole, leg_ik, rot_z
+from controller.ik import Rot3, Vec3, ankle_pose_for_sole_floats, leg_ik_floats, rot_z_rows
 from controller.joint_pd import gains_for, pd_torque
 from controller.lipm import natural_frequency
 from controller.methods import (
@@ -40,6 +40,7 @@ from controller.telemetry import Telemetry
 from controller.types import Command, Measurement
 
 GRAVITY = 9.81
+_ZERO2 = np.zeros(2)  # read only
 
 
 @dataclass(frozen=True)
@@ -72,6 +73,7 @@ class WalkingConfig:
     com_velocity_gain_s: float = 0.4
     zmp_measure_every_ticks: int = 10
     velocity_ff_step_s: float = 0.005  # finite-difference step of the joint velocity feed-forward
+    velocity_ff_every_ticks: int = 1
     com_velocity_cutoff_hz: float = 3.0
     # CoP shift from the ZMP reference the ankles may be asked for [m] (x back, x front, y).
     # (sole centre based: the sole reaches −0.15 … +0.15 m in x and ±0.065 m in y)
@@ -105,13 +107,16 @@ class WalkingController:
         self.tick = 0
         self._com_height = com_height_m
         self.omega = 0.0
-        self._v_com_f = np.zeros(2)
+        self._v_com_f = (0.0, 0.0)
+        self._qd_ref = np.zeros(robot.n_joints)
+        self._ff_swing_side: str | None = None
         self._alpha_lpf = 2 * math.pi * cfg.com_velocity_cutoff_hz * cfg.dt_s
         self._mpc: MpcSolution | None = None
         self._mpc_t0 = 0.0
         self._zmp_prev = np.zeros(2)
         self._com0_xy = np.zeros(2)
-        self._c_ref = np.zeros(2)
+        self._c_ref = (0.0, 0.0)
+        self._mpc_first = ((0.0,) * 4,) * 3
         self._f_des: np.ndarray | None = None  # current swing target [m]
         self._f_fix: np.ndarray | None = None
         self._liftoff: np.ndarray | None = None
@@ -140,21 +145,21 @@ class WalkingController:
         if self.spec.stepping is not None:
             self.stepping = SteppingQp(self.spec.stepping, omega_per_s=self.omega)
         self._com0_xy = c[:2].copy()
-        self._c_ref = c[:2].copy()
+        self._c_ref = (float(c[0]), float(c[1]))
         self._zmp_prev = c[:2].copy()
         self._pelvis_z = float(self.robot.frame_pose("pelvis").translation[2])
         self._started = True
 
-    def _estimate(self) -> tuple[np.ndarray, np.ndarray]:
-        """CoM xy and CP = c + v_f / ω, v_f the CoM velocity low-passed at 3 Hz."""
+    def _estimate(self) -> tuple[float, float, float, float]:
+        """CoM xy and CP = c + v_f / ω (floats), v_f the CoM velocity low-passed at 3 Hz."""
         cx, cy = self.robot.data.com[0][:2].tolist()
         vx, vy = self.robot.data.vcom[0][:2].tolist()
         a = self._alpha_lpf
-        fx, fy = self._v_com_f.tolist()
+        fx, fy = self._v_com_f
         fx += a * (vx - fx)
         fy += a * (vy - fy)
-        self._v_com_f[0], self._v_com_f[1] = fx, fy
-        return np.array([cx, cy]), np.array([cx + fx / self.omega, cy + fy / self.omega])
+        self._v_com_f = (fx, fy)
+        return cx, cy, cx + fx / self.omega, cy + fy / self.omega
 
     # -- feet --------------------------------------------------------------------------------
     # A foot is planned by its sole centre on the ground (the ZMP reference sits there).
@@ -188,6 +193,13 @@ class WalkingController:
         self._mpc_ref = ref
         self._mpc_t0 = t
         self._zmp_prev = self._mpc.zmp_xy[0].copy()
+        # The tick interpolates between the first two samples: keep them as floats.
+        p, z, r = self._mpc.zmp_xy, ref.zmp_ref_xy, ref.cp_ref_xy
+        self._mpc_first = (
+            tuple(p[0].tolist()) + tuple(p[1].tolist()),
+            tuple(z[0].tolist()) + tuple(z[1].tolist()),
+            tuple(r[0].tolist()) + tuple(r[1].tolist()),
+        )
 
     def _df_bounds(self, k: int) -> tuple[np.ndarray, np.ndarray]:
         """ΔF bounds (2 steps x 2 axes): x within ±0.15 m of where the foot is now, y never
@@ -216,13 +228,6 @@ class WalkingController:
                 lb[j, 1], ub[j, 1] = -cfg.df_y_inward_m, cfg.df_y_outward_m
         return lb, ub
 
-    def _mpc_output(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """Desired ZMP (interpolated between the first two MPC samples) and ΔF₁."""
-        assert self._mpc is not None
-        frac = min(1.0, max(0.0, (t - self._mpc_t0) / self.config.mpc_ts_s))
-        p = self._mpc.zmp_xy
-        return (1 - frac) * p[0] + frac * p[1], self._mpc.df_xy[0]
-
     def _ref_at(self, samples: np.ndarray, t_query: float) -> np.ndarray:
         """Linear interpolation of a 50 Hz sampled reference (clamped to the horizon)."""
         j = (t_query - self._mpc_t0) / self.config.mpc_ts_s
@@ -243,6 +248,8 @@ class WalkingController:
         return (1 - f) * cp[i] + f * cp[i + 1]
 
     # -- the tick ----------------------------------------------------------------------------
+    # The tick works in plain floats: at 2 kHz each numpy call on a 2- or 3-vector (~1 µs)
+    # counts, and there were ~150 of them. Arrays are made once, for the telemetry.
     def step(self, meas: Measurement) -> Command:
         cfg = self.config
         t = meas.time_s
@@ -250,21 +257,28 @@ class WalkingController:
         self._read_feet()
         if not self._started:
             self._start()
-        c, xi = self._estimate()
+        cx, cy, xix, xiy = self._estimate()
+        xi = np.array((xix, xiy))
         phase = self.schedule.locate(t)
         k = phase.k
         if self.tick % cfg.mpc_every_ticks == 0:
             self._solve_mpc(t, xi, k)
         self.tick += 1
-        p_des, df1 = self._mpc_output(t)
-        ref = self._mpc_ref
+        assert self._mpc is not None
         frac = min(1.0, max(0.0, (t - self._mpc_t0) / cfg.mpc_ts_s))
-        zmp_ref = (1 - frac) * ref.zmp_ref_xy[0] + frac * ref.zmp_ref_xy[1]
-        cp_ref = (1 - frac) * ref.cp_ref_xy[0] + frac * ref.cp_ref_xy[1]
+        (p0x, p0y, p1x, p1y), (z0x, z0y, z1x, z1y), (r0x, r0y, r1x, r1y) = self._mpc_first
+        pdx, pdy = p0x + frac * (p1x - p0x), p0y + frac * (p1y - p0y)  # desired ZMP P₀
+        zrx, zry = z0x + frac * (z1x - z0x), z0y + frac * (z1y - z0y)
+        crx, cry = r0x + frac * (r1x - r0x), r0y + frac * (r1y - r0y)  # reference CP
+        df1 = self._mpc.df_xy[0]
         # CoM reference consistent with the CP reference: ċ = ω (ξ_ref − c). (Driving it with
         # the MPC's predicted CP instead was tried: the servo then stops correcting and the
         # robot falls within 8 s of walking.)
-        self._c_ref += cfg.dt_s * self.omega * (cp_ref - self._c_ref)
+        w = self.omega
+        gx, gy = self._c_ref
+        gx += cfg.dt_s * w * (crx - gx)
+        gy += cfg.dt_s * w * (cry - gy)
+        self._c_ref = (gx, gy)
 
         in_ssp = phase.name == "ssp"
         support = self.schedule.step(k).support if 0 <= k < self.schedule.n_steps else None
@@ -307,7 +321,7 @@ class WalkingController:
                 self._f_fix if self._f_fix is not None else f_des,
             )
         else:
-            self.scaler.update(cfg.dt_s, False, np.zeros(2), np.zeros(2))
+            self.scaler.update(cfg.dt_s, False, _ZERO2, _ZERO2)
             if phase.name == "dsp_out" and self._landed_step != k and 0 <= k:
                 # Touchdown: the landing is where the foot is; the next DSP may be scaled.
                 self._landed_step = k
@@ -320,83 +334,96 @@ class WalkingController:
                     self.schedule.set_next_dsp(k, self.scaler.t_dsp_scaled(self.t_dsp_nominal_s))
 
         # -- targets for the legs ------------------------------------------------------------
-        pelvis_meas = self.robot.frame_pose("pelvis")
-        yaw = 0.5 * (self._foot_yaw("l") + self._foot_yaw("r"))
-        pelvis_rot = rot_z(yaw)
-        pelvis_pos = pelvis_meas.translation.copy()
-        v_ref = self.omega * (cp_ref - self._c_ref)
-        pelvis_pos[:2] += cfg.com_feedback_gain * (self._c_ref - c) + cfg.com_velocity_gain_s * (
-            v_ref - self._v_com_f
+        ph = self.robot.frame_pose("pelvis").homogeneous.tolist()
+        pelvis_meas_pos = (ph[0][3], ph[1][3], ph[2][3])
+        pelvis_meas_rot = (tuple(ph[0][:3]), tuple(ph[1][:3]), tuple(ph[2][:3]))
+        pelvis_rot = rot_z_rows(0.5 * (self._foot_yaw("l") + self._foot_yaw("r")))
+        vrx, vry = w * (crx - gx), w * (cry - gy)  # reference CoM velocity
+        vfx, vfy = self._v_com_f
+        kc, kv = cfg.com_feedback_gain, cfg.com_velocity_gain_s
+        pelvis_pos = (
+            pelvis_meas_pos[0] + kc * (gx - cx) + kv * (vrx - vfx),
+            pelvis_meas_pos[1] + kc * (gy - cy) + kv * (vry - vfy),
+            self._pelvis_z,
         )
-        pelvis_pos[2] = self._pelvis_z
         q_ref = self.q_stand.copy()
-        qd_ref = np.zeros_like(q_ref)
         h = cfg.velocity_ff_step_s
+        # The joint velocity feed-forward (a second IK h ahead) is refreshed every
+        # velocity_ff_every_ticks ticks and held in between.
+        refresh_ff = (self.tick - 1) % cfg.velocity_ff_every_ticks == 0 or (
+            swing_side != self._ff_swing_side
+        )
         for side in ("l", "r"):
-            idx = self.leg_index[side]
+            lo = 0 if side == "l" else 6
             if side == swing_side:
                 assert self._liftoff is not None and self._f_des is not None
                 # The swing leg is solved from the *measured* pelvis: a tilted pelvis would
                 # otherwise move the foot off its target (the prototype's yaw drift).
                 # The velocity feed-forward also follows the pelvis' own motion (predicted from
                 # its measured twist), which the swing leg has to make up for.
-                pel_next_pos, pel_next_rot = self._pelvis_ahead(pelvis_meas, h)
                 target_yaw = self._target_yaw(k)
-                q_now, q_next = (
-                    leg_ik(side, pel_p, pel_r, *self._swing_ankle(tt, phase.duration_s, target_yaw))
-                    for tt, pel_p, pel_r in (
-                        (phase.t_in_phase_s, pelvis_meas.translation, pelvis_meas.rotation),
-                        (phase.t_in_phase_s + h, pel_next_pos, pel_next_rot),
+                ankle_p, ankle_r = self._swing_ankle(
+                    phase.t_in_phase_s, phase.duration_s, target_yaw
+                )
+                q_now = leg_ik_floats(side, pelvis_meas_pos, pelvis_meas_rot, ankle_p, ankle_r)
+                if refresh_ff:
+                    pel_p, pel_r = self._pelvis_ahead(pelvis_meas_pos, pelvis_meas_rot, h)
+                    ankle_p, ankle_r = self._swing_ankle(
+                        phase.t_in_phase_s + h, phase.duration_s, target_yaw
                     )
-                )
+                    q_next = leg_ik_floats(side, pel_p, pel_r, ankle_p, ankle_r)
             else:
-                sole_xy = self._sole_xy(side)
-                ankle_pos, ankle_rot = ankle_pose_for_sole(
-                    (float(sole_xy[0]), float(sole_xy[1]), 0.0), self._foot_yaw(side)
-                )
-                q_now = leg_ik(side, pelvis_pos, pelvis_rot, ankle_pos, ankle_rot)
-                ahead = pelvis_pos.copy()
-                ahead[:2] += h * v_ref
-                q_next = leg_ik(side, ahead, pelvis_rot, ankle_pos, ankle_rot)
-            q_ref[idx] = q_now
+                sx, sy = self._feet_xy[side].tolist()
+                ankle_p, ankle_r = ankle_pose_for_sole_floats(sx, sy, 0.0, self._foot_yaw(side))
+                q_now = leg_ik_floats(side, pelvis_pos, pelvis_rot, ankle_p, ankle_r)
+                if refresh_ff:
+                    ahead = (pelvis_pos[0] + h * vrx, pelvis_pos[1] + h * vry, pelvis_pos[2])
+                    q_next = leg_ik_floats(side, ahead, pelvis_rot, ankle_p, ankle_r)
+            q_ref[lo : lo + 6] = q_now
             # Joint velocity feed-forward along the planned motion: damping toward zero velocity
             # (the authors' −Kd q̇) lags a 0.6 s swing by ~1.5 cm and the sway by ~0.1 s.
-            qd_ref[idx] = (q_next - q_now) / h
+            if refresh_ff:
+                self._qd_ref[lo : lo + 6] = [
+                    (b - a) / h for a, b in zip(q_now, q_next, strict=True)
+                ]
+        self._ff_swing_side = swing_side
 
         # -- torques: LIPM feed-forward through the contacts + joint PD ----------------------
+        loaded: tuple[str, ...]
         if in_ssp and support is not None:
-            loaded = ["l"] if support == "L" else ["r"]
+            loaded = ("l",) if support == "L" else ("r",)
         else:
-            loaded = ["l", "r"]
-        tau_ff = self._contact_feedforward(loaded, c, p_des)
+            loaded = ("l", "r")
+        tau_ff = self._contact_feedforward(loaded, cx, cy, pdx, pdy)
         if self.tick % cfg.zmp_measure_every_ticks == 1:  # telemetry only: 200 Hz is plenty
             self._zmp_meas = self._measured_zmp(meas)
-        tau = pd_torque(self.kp, self.kd, q_ref, meas.q_joints, meas.qd_joints - qd_ref, tau_ff)
+        tau = pd_torque(
+            self.kp, self.kd, q_ref, meas.q_joints, meas.qd_joints - self._qd_ref, tau_ff
+        )
 
+        hx, hy = cfg.zmp_half_x_m, cfg.zmp_half_y_m
         self.telemetry = Telemetry(
             time_s=t,
             step_index=k,
             phase=phase.name,
-            # Arrays computed afresh this tick are handed over without copies; only state that
-            # is updated in place (the CoM reference, S) is copied.
             cp_xy=xi,
-            cp_ref_xy=cp_ref,
-            com_xy=c,
-            com_ref_xy=self._c_ref.copy(),
-            zmp_des_xy=p_des,
-            zmp_ref_xy=zmp_ref,
-            zmp_lb_xy=zmp_ref - self._zmp_half,
-            zmp_ub_xy=zmp_ref + self._zmp_half,
+            cp_ref_xy=np.array((crx, cry)),
+            com_xy=np.array((cx, cy)),
+            com_ref_xy=np.array((gx, gy)),
+            zmp_des_xy=np.array((pdx, pdy)),
+            zmp_ref_xy=np.array((zrx, zry)),
+            zmp_lb_xy=np.array((zrx - hx, zry - hy)),
+            zmp_ub_xy=np.array((zrx + hx, zry + hy)),
             zmp_meas_xy=self._zmp_meas,
-            df_xy=self._mpc.df_xy if self._mpc is not None else np.zeros((2, 2)),
+            df_xy=self._mpc.df_xy,
             f_des_xy=self._f_des,
             f_opt_xy=f_opt,
             f_fix_xy=self._f_fix,
             t_ssp_opt_s=t_ssp_opt,
             dsp_S=self.scaler.S,
             dsp_s=self.scaler.s,
-            mpc_found=bool(self._mpc.found) if self._mpc is not None else True,
-            mpc_solve_time_s=self._mpc.solve_time_s if self._mpc is not None else 0.0,
+            mpc_found=bool(self._mpc.found),
+            mpc_solve_time_s=self._mpc.solve_time_s,
             stepping_found=step_found,
             stepping_solve_time_s=step_time,
         )
@@ -405,7 +432,7 @@ class WalkingController:
     def _target_yaw(self, k: int) -> float:
         return float(self.schedule.landing_yaw_rad(k))
 
-    def _swing_ankle(self, t_s: float, t_ssp_s: float, target_yaw: float):  # noqa: ANN202
+    def _swing_ankle(self, t_s: float, t_ssp_s: float, target_yaw: float) -> tuple[Vec3, Rot3]:
         assert self._liftoff is not None and self._f_des is not None
         x, y, z, yaw = swing_pose(
             t_s,
@@ -416,27 +443,32 @@ class WalkingController:
             target_yaw,
             self.config.swing_height_m,
         )
-        return ankle_pose_for_sole(np.array([x, y, z]), yaw)
+        return ankle_pose_for_sole_floats(x, y, z, yaw)
 
-    def _pelvis_ahead(self, pelvis: pin.SE3, h_s: float) -> tuple[np.ndarray, np.ndarray]:
+    def _pelvis_ahead(self, pos: Vec3, rot: Rot3, h_s: float) -> tuple[Vec3, Rot3]:
         """Pelvis pose h_s ahead, from its measured twist (base-frame velocity in robot.v)."""
-        v_local = self.robot.v[:3]
-        w_local = self.robot.v[3:6]
-        rot = pelvis.rotation
-        wx, wy, wz = (w_local * h_s).tolist()
-        # First order in ω h (h = 5 ms): exp3 would cost 10 µs for a 1e-5 difference.
-        skew = np.array([[1.0, -wz, wy], [wz, 1.0, -wx], [-wy, wx, 1.0]])
-        return pelvis.translation + rot @ (v_local * h_s), rot @ skew
+        vx, vy, vz, wx, wy, wz = (self.robot.v[:6] * h_s).tolist()
+        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = rot
+        new_pos = (
+            pos[0] + r00 * vx + r01 * vy + r02 * vz,
+            pos[1] + r10 * vx + r11 * vy + r12 * vz,
+            pos[2] + r20 * vx + r21 * vy + r22 * vz,
+        )
+        # rot · (I + [ω h]×): first order in ω h (h = 5 ms); exp3 would cost 10 µs for a
+        # 1e-5 difference.
+        new_rot = tuple(
+            (a + b * wz - c * wy, -a * wz + b + c * wx, a * wy - b * wx + c) for a, b, c in rot
+        )
+        return new_pos, new_rot  # type: ignore[return-value]
 
     def _contact_feedforward(
-        self, loaded: list[str], c: np.ndarray, p_des: np.ndarray
+        self, loaded: tuple[str, ...], cx: float, cy: float, px: float, py: float
     ) -> np.ndarray:
         """Foot wrenches that realise the desired ZMP p_des: the weight split between the
         loaded feet by where p_des lies between them, each foot's CoP shifted (inside its sole)
         by what the split leaves over, and the LIPM horizontal force m ω² (c − p_des)."""
         cfg = self.config
         mass = self.robot.mass_kg
-        px, py = float(p_des[0]), float(p_des[1])
         if len(loaded) == 2:
             lx, ly = self._feet_xy["l"].tolist()
             rx, ry = self._feet_xy["r"].tolist()
@@ -453,7 +485,7 @@ class WalkingController:
         res_x = min(hi_x, max(lo_x, px - sx))
         res_y = min(cfg.ankle_shift_y_m, max(-cfg.ankle_shift_y_m, py - sy))
         w2 = mass * self.omega**2
-        fx, fy = w2 * (float(c[0]) - px), w2 * (float(c[1]) - py)
+        fx, fy = w2 * (cx - px), w2 * (cy - py)
         fz = mass * GRAVITY
         frames, wrenches = [], []
         for side in loaded:

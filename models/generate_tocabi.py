@@ -271,8 +271,8 @@ def build_xml(facts: dict, pelvis_z: float | None = None) -> str:
     root = ET.Element("mujoco", {"model": "tocabi"})
     ET.SubElement(root, "compiler", {"angle": "radian", "autolimits": "true"})
     # Upstream: Euler, Newton 50 iterations, tol 1e-5, dense Jacobian, elliptic cones.
-    # noslip is off: see models/README.md for the measurement.
-    ET.SubElement(
+    # noslip is off, and so is Euler's implicit joint damping: see models/README.md.
+    option = ET.SubElement(
         root,
         "option",
         {
@@ -285,6 +285,7 @@ def build_xml(facts: dict, pelvis_z: float | None = None) -> str:
             "cone": "elliptic",
         },
     )
+    ET.SubElement(option, "flag", {"eulerdamp": "disable"})
     default = ET.SubElement(root, "default")
     tocabi = ET.SubElement(default, "default", {"class": "tocabi"})
     ET.SubElement(tocabi, "joint", {"limited": "true"})

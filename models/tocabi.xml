@@ -1,7 +1,9 @@
 <!-- TOCABI for pushlab: written by models/generate_tocabi.py from models/tocabi_facts.json. Do not edit by hand. -->
 <mujoco model="tocabi">
   <compiler angle="radian" autolimits="true" />
-  <option timestep="0.0005" integrator="Euler" solver="Newton" iterations="50" tolerance="1e-5" jacobian="dense" cone="elliptic" />
+  <option timestep="0.0005" integrator="Euler" solver="Newton" iterations="50" tolerance="1e-5" jacobian="dense" cone="elliptic">
+    <flag eulerdamp="disable" />
+  </option>
   <default>
     <default class="tocabi">
       <joint limited="true" />
