@@ -43,6 +43,15 @@ class Sim:
             name: (self.model.sensor(name).adr[0], self.model.sensor(name).dim[0])
             for name in ("l_foot_force", "l_foot_torque", "r_foot_force", "r_foot_torque")
         }
+        # Each foot's force and torque sensors sit next to each other in sensordata: one
+        # 6-slice per foot (checked here, so a reordered model fails loudly, not silently).
+        self._wrench_adr = {}
+        for side in ("l", "r"):
+            f_adr, f_dim = self._sensor[f"{side}_foot_force"]
+            t_adr, _ = self._sensor[f"{side}_foot_torque"]
+            if f_dim != 3 or t_adr != f_adr + 3:
+                raise ValueError(f"{side} foot force/torque sensors are not adjacent 3-vectors")
+            self._wrench_adr[side] = int(f_adr)
         # Robot geoms never collide with each other (contype/conaffinity), so every contact is
         # geom-vs-floor: a bit per geom (floor 0, left foot 1, right foot 2, rest 4) OR-ed
         # over the contact list says who touches the floor in a few µs.
@@ -50,6 +59,7 @@ class Sim:
         self._geom_bit[self.floor_geom] = 0
         for bit, side in ((CONTACT_LEFT, "l"), (CONTACT_RIGHT, "r")):
             self._geom_bit[self.model.geom_bodyid == self.foot_body[side]] = bit
+        self._geom_bits = self._geom_bit.tolist()  # per-contact lookups in plain Python
         self._contact_bits = 0
         self.ctrl_low = self.model.actuator_ctrlrange[:, 0].copy()
         self.ctrl_high = self.model.actuator_ctrlrange[:, 1].copy()
@@ -65,6 +75,8 @@ class Sim:
         mujoco.mj_forward(self.model, self.data)
         self._update_contacts()
         self.pushes = []
+        self._active_pushes: tuple[int, ...] = ()
+        self.data.xfrc_applied[:] = 0.0
         self.fall_reason = None
         self.fell_at_s = None
 
@@ -91,7 +103,12 @@ class Sim:
         np.maximum(ctrl, self.ctrl_low, out=ctrl)
         if self.pushes:
             # xfrc_applied acts at the body's CoM, in world coordinates: the paper's push.
-            self.data.xfrc_applied[self.pelvis_id, :3] = self.push_force(self.time_s)
+            # Written only when the sum of active pushes changes (pushes last ~400 ticks).
+            t = float(self.data.time)
+            active = tuple(i for i, p in enumerate(self.pushes) if p.start_s <= t < p.end_s)
+            if active != self._active_pushes:
+                self._active_pushes = active
+                self.data.xfrc_applied[self.pelvis_id, :3] = self.push_force(t)
         mujoco.mj_step(self.model, self.data)
         self._update_contacts()
         if self.fall_reason is None:
@@ -101,13 +118,17 @@ class Sim:
                 self.fell_at_s = self.time_s
 
     def _update_contacts(self) -> None:
-        pairs = self.data.contact.geom[: self.data.ncon]
-        self._contact_bits = (
-            int(np.bitwise_or.reduce(self._geom_bit[pairs].ravel())) if len(pairs) else 0
-        )
+        ncon = self.data.ncon
+        bits = 0
+        if ncon:
+            # A handful of contacts: a Python loop beats numpy's fancy indexing + reduce here.
+            lut = self._geom_bits
+            for g1, g2 in self.data.contact.geom[:ncon].tolist():
+                bits |= lut[g1] | lut[g2]
+        self._contact_bits = bits
 
     def _fall_check(self) -> str | None:
-        z = float(self.data.xpos[self.pelvis_id, 2])
+        z = float(self.data.xpos[self.pelvis_id][2])
         if z < FALL_PELVIS_HEIGHT_M:
             return f"pelvis at {z:.3f} m, below {FALL_PELVIS_HEIGHT_M} m"
         if self._contact_bits & CONTACT_OTHER:
@@ -134,10 +155,12 @@ class Sim:
         contact_l, contact_r = self.foot_contacts()
         # MuJoCo's force/torque sensors give the force the parent exerts on the foot body;
         # negate so standing on a foot reads fz > 0 (the foot pushing up on the leg).
-        wrench_l = -np.concatenate([self._read("l_foot_force"), self._read("l_foot_torque")])
-        wrench_r = -np.concatenate([self._read("r_foot_force"), self._read("r_foot_torque")])
+        sd = self.data.sensordata
+        a_l, a_r = self._wrench_adr["l"], self._wrench_adr["r"]
+        wrench_l = -sd[a_l : a_l + 6]  # negation makes a copy
+        wrench_r = -sd[a_r : a_r + 6]
         return Measurement(
-            time_s=self.time_s,
+            time_s=float(self.data.time),
             qpos=self.data.qpos.copy(),
             qvel=self.data.qvel.copy(),
             wrench_left=wrench_l,

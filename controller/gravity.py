@@ -54,10 +54,14 @@ def contact_wrench_torque(
     the CoP away from the CoM and horizontal forces m ω² (c − p) are the LIPM's feed-forward,
     so the body accelerates as planned instead of waiting for a position error to push it.
     """
-    tau = robot.gravity()[6:]
+    # Σ Jᵀ w over the whole 39-vector, sliced once: ndarray.dot on contiguous operands is
+    # ~1 µs, a matmul on the strided joint columns ~2.5 µs (2 kHz loop).
+    jtw = None
     for frame, wrench in zip(frames, wrenches_world, strict=True):
-        tau -= wrench @ robot.frame_jacobian(frame)[:, 6:]
-    return tau
+        term = np.asarray(wrench, dtype=float).dot(robot.frame_jacobian(frame))
+        jtw = term if jtw is None else jtw + term
+    tau = robot.gravity_joints()
+    return tau if jtw is None else tau - jtw[6:]
 
 
 def foot_wrench(
@@ -66,5 +70,5 @@ def foot_wrench(
 ) -> np.ndarray:
     """Wrench at a sole frame origin (on the ground) of a force applied at the CoP."""
     rx, ry = float(cop_minus_origin_xy[0]), float(cop_minus_origin_xy[1])
-    fx, fy, fz = (float(v) for v in force_world)
-    return np.array([fx, fy, fz, ry * fz, -rx * fz, rx * fy - ry * fx])
+    fx, fy, fz = float(force_world[0]), float(force_world[1]), float(force_world[2])
+    return np.array((fx, fy, fz, ry * fz, -rx * fz, rx * fy - ry * fx))

@@ -126,14 +126,13 @@ def build_balance_mpc(spec: MethodSpec, omega: float, n: int, ts_s: float) -> Ba
     raise ValueError(f"MPC kind {spec.mpc!r} of method {spec.name!r} is not available")
 
 
+XY = tuple[float, float]
+
+
 def stepping_nominals(
-    spec: MethodSpec,
-    f_ref_xy: np.ndarray,
-    df1_xy: np.ndarray,
-    cp_pred_end_xy: np.ndarray,
-    cp_ref_end_xy: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray]:
-    """(F_nom, b_nom) of the stepping QP for this method.
+    spec: MethodSpec, f_ref_xy: XY, df1_xy: XY, cp_pred_end_xy: XY, cp_ref_end_xy: XY
+) -> tuple[XY, XY]:
+    """(F_nom, b_nom) of the stepping QP for this method, as (x, y) floats [m].
 
     Proposed (and zmp-mpc): F_ref + ΔF₁ and the MPC's predicted CP at SSP end minus it.
     Baselines: the planned step and the CP offset of the *nominal* gait, b = ξ_ref(SSP end) −
@@ -142,23 +141,24 @@ def stepping_nominals(
     double support, where that closed form is off by ~7 cm laterally and drags every step
     ~8 cm off its plan (measured); the reference CP gives the same concept exactly for our
     gait, still without any feedback from the MPC (the baselines stay "independent").
+    Plain floats: this runs every 2 kHz tick of a single support.
     """
+    fx, fy = f_ref_xy
     if spec.footstep_from_mpc:
-        f_nom = f_ref_xy + df1_xy
-        return f_nom, cp_pred_end_xy - f_nom
-    return f_ref_xy.copy(), cp_ref_end_xy - f_ref_xy
+        fx, fy = fx + df1_xy[0], fy + df1_xy[1]
+        return (fx, fy), (cp_pred_end_xy[0] - fx, cp_pred_end_xy[1] - fy)
+    return (fx, fy), (cp_ref_end_xy[0] - fx, cp_ref_end_xy[1] - fy)
 
 
 def stepping_bounds(
-    spec: MethodSpec, f_nom_xy: np.ndarray, b_nom_xy: np.ndarray, swing_xy: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """(U_lb, U_ub, b_lb, b_ub): proposed boxes around the nominals; the baselines' U_x box
-    around the swing foot's current x (Khadiv's kinematic reach)."""
+    spec: MethodSpec, f_nom_xy: XY, b_nom_xy: XY, swing_xy: XY
+) -> tuple[XY, XY, XY, XY]:
+    """(U_lb, U_ub, b_lb, b_ub) as (x, y) floats: proposed boxes around the nominals; the
+    baselines' U_x box around the swing foot's current x (Khadiv's kinematic reach)."""
     assert spec.stepping is not None
     hx, hy = spec.stepping.step_half_width_xy_m
-    centre = f_nom_xy.copy()
-    if not spec.footstep_from_mpc:
-        centre[0] = swing_xy[0]
-    half = np.array([hx, hy])
-    bh = np.asarray(spec.stepping.offset_half_width_xy_m)
-    return centre - half, centre + half, b_nom_xy - bh, b_nom_xy + bh
+    bhx, bhy = spec.stepping.offset_half_width_xy_m
+    cx = f_nom_xy[0] if spec.footstep_from_mpc else swing_xy[0]
+    cy = f_nom_xy[1]
+    bx, by = b_nom_xy
+    return (cx - hx, cy - hy), (cx + hx, cy + hy), (bx - bhx, by - bhy), (bx + bhx, by + bhy)

@@ -41,6 +41,7 @@ from controller.types import Command, Measurement
 
 GRAVITY = 9.81
 _ZERO2 = np.zeros(2)  # read only
+_SOLE_FRAME = {"l": "l_sole_site", "r": "r_sole_site"}
 
 
 @dataclass(frozen=True)
@@ -73,7 +74,7 @@ class WalkingConfig:
     com_velocity_gain_s: float = 0.4
     zmp_measure_every_ticks: int = 10
     velocity_ff_step_s: float = 0.005  # finite-difference step of the joint velocity feed-forward
-    velocity_ff_every_ticks: int = 1
+    velocity_ff_every_ticks: int = 4
     com_velocity_cutoff_hz: float = 3.0
     # CoP shift from the ZMP reference the ankles may be asked for [m] (x back, x front, y).
     # (sole centre based: the sole reaches −0.15 … +0.15 m in x and ±0.065 m in y)
@@ -165,11 +166,11 @@ class WalkingController:
     # A foot is planned by its sole centre on the ground (the ZMP reference sits there).
     # Both feet are read once per tick (`_read_feet`): the pose look-ups are ~4 µs each.
     def _read_feet(self) -> None:
-        for side in ("l", "r"):
+        for side, frame in (("l", "l_sole_site"), ("r", "r_sole_site")):
             # One homogeneous matrix per foot: pinocchio's SE3 accessors cost ~2 µs each.
-            m = self.robot.frame_pose(f"{side}_sole_site").homogeneous
-            self._feet_xy[side] = m[:2, 3].copy()
-            self._feet_yaw[side] = math.atan2(m[1, 0], m[0, 0])
+            (m00, _, _, x), (m10, _, _, y), _, _ = self.robot.frame_pose(frame).homogeneous.tolist()
+            self._feet_xy[side] = np.array((x, y))
+            self._feet_yaw[side] = math.atan2(m10, m00)
 
     def _sole_xy(self, side: str) -> np.ndarray:
         return self._feet_xy[side]
@@ -228,24 +229,15 @@ class WalkingController:
                 lb[j, 1], ub[j, 1] = -cfg.df_y_inward_m, cfg.df_y_outward_m
         return lb, ub
 
-    def _ref_at(self, samples: np.ndarray, t_query: float) -> np.ndarray:
-        """Linear interpolation of a 50 Hz sampled reference (clamped to the horizon)."""
+    def _sampled_at(self, samples: np.ndarray, t_query: float) -> tuple[float, float]:
+        """Linear interpolation of a 50 Hz sampled (n, 2) trajectory of the last MPC solve,
+        clamped to its horizon."""
         j = (t_query - self._mpc_t0) / self.config.mpc_ts_s
         j = min(max(j, 0.0), len(samples) - 1.0)
         i = min(int(j), len(samples) - 2)
         f = j - i
-        return (1 - f) * samples[i] + f * samples[i + 1]
-
-    def _cp_pred_at(self, t_query: float) -> np.ndarray:
-        assert self._mpc is not None
-        j = (t_query - self._mpc_t0) / self.config.mpc_ts_s
-        cp = self._mpc.cp_pred_xy
-        j = min(max(j, 0.0), len(cp) - 1.0)
-        i = int(j)
-        if i >= len(cp) - 1:
-            return cp[-1]
-        f = j - i
-        return (1 - f) * cp[i] + f * cp[i + 1]
+        (x0, y0), (x1, y1) = samples[i : i + 2].tolist()
+        return x0 + f * (x1 - x0), y0 + f * (y1 - y0)
 
     # -- the tick ----------------------------------------------------------------------------
     # The tick works in plain floats: at 2 kHz each numpy call on a 2- or 3-vector (~1 µs)
@@ -475,11 +467,10 @@ class WalkingController:
             dx, dy = lx - rx, ly - ry
             share_l = ((px - rx) * dx + (py - ry) * dy) / max(dx * dx + dy * dy, 1e-9)
             share_l = min(1.0, max(0.0, share_l))
-            shares = {"l": share_l, "r": 1.0 - share_l}
             sx = share_l * lx + (1.0 - share_l) * rx
             sy = share_l * ly + (1.0 - share_l) * ry
         else:
-            shares = {loaded[0]: 1.0}
+            share_l = 1.0 if loaded[0] == "l" else 0.0
             sx, sy = self._feet_xy[loaded[0]].tolist()
         lo_x, hi_x = cfg.ankle_shift_x_m
         res_x = min(hi_x, max(lo_x, px - sx))
@@ -489,10 +480,10 @@ class WalkingController:
         fz = mass * GRAVITY
         frames, wrenches = [], []
         for side in loaded:
-            sh = shares[side]
-            frames.append(f"{side}_sole_site")
+            sh = share_l if side == "l" else 1.0 - share_l
+            frames.append(_SOLE_FRAME[side])
             wrenches.append(foot_wrench((sh * fx, sh * fy, sh * fz), (res_x, res_y)))
-        self.load_left = shares.get("l", 0.0)
+        self.load_left = share_l
         return contact_wrench_torque(self.robot, frames, wrenches)
 
     @property
@@ -504,31 +495,40 @@ class WalkingController:
     def _stepping_qp(
         self, k: int, xi: np.ndarray, t_sw: float, df1: np.ndarray, swing_side: str
     ) -> tuple[np.ndarray, float, bool, float]:
-        assert self.stepping is not None
+        assert self.stepping is not None and self._mpc is not None
         st = self.schedule.step(k)
-        u0 = np.asarray(st.support_xy, dtype=float)
-        f_ref = np.asarray(self.schedule.landing_xy(k), dtype=float)
-        t_nom = self.t_ssp_nominal_s
+        u0x, u0y = st.support_xy
         t_end = self.schedule.t_ssp_end_s(k)
+        (dfx, dfy) = df1.tolist()
         f_nom, b_nom = stepping_nominals(
             self.spec,
-            f_ref,
-            df1,
-            self._cp_pred_at(t_end),
-            self._ref_at(self._mpc_ref.cp_ref_xy, t_end),
+            self.schedule.landing_xy(k),
+            (dfx, dfy),
+            self._sampled_at(self._mpc.cp_pred_xy, t_end),
+            self._sampled_at(self._mpc_ref.cp_ref_xy, t_end),
         )
-        f_lb, f_ub, b_lb, b_ub = stepping_bounds(self.spec, f_nom, b_nom, self._sole_xy(swing_side))
+        sw = self._feet_xy[swing_side].tolist()
+        (flx, fly), (fux, fuy), b_lb, b_ub = stepping_bounds(
+            self.spec, f_nom, b_nom, (sw[0], sw[1])
+        )
+        # Leg reach: the landing stays within max_step_x_m of the support foot in x.
         reach = self.config.max_step_x_m
-        f_lb[0] = min(max(f_lb[0], u0[0] - reach), u0[0] + reach)
-        f_ub[0] = max(min(f_ub[0], u0[0] + reach), f_lb[0])
-        sol = self.stepping.solve(xi, u0, t_sw, f_nom, t_nom, b_nom, f_lb, f_ub, b_lb, b_ub)
+        flx = min(max(flx, u0x - reach), u0x + reach)
+        fux = max(min(fux, u0x + reach), flx)
+        u0 = np.array((u0x, u0y))
+        f_nom_a, b_nom_a = np.array(f_nom), np.array(b_nom)
+        f_lb, f_ub = np.array((flx, fly)), np.array((fux, fuy))
+        t_nom = self.t_ssp_nominal_s
+        sol = self.stepping.solve(
+            xi, u0, t_sw, f_nom_a, t_nom, b_nom_a, f_lb, f_ub, np.array(b_lb), np.array(b_ub)
+        )
         if not sol.found:
             # Under a large push the nominal offset (from the MPC, which plans ZMP motion the
             # end-of-step model of eq. 3 does not know) can make eq. 7 infeasible. Dropping
             # the box on b keeps the problem feasible (U and τ are still bounded) and still
             # penalises b − b_nom; the failure stays counted in the telemetry.
             relaxed = self.stepping.solve(
-                xi, u0, t_sw, f_nom, t_nom, b_nom, f_lb, f_ub, b_nom - 10.0, b_nom + 10.0
+                xi, u0, t_sw, f_nom_a, t_nom, b_nom_a, f_lb, f_ub, b_nom_a - 10.0, b_nom_a + 10.0
             )
             if relaxed.found:
                 return (

@@ -48,6 +48,8 @@ def test_com_and_gravity_agree_on_random_configurations(robot, mj_model):
         rot = data.xmat[1].reshape(3, 3)
         np.testing.assert_allclose(rot @ g[:3], data.qfrc_bias[:3], atol=1e-8)
         np.testing.assert_allclose(g[3:], data.qfrc_bias[3:], atol=1e-8)
+        # The walking loop's shortcut (m g J_com,z) gives the same joint torques.
+        np.testing.assert_allclose(robot.gravity_joints(), data.qfrc_bias[6:], atol=1e-8)
 
 
 def test_com_velocity_agrees_with_mujoco(robot, mj_model):
