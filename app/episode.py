@@ -92,92 +92,179 @@ def _duration(config: EpisodeConfig, session: Session) -> float:
 def run_episode(config: EpisodeConfig) -> EpisodeResult:
     session = Session(config.session)
     if config.rrd_path is None:
-        return _run(config, session, None)
+        run = EpisodeRun(config, session)
+        run.advance()
+        return run.result()
     from app.recorder import EpisodeRecorder, episode_metadata
 
     with EpisodeRecorder(config.rrd_path, episode_metadata(config.session)) as recorder:
-        result = _run(config, session, recorder)
+        run = EpisodeRun(config, session, recorder)
+        run.advance()
+        result = run.result()
         recorder.log_footsteps(session.steps_report())
     return result
 
 
-def _run(config: EpisodeConfig, session: Session, recorder: Any) -> EpisodeResult:
-    sim = session.sim
-    duration = _duration(config, session)
-    first_push = config.session.pushes[0] if config.session.pushes else None
+class EpisodeRun:
+    """The loop of one episode, with everything it accumulates, advanced tick by tick.
 
-    n_ticks = int(round(duration / sim.dt_s))
-    push_dir = None
-    pelvis_at_push = None
-    peak = 0.0
-    max_cp_err = 0.0
-    mpc_fail = 0
-    step_fail = 0
-    mpc_times: list[float] = []
-    step_times: list[float] = []
-    tick_s = np.empty(max(n_ticks, 1))
-    ticks_run = 0
-    wall0 = time.perf_counter()
-    for i in range(n_ticks):
-        t0 = time.perf_counter()
-        session.tick()
-        tick_s[i] = time.perf_counter() - t0
-        ticks_run = i + 1
-        tel = session.telemetry
-        if recorder is not None:
-            _record(recorder, session, i)
-        if tel is not None:
-            max_cp_err = max(max_cp_err, float(np.linalg.norm(tel.cp_xy - tel.cp_ref_xy)))
-            if i % 40 == 0:
-                mpc_times.append(tel.mpc_solve_time_s)
-                mpc_fail += not tel.mpc_found
-            if tel.f_opt_xy is not None:
-                step_times.append(tel.stepping_solve_time_s)
-                step_fail += not tel.stepping_found
-        if first_push is not None and sim.time_s >= first_push.start_s:
-            if pelvis_at_push is None:
-                pelvis_at_push = sim.pelvis_position()
-                f = first_push.force_vector()
-                push_dir = f / max(float(np.linalg.norm(f)), 1e-12)
-            assert push_dir is not None
-            peak = max(peak, float((sim.pelvis_position() - pelvis_at_push) @ push_dir))
-        if sim.fallen:
+    `run_episode` advances it to the end in one go. The sweep instead advances a push-free copy
+    up to the push (`advance(until_s=...)`), keeps it, and forks every trial from it
+    (app/fork_at_push.py): so that a forked trial reports exactly what a full run does, every
+    per-episode accumulator lives here, not in local variables.
+
+    `push_start_s` is when the pelvis reference for the push displacement is taken: the first
+    push's start by default; a push-free history passes the start of the pushes it will get.
+    """
+
+    def __init__(
+        self,
+        config: EpisodeConfig,
+        session: Session,
+        recorder: Any = None,
+        *,
+        push_start_s: float | None = None,
+    ) -> None:
+        self.config = config
+        self.session = session
+        self.recorder = recorder
+        pushes = config.session.pushes
+        self.push_start_s = pushes[0].start_s if pushes else push_start_s
+        self.n_ticks = int(round(_duration(config, session) / session.sim.dt_s))
+        self.ticks_run = 0
+        self.pelvis_at_push: np.ndarray | None = None
+        self.peak_m = 0.0
+        self.max_cp_err_m = 0.0
+        self.mpc_failures = 0
+        self.stepping_failures = 0
+        self.mpc_times_s: list[float] = []
+        self.step_times_s: list[float] = []
+        self.tick_s: list[float] = []
+        self.wall_s = 0.0
+
+    @property
+    def finished(self) -> bool:
+        return self.ticks_run >= self.n_ticks or self.session.sim.fallen
+
+    def _push_dir(self) -> np.ndarray | None:
+        pushes = self.config.session.pushes
+        if not pushes:
+            return None
+        f = pushes[0].force_vector()
+        return np.asarray(f / max(float(np.linalg.norm(f)), 1e-12))
+
+    def advance(self, until_s: float | None = None) -> None:
+        """Tick until the end (fall or duration), or until sim time >= `until_s` [s].
+
+        With `until_s` the last tick run is the last one that starts before `until_s`: a push
+        starting at `until_s` has not acted yet.
+        """
+        session, sim, recorder = self.session, self.session.sim, self.recorder
+        push_dir = self._push_dir()
+        wall0 = time.perf_counter()
+        while not self.finished and (until_s is None or sim.time_s < until_s):
+            i = self.ticks_run
+            t0 = time.perf_counter()
+            session.tick()
+            self.tick_s.append(time.perf_counter() - t0)
+            self.ticks_run = i + 1
+            tel = session.telemetry
             if recorder is not None:
-                recorder.log_event(sim.time_s, "fall", sim.fall_reason or "fell")
-            break
-    wall = time.perf_counter() - wall0
+                _record(recorder, session, i)
+            if tel is not None:
+                err = float(np.linalg.norm(tel.cp_xy - tel.cp_ref_xy))
+                self.max_cp_err_m = max(self.max_cp_err_m, err)
+                if i % 40 == 0:
+                    self.mpc_times_s.append(tel.mpc_solve_time_s)
+                    self.mpc_failures += not tel.mpc_found
+                if tel.f_opt_xy is not None:
+                    self.step_times_s.append(tel.stepping_solve_time_s)
+                    self.stepping_failures += not tel.stepping_found
+            if self.push_start_s is not None and sim.time_s >= self.push_start_s:
+                if self.pelvis_at_push is None:
+                    self.pelvis_at_push = sim.pelvis_position()
+                # A push-free history (no direction yet) skips this only on the tick that takes
+                # the reference, where the displacement is exactly 0 and the peak stays 0.0.
+                if push_dir is not None:
+                    disp = float((sim.pelvis_position() - self.pelvis_at_push) @ push_dir)
+                    self.peak_m = max(self.peak_m, disp)
+            if sim.fallen:
+                if recorder is not None:
+                    recorder.log_event(sim.time_s, "fall", sim.fall_reason or "fell")
+                break
+        self.wall_s += time.perf_counter() - wall0
 
-    final = None
-    if pelvis_at_push is not None and push_dir is not None:
-        final = float((sim.pelvis_position() - pelvis_at_push) @ push_dir)
-    timing: dict[str, float] = {
-        "wall_s": wall,
-        "realtime_factor": sim.time_s / wall if wall > 0 else math.inf,
-        "control_tick_p50_us": float(np.median(tick_s[:ticks_run]) * 1e6) if ticks_run else 0.0,
-        "ticks": ticks_run,
-    }
-    if mpc_times:
-        timing["mpc_solve_p50_ms"] = float(np.percentile(mpc_times, 50) * 1e3)
-        timing["mpc_solve_p99_ms"] = float(np.percentile(mpc_times, 99) * 1e3)
-    if step_times:
-        timing["stepping_solve_p50_us"] = float(np.percentile(step_times, 50) * 1e6)
-        timing["stepping_solve_p99_us"] = float(np.percentile(step_times, 99) * 1e6)
-    pushes = [p.to_dict() for p in config.session.pushes]
-    return EpisodeResult(
-        scenario=config.session.scenario,
-        method=config.session.method,
-        dsp_scaler=config.session.dsp_scaler,
-        duration_s=sim.time_s,
-        survived=not sim.fallen,
-        fell_at_s=sim.fell_at_s,
-        fall_reason=sim.fall_reason,
-        push=pushes[0] if pushes else None,
-        pushes=pushes,
-        push_peak_displacement_m=peak if pelvis_at_push is not None else None,
-        push_final_displacement_m=final,
-        max_cp_error_m=max_cp_err if session.walker is not None else None,
-        steps=session.steps_report(),
-        mpc_failures=mpc_fail,
-        stepping_failures=step_fail,
-        timing=timing,
-    )
+    def continue_as(self, config: EpisodeConfig) -> None:
+        """Go on as the episode `config`: this run's session plus pushes not yet started.
+
+        Used on a push-free history that stopped at `push_start_s`: the pushes must all start
+        at or after it, and the first one exactly then (its displacement reference is taken).
+        """
+        pushes = config.session.pushes
+        if not pushes:
+            raise ScenarioError("continue_as needs a config with at least one push")
+        if self.config.session.pushes:
+            raise ScenarioError("continue_as applies to a push-free run; this one has pushes")
+        if pushes[0].start_s != self.push_start_s:
+            raise ScenarioError(
+                f"first push starts at {pushes[0].start_s!r} s; this history stops at "
+                f"{self.push_start_s!r} s"
+            )
+        late = [p.start_s for p in pushes if p.start_s < pushes[0].start_s]
+        if late:
+            raise ScenarioError(f"pushes at {late} s start before the first push")
+        if config.rrd_path is not None or self.recorder is not None:
+            raise ScenarioError("a recorded episode cannot be continued from a history")
+        n_ticks = int(round(_duration(config, self.session) / self.session.sim.dt_s))
+        if n_ticks < self.ticks_run:
+            raise ScenarioError(
+                f"episode of {n_ticks} ticks is shorter than the {self.ticks_run} already run"
+            )
+        self.session.adopt(config.session)
+        self.config = config
+        self.n_ticks = n_ticks
+
+    def final_qpos_qvel(self) -> tuple[bytes, bytes]:
+        """The simulation's generalized position and velocity now, as raw float64 bytes."""
+        data = self.session.sim.data
+        return data.qpos.tobytes(), data.qvel.tobytes()
+
+    def result(self) -> EpisodeResult:
+        config, session, sim = self.config, self.session, self.session.sim
+        push_dir = self._push_dir()
+        final = None
+        if self.pelvis_at_push is not None and push_dir is not None:
+            final = float((sim.pelvis_position() - self.pelvis_at_push) @ push_dir)
+        wall, ticks = self.wall_s, self.ticks_run
+        timing: dict[str, float] = {
+            "wall_s": wall,
+            "realtime_factor": sim.time_s / wall if wall > 0 else math.inf,
+            "control_tick_p50_us": float(np.median(self.tick_s) * 1e6) if ticks else 0.0,
+            "ticks": ticks,
+        }
+        if self.mpc_times_s:
+            timing["mpc_solve_p50_ms"] = float(np.percentile(self.mpc_times_s, 50) * 1e3)
+            timing["mpc_solve_p99_ms"] = float(np.percentile(self.mpc_times_s, 99) * 1e3)
+        if self.step_times_s:
+            timing["stepping_solve_p50_us"] = float(np.percentile(self.step_times_s, 50) * 1e6)
+            timing["stepping_solve_p99_us"] = float(np.percentile(self.step_times_s, 99) * 1e6)
+        pushes = [p.to_dict() for p in config.session.pushes]
+        has_push_ref = self.pelvis_at_push is not None and push_dir is not None
+        return EpisodeResult(
+            scenario=config.session.scenario,
+            method=config.session.method,
+            dsp_scaler=config.session.dsp_scaler,
+            duration_s=sim.time_s,
+            survived=not sim.fallen,
+            fell_at_s=sim.fell_at_s,
+            fall_reason=sim.fall_reason,
+            push=pushes[0] if pushes else None,
+            pushes=pushes,
+            push_peak_displacement_m=self.peak_m if has_push_ref else None,
+            push_final_displacement_m=final,
+            max_cp_error_m=self.max_cp_err_m if session.walker is not None else None,
+            steps=session.steps_report(),
+            mpc_failures=self.mpc_failures,
+            stepping_failures=self.stepping_failures,
+            timing=timing,
+        )

@@ -6,6 +6,7 @@ here sleeps or looks at the wall clock; pacing belongs to the caller.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -94,6 +95,8 @@ class Session:
         self.walker: WalkingController | None = None
         self.stander: StandingController | None = None
         self.ticks = 0
+        # Sim time at the start of the last tick [s]: a push starting later has not acted yet.
+        self.last_tick_start_s = -math.inf
         if config.scenario == "stand":
             self.stander = StandingController(self.robot, self.q_stand)
         else:
@@ -141,10 +144,35 @@ class Session:
     def add_push(self, push: Push) -> None:
         self.sim.add_push(push)
 
+    def adopt(self, config: SessionConfig) -> None:
+        """Become the session of `config`: this push-free session's config plus its pushes.
+
+        For a history simulated without pushes and continued as a pushed trial
+        (app/fork_at_push.py). Refused unless the configs differ only in the pushes and no push
+        would have acted on a tick already run; then the session is what a fresh one of
+        `config` would be now.
+        """
+        if self.config.pushes or self.sim.pushes:
+            raise ScenarioError("adopt applies to a push-free session; this one has pushes")
+        if dataclasses.replace(config, pushes=()) != self.config:
+            raise ScenarioError(
+                f"config {config!r} differs from this session's {self.config!r} beyond pushes"
+            )
+        for push in config.pushes:
+            if push.start_s <= self.last_tick_start_s:
+                raise ScenarioError(
+                    f"push start_s={push.start_s} s would have acted on the tick at "
+                    f"{self.last_tick_start_s} s already run; allowed: after it"
+                )
+        self.config = config
+        for push in config.pushes:
+            self.sim.add_push(push)
+
     def tick(self) -> None:
         if self.planner is not None and self.ticks % 40 == 0:
             self.planner.update(self.sim.time_s)
         meas = self.sim.measure()
+        self.last_tick_start_s = meas.time_s
         if self.walker is not None:
             cmd = self.walker.step(meas)
         else:
