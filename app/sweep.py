@@ -9,11 +9,12 @@ the force, and a fall below the answer flags the direction instead of hiding it.
 
 Every finished trial is appended to `DIR/cache.jsonl`, keyed by a hash of the trial's full
 frozen configuration, so a restarted sweep skips what is done. The key covers configuration,
-not code: delete the cache after changing the controller.
+not code: delete the cache after changing the controller. It does not cover how the trial ran:
 
-TODO(speed): every trial of one (variant, case) replays the same ~5.9 s walk up to the push.
-Forking each trial from a state saved just before the push (mj_getState + controller state)
-would cut a trial from ~9 s to ~3 s of simulated time; it needs a copyable controller state.
+Every trial of one (variant, case) walks the same ~5.9 s up to its push, so by default each
+worker simulates that history once and forks every trial from it (app/fork_at_push.py): ~3.2 s
+of simulation per trial instead of ~9 s, with results bit-identical to a full run (tested), so
+forked and full trials share one cache. `--no-fork` runs every trial from scratch.
 """
 
 from __future__ import annotations
@@ -35,7 +36,8 @@ from pathlib import Path
 from typing import Any
 
 from app.engines import ENGINES, Engine, EngineError, make_engine
-from app.episode import EpisodeConfig, run_episode
+from app.episode import EpisodeConfig
+from app.fork_at_push import EpisodeOutput, run_forked, run_full
 from app.polygons import PolygonError, dp_area_ns2, percent_larger, plot_polygons
 from app.pushes import MAX_FORCE_N, PushError
 from app.session import ScenarioError, SessionConfig
@@ -76,16 +78,37 @@ class SweepTrial:
 
 @dataclass(frozen=True)
 class TrialOutcome:
+    """What the sweep keeps of a trial. state_sha256: hash of the final qpos/qvel bytes (equal
+    for a forked and a full run of the same trial); forked / history_built: how it ran ("" and
+    False in cache lines written before forking existed)."""
+
     survived: bool
     fell_at_s: float | None
     wall_s: float
+    state_sha256: str = ""
+    forked: bool = False
+    history_built: bool = False
+
+
+def _outcome(out: EpisodeOutput, t0: float) -> TrialOutcome:
+    r = out.result
+    wall = time.perf_counter() - t0
+    return TrialOutcome(
+        r.survived, r.fell_at_s, wall, out.state_sha256(), out.forked, out.history_built
+    )
 
 
 def run_trial(trial: SweepTrial) -> TrialOutcome:
-    """The function the engines map: module level, so workers import it by name."""
+    """The function the engines map (module level, so workers import it by name): forked from
+    this worker's kept pre-push history, which the first trial of it simulates."""
     t0 = time.perf_counter()
-    result = run_episode(trial.episode())
-    return TrialOutcome(result.survived, result.fell_at_s, time.perf_counter() - t0)
+    return _outcome(run_forked(trial.episode()), t0)
+
+
+def run_trial_full(trial: SweepTrial) -> TrialOutcome:
+    """The same trial simulated from t = 0 (`--no-fork`, and the reference in tests)."""
+    t0 = time.perf_counter()
+    return _outcome(run_full(trial.episode()), t0)
 
 
 class TrialCache:
@@ -99,7 +122,12 @@ class TrialCache:
                 try:
                     rec = json.loads(line)
                     self.known[rec["key"]] = TrialOutcome(
-                        rec["survived"], rec["fell_at_s"], rec["wall_s"]
+                        rec["survived"],
+                        rec["fell_at_s"],
+                        rec["wall_s"],
+                        rec.get("state_sha256", ""),
+                        rec.get("forked", False),
+                        rec.get("history_built", False),
                     )
                 except (json.JSONDecodeError, KeyError, TypeError):
                     log.warning("%s:%d: unreadable cache line skipped", path, n)
@@ -333,8 +361,13 @@ def run_sweep(
     *,
     on_round: Callable[[RoundInfo], None] | None = None,
     on_trial: Callable[[TrialOutcome], None] | None = None,
+    fork: bool = True,
 ) -> SweepResult:
-    """Bisect every cell in lockstep; return episodes, per-direction answers, areas, comparisons."""
+    """Bisect every cell in lockstep; return episodes, per-direction answers, areas, comparisons.
+
+    fork: run each trial forked from its worker's kept pre-push history (same results, ~3x
+    fewer simulated seconds) instead of from scratch.
+    """
     cells = [
         Cell(v, r, d)
         for v in cfg.variants()
@@ -347,6 +380,8 @@ def run_sweep(
     t0 = time.perf_counter()
     cached_at_start = len(known)
     n_run, rounds = 0, 0
+    fn = run_trial if fork else run_trial_full
+    busy_s, histories_built = 0.0, 0
     while True:
         batch: dict[str, SweepTrial] = {}
         for cell, search in searches.items():
@@ -369,11 +404,14 @@ def run_sweep(
             on_round(RoundInfo(rounds, len(items), len(items) + max(rest, 0)))
 
         def done(i: int, outcome: TrialOutcome, items: list[SweepTrial] = items) -> None:
+            nonlocal busy_s, histories_built
             cache.add(items[i], outcome)
+            busy_s += outcome.wall_s
+            histories_built += outcome.history_built
             if on_trial is not None:
                 on_trial(outcome)
 
-        engine.map(run_trial, items, done)
+        engine.map(fn, items, done)
         n_run += len(items)
     wall = time.perf_counter() - t0
     result = _assemble(cfg, cells, searches, used, known)
@@ -386,6 +424,13 @@ def run_sweep(
         "cache_entries_at_start": cached_at_start,
         "wall_s": wall,
         "trials_per_s": n_run / wall if wall > 0 else 0.0,
+        "forked": fork,
+        # Each worker simulates every history it forks from once: up to workers x (variants x
+        # cases) of these, their cost is inside the trials' wall times.
+        "histories_simulated": histories_built,
+        "trial_wall_s_total": busy_s,
+        # Share of the workers' time spent in trials: round tails and scheduling idle the rest.
+        "worker_utilization": busy_s / (engine.workers * wall) if wall > 0 else 0.0,
         # The machine may be shared: the load says how much of it the sweep really had.
         "load_avg_1min_at_end": os.getloadavg()[0],
     }
@@ -526,6 +571,15 @@ def format_table(result: SweepResult) -> str:
             f"{run['rounds']} rounds, {run['wall_s']:.0f} s on {run['engine']} x{run['workers']} "
             f"({run['trials_per_s']:.3f} trials/s)"
         )
+        how = (
+            f"forked from {run['histories_simulated']} simulated pre-push histories"
+            if run["forked"]
+            else "each simulated from t = 0 (--no-fork)"
+        )
+        lines.append(
+            f"trials {how}; workers busy {100 * run['worker_utilization']:.0f} % of the time"
+            f" (load average {run['load_avg_1min_at_end']:.1f})"
+        )
     return "\n".join(lines)
 
 
@@ -595,6 +649,12 @@ def add_sweep_parser(subparsers: Any) -> None:
     p.add_argument("--address", help="Dask scheduler, e.g. tcp://host:8786 (implies dask)")
     p.add_argument("--workers", type=int, help="worker processes (default: one per core)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    p.add_argument(
+        "--no-fork",
+        action="store_true",
+        help="simulate every trial from t = 0 instead of forking it from the shared pre-push "
+        "history (same results, ~3x slower)",
+    )
     p.set_defaults(func=cmd_sweep)
 
 
@@ -647,7 +707,9 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             bar.update(1)
 
     try:
-        result = run_sweep(cfg, engine, cache, on_round=on_round, on_trial=on_trial)
+        result = run_sweep(
+            cfg, engine, cache, on_round=on_round, on_trial=on_trial, fork=not args.no_fork
+        )
     finally:
         engine.close()
         if bar is not None:

@@ -2,7 +2,8 @@
 
 The tiny sweep (one method, one timing case, three directions, 800 N cap at 80 N s
 resolution, one monotonicity re-check at half the answer, 1 s survive window) is three rounds
-(probe the cap, one bisection, the re-check): ~9 real episodes per engine.
+(probe the cap, one bisection, the re-check): ~9 real episodes per engine, each forked from
+its worker's pre-push history (tests/test_fork_at_push.py shows forked = full, bit for bit).
 """
 
 from __future__ import annotations
@@ -16,7 +17,14 @@ import pytest
 
 from app.engines import DaskEngine, EngineError, LocalPoolEngine, make_engine
 from app.polygons import PolygonError, dp_area_ns2, dp_vertices_xy, percent_larger
-from app.sweep import SweepConfig, SweepError, TrialCache, add_sweep_parser, run_sweep
+from app.sweep import (
+    SweepConfig,
+    SweepError,
+    TrialCache,
+    TrialOutcome,
+    add_sweep_parser,
+    run_sweep,
+)
 from controller.methods import method_names
 
 TINY = SweepConfig(
@@ -32,6 +40,13 @@ TINY = SweepConfig(
 
 def _engine_independent(result_dict: dict) -> dict:
     return {k: v for k, v in result_dict.items() if k != "run"}
+
+
+def _final_states(cache_path: Path) -> dict[str, str]:
+    """Trial key -> hash of its final qpos/qvel bytes, from a sweep's cache file."""
+    recs = [json.loads(line) for line in cache_path.read_text().splitlines()]
+    assert all(r["forked"] for r in recs)
+    return {r["key"]: r["state_sha256"] for r in recs}
 
 
 @pytest.fixture(scope="module")
@@ -50,6 +65,8 @@ def test_local_pool_bisects_every_direction_and_rechecks_below(local_run) -> Non
     res, _ = local_run
     assert [d["direction_deg"] for d in res["directions"]] == [0.0, 120.0, 240.0]
     assert res["run"]["trials_run"] == len(res["episodes"]) > 3
+    # One history (one method, one case), simulated at most once by each of the 2 workers.
+    assert res["run"]["forked"] and 1 <= res["run"]["histories_simulated"] <= 2
     for d in res["directions"]:
         eps = [e for e in res["episodes"] if e["direction_deg"] == d["direction_deg"]]
         assert eps[-1]["force_n"] == max(e["force_n"] for e in eps)  # sorted by force
@@ -71,7 +88,7 @@ def test_local_pool_bisects_every_direction_and_rechecks_below(local_run) -> Non
 def test_dask_cluster_gives_bit_identical_results(local_run, tmp_path: Path) -> None:
     from distributed import LocalCluster
 
-    local, _ = local_run
+    local, out = local_run
     with LocalCluster(
         n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
     ) as cluster:
@@ -84,6 +101,8 @@ def test_dask_cluster_gives_bit_identical_results(local_run, tmp_path: Path) -> 
     dask = result.to_dict()
     assert dask["run"]["trials_run"] == local["run"]["trials_run"]
     assert json.dumps(_engine_independent(dask)) == json.dumps(_engine_independent(local))
+    # Forked in a Dask worker's task thread or in a pool process: the same final states.
+    assert _final_states(tmp_path / "cache.jsonl") == _final_states(out / "cache.jsonl")
 
 
 @pytest.mark.slow
@@ -91,13 +110,22 @@ def test_resume_from_cache_runs_no_trial(local_run) -> None:
     local, out = local_run
     engine = LocalPoolEngine(workers=1)
     try:
-        again = run_sweep(TINY, engine, TrialCache(out / "cache.jsonl")).to_dict()
+        # Forked trials were cached; a run from scratch finds them under the same keys.
+        again = run_sweep(TINY, engine, TrialCache(out / "cache.jsonl"), fork=False).to_dict()
     finally:
         engine.close()
     assert again["run"]["trials_run"] == 0
     assert again["run"]["rounds"] == 0
     assert again["run"]["trials_cached"] == local["run"]["trials_run"]
     assert _engine_independent(again) == _engine_independent(local)
+
+
+def test_cache_lines_from_before_forking_still_load(tmp_path: Path) -> None:
+    path = tmp_path / "cache.jsonl"
+    old = {"key": "k1", "survived": False, "fell_at_s": 6.5, "wall_s": 9.0, "trial": "..."}
+    path.write_text(json.dumps(old) + "\n" + '{"key": "k2", "surv')  # + a torn last line
+    cache = TrialCache(path)
+    assert cache.known == {"k1": TrialOutcome(False, 6.5, 9.0, "", False, False)}
 
 
 def test_dp_area_of_a_known_polygon() -> None:
@@ -141,6 +169,7 @@ def test_cli_defaults_are_the_paper_protocol(tmp_path: Path) -> None:
     assert args.methods == ("proposed", "krause", "instant-cp", "zmp-mpc")
     assert args.remaining == (0.7, 0.5, 0.3) and args.directions == 12
     assert args.engine is None and args.address is None  # local pool unless an address is given
+    assert args.no_fork is False  # trials fork from the shared pre-push history by default
     assert args.func.__name__ == "cmd_sweep"
 
 
