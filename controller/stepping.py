@@ -8,7 +8,38 @@ Variables x = [U_x, U_y, tau, b_x, b_y] with tau = e^{omega T_ssp} (makes eq. 3 
 
 u0 is the support foot (ZMP assumed there), t the time since the swing started. All positions
 are in one common horizontal frame [m]; b = xi(T_ssp) - U is the CP offset at touch-down.
-The landing can never be in the past: the lower T bound is raised to t.
+The landing can never be in the past: the lower T bound is raised to t. +-inf bounds mean
+"no limit".
+
+Closed form (the default backend; ``backend="piqp"`` keeps the interior-point solver as a
+reference). Per axis, eq. 3 says the step and the offset share the touch-down CP
+c(tau) = a tau + u0, a = (xi - u0) e^{-omega t}: U + b = c. The axes only meet in tau::
+
+    V(tau) = f_x(c_x(tau)) + f_y(c_y(tau)) + w_tau/2 (tau - tau_nom)^2
+    f(c)   = min  w_F/2 (U - U_nom)^2 + w_b/2 (c - U - b_nom)^2   over U in [L(c), H(c)]
+    L(c)   = max(U_lb, c - b_ub),   H(c) = min(U_ub, c - b_lb)
+
+f is convex (partial minimum of a jointly convex QP), so V is strongly convex (w_tau > 0).
+f'(c) = lambda is the price of c in the equality; KKT at a common price gives
+U = clamp(U_nom + lambda/w_F, U_lb, U_ub) and b = clamp(b_nom + lambda/w_b, b_lb, b_ub),
+and on each regime lambda = k (c - r) is affine in c::
+
+    U and b free:        k = w_F w_b / (w_F + w_b),   r = U_nom + b_nom
+    U on its bound U*:   k = w_b,                     r = U* + b_nom
+    b on its bound b*:   k = w_F,                     r = b* + U_nom
+
+Hence V'(tau) = sum_axes a k (a tau + u0 - r) + w_tau (tau - tau_nom) is piecewise affine and
+non-decreasing; it can jump up where U and b are both on a bound (V has a kink there). The
+regime changes where U or b reaches a bound: at the four prices w_F (U_lb - U_nom),
+w_F (U_ub - U_nom), w_b (b_lb - b_nom), w_b (b_ub - b_nom), i.e. at four c (= U + b at that
+price), i.e. at four tau = (c - u0)/a per axis. tau is restricted to [tau_lb, tau_ub] and,
+per axis, to c in [U_lb + b_lb, U_ub + b_ub] (empty: infeasible, the nominal fallback).
+Walking the sorted breakpoints, the regime of each segment is read at its midpoint; the first
+segment where V' reaches >= 0 holds the optimum: the root of V' there, or the segment's left
+end when V' jumps over 0. Then U = clamp(unconstrained minimiser, L(c), H(c)), b = c - U.
+a = 0 (CP on the support foot) makes c constant: that axis has no breakpoints and only its
+feasibility counts. +-inf bounds give +-inf breakpoints, which never fall inside the range.
+Everything runs on plain floats: at 2 kHz each numpy call (~1 us) would be a large share.
 """
 
 from __future__ import annotations
@@ -25,6 +56,9 @@ import piqp
 from controller.lipm import FloatArray
 
 _LOG = logging.getLogger(__name__)
+
+_INF = math.inf
+BACKENDS = ("closed_form", "piqp")
 
 
 @dataclass(frozen=True)
@@ -125,8 +159,8 @@ def khadiv_nominal_offset(
 class SteppingSolution(NamedTuple):
     """Result of the stepping QP. Never contains NaN.
 
-    found: the solver reported an optimum; False means a fallback (nominal step and time).
-    status: solver status name or the reason of the fallback.
+    found: an optimum was found; False means a fallback (nominal step and time).
+    status: "solved" (closed form) / the piqp status name, or the reason of the fallback.
     step_xy: (2,) [m] landing position U.   t_ssp_s: SSP duration T_ssp [s] (from swing start).
     tau: e^{omega T_ssp} [-].   offset_xy: (2,) [m] CP offset b at touch-down.
     solve_time_s: wall time of the call [s].
@@ -141,27 +175,59 @@ class SteppingSolution(NamedTuple):
     solve_time_s: float
 
 
-class SteppingQp:
-    """Eq. 7 with one native piqp DenseSolver: set up on the first call, ``update()`` after.
+# One axis of the problem as plain floats, the layout every helper below unpacks:
+# (a, u0, U_nom, b_nom, U_lb, U_ub, b_lb, b_ub), a = (xi - u0) e^{-omega t} [m].
+_Axis = tuple[float, float, float, float, float, float, float, float]
+# (w_F, w_b, w_tau, U's share of a CP excess when U and b are free = w_b / (w_F + w_b),
+#  series stiffness w_F w_b / (w_F + w_b), w_F / w_b, w_b / w_F)
+_Weights = tuple[float, float, float, float, float, float, float]
+# (U_x, U_y, tau, b_x, b_y)
+_Solution5 = tuple[float, float, float, float, float]
 
-    Only the tau column of the equality matrix, the right-hand side, the linear cost and the
-    bounds change between calls; the Hessian is constant.
+STATUS_SOLVED = "solved"
+STATUS_INFEASIBLE = "infeasible: no step and offset in their boxes reach the CP at any T_ssp"
+STATUS_NON_FINITE = "non-finite input"
+STATUS_EMPTY_BOUNDS = "empty bounds (lb > ub, lb = +inf or ub = -inf, or t > t_ssp_max_s)"
+STATUS_OVERFLOW = "input out of range (e^{omega T} overflows)"
+
+
+class SteppingQp:
+    """Eq. 7, by default in closed form (module docstring); ``backend="piqp"`` for the solver.
+
+    The closed form keeps no state between calls. The piqp backend keeps one native
+    DenseSolver, set up on its first call and ``update()``-d after; a deep copy starts a fresh
+    one (the native object cannot be copied). config and omega are read once, here.
     """
 
-    def __init__(self, config: SteppingConfig | None = None, omega_per_s: float = 3.6658):
+    def __init__(
+        self,
+        config: SteppingConfig | None = None,
+        omega_per_s: float = 3.6658,
+        backend: str = "closed_form",
+    ):
         if not np.isfinite(omega_per_s) or omega_per_s <= 0.0:
             raise ValueError(f"omega_per_s={omega_per_s!r} must be finite and > 0")
+        if backend not in BACKENDS:
+            raise ValueError(f"backend={backend!r} must be one of {BACKENDS}")
         self.config = config if config is not None else SteppingConfig()
         self.omega = float(omega_per_s)
+        self.backend = backend
         cfg = self.config
-        self._weights = np.array([cfg.w_step, cfg.w_step, cfg.w_tau, cfg.w_offset, cfg.w_offset])
-        self._hess = np.asfortranarray(np.diag(self._weights))
-        self._a_eq = np.asfortranarray([[1.0, 0.0, 0.0, 1.0, 0.0], [0.0, 1.0, 0.0, 0.0, 1.0]])
-        self._b_eq = np.zeros(2)
-        self._c = np.zeros(5)
-        self._x_l = np.zeros(5)
-        self._x_u = np.zeros(5)
-        self._solver: piqp.DenseSolver | None = None
+        w_f, w_b, w_tau = float(cfg.w_step), float(cfg.w_offset), float(cfg.w_tau)
+        w_sum = w_f + w_b
+        self._weights: _Weights = (
+            w_f,
+            w_b,
+            w_tau,
+            w_b / w_sum,
+            w_f * w_b / w_sum,
+            w_f / w_b,
+            w_b / w_f,
+        )
+        self._t_ssp_min_s, self._t_ssp_max_s = float(cfg.t_ssp_min_s), float(cfg.t_ssp_max_s)
+        self._tau_min = math.exp(self.omega * cfg.t_ssp_min_s)
+        self._tau_max = math.exp(self.omega * cfg.t_ssp_max_s)
+        self._piqp = _PiqpStepping(self._weights) if backend == "piqp" else None
 
     def tau_of(self, t_ssp_s: float) -> float:
         """tau = e^{omega T_ssp}."""
@@ -184,42 +250,300 @@ class SteppingQp:
 
         xi_xy: measured CP; support_xy: support foot u0; step_nom_xy: U_nom; t_ssp_nom_s:
         T_nom (-> tau_nom); offset_nom_xy: b_nom; step/offset lb/ub: boxes on U and b.
+        Raises ValueError only if an xy argument is not two numbers.
         """
         t0 = time.perf_counter()
+        try:
+            # ndarray.tolist() is the cheapest way to plain floats; lists and wrong shapes
+            # raise somewhere in this block and take the checked path below.
+            xi_x, xi_y = xi_xy.tolist()
+            u0_x, u0_y = support_xy.tolist()
+            un_x, un_y = step_nom_xy.tolist()
+            bn_x, bn_y = offset_nom_xy.tolist()
+            s_lx, s_ly = step_lb_xy.tolist()
+            s_ux, s_uy = step_ub_xy.tolist()
+            o_lx, o_ly = offset_lb_xy.tolist()
+            o_ux, o_uy = offset_ub_xy.tolist()
+            t, t_nom = float(t_since_swing_start_s), float(t_ssp_nom_s)
+            data_sum = xi_x + xi_y + u0_x + u0_y + un_x + un_y + bn_x + bn_y + t + t_nom
+            # A lower bound of +inf (or an upper one of -inf) admits no point; NaN fails both.
+            lb_sum, ub_sum = s_lx + s_ly + o_lx + o_ly, s_ux + s_uy + o_ux + o_uy
+            inputs_ok = (
+                math.isfinite(data_sum)
+                and lb_sum < _INF
+                and ub_sum > -_INF
+                and s_lx <= s_ux
+                and s_ly <= s_uy
+                and o_lx <= o_ux
+                and o_ly <= o_uy
+            )
+        except (AttributeError, TypeError, ValueError):
+            # Converted here, the retry takes the fast path: no deeper recursion.
+            t, t_nom = float(t_since_swing_start_s), float(t_ssp_nom_s)
+            xi, u0, u_nom, b_nom, s_lb, s_ub, o_lb, o_ub = _as_xy_arrays(
+                (xi_xy, support_xy, step_nom_xy, offset_nom_xy)
+                + (step_lb_xy, step_ub_xy, offset_lb_xy, offset_ub_xy)
+            )
+            return self.solve(xi, u0, t, u_nom, t_nom, b_nom, s_lb, s_ub, o_lb, o_ub)
+        omega = self.omega
+        if not inputs_ok:
+            reason = _why_inputs_fail(data_sum, (s_lx, s_ly, s_ux, s_uy, o_lx, o_ly, o_ux, o_uy))
+        elif t > self._t_ssp_max_s:  # the foot can no longer land within T_max
+            reason = STATUS_EMPTY_BOUNDS
+        else:
+            try:
+                decay = math.exp(-omega * t)
+                tau_nom = math.exp(omega * t_nom)
+            except OverflowError:
+                decay = tau_nom = math.nan
+            # T_ssp >= t: the foot cannot land before now; e^{omega t} = 1/decay.
+            tau_lb = self._tau_min if t <= self._t_ssp_min_s else 1.0 / decay
+            a_x, a_y = (xi_x - u0_x) * decay, (xi_y - u0_y) * decay  # xi(T) - u0 = a tau
+            axis_x = (a_x, u0_x, un_x, bn_x, s_lx, s_ux, o_lx, o_ux)
+            axis_y = (a_y, u0_y, un_y, bn_y, s_ly, s_uy, o_ly, o_uy)
+            if tau_nom != tau_nom:
+                result, reason = None, STATUS_OVERFLOW
+            elif self._piqp is None:
+                result = _closed_form(axis_x, axis_y, self._weights, tau_lb, self._tau_max, tau_nom)
+                reason = STATUS_SOLVED if result is not None else STATUS_INFEASIBLE
+            else:
+                result, reason = self._piqp.solve(axis_x, axis_y, tau_lb, self._tau_max, tau_nom)
+            if result is not None:
+                step_x, step_y, tau, off_x, off_y = result
+                if math.isfinite(step_x + step_y + tau + off_x + off_y):  # never NaN out
+                    return SteppingSolution(
+                        True,
+                        reason,
+                        np.array([step_x, step_y]),
+                        math.log(tau) / omega,
+                        tau,
+                        np.array([off_x, off_y]),
+                        time.perf_counter() - t0,
+                    )
+                reason = "non-finite solution"
+        data = (xi_x, xi_y, u0_x, u0_y, un_x, un_y, bn_x, bn_y)
+        return self._fallback(reason, t0, data, t, t_nom)
+
+    def _fallback(
+        self,
+        reason: str,
+        t0: float,
+        data: tuple[float, ...],
+        t: float,
+        t_ssp_nom_s: float,
+    ) -> SteppingSolution:
+        """Nominal step and nominal time; the offset those imply by eq. 3 (b_nom if unknown).
+
+        data: (xi_x, xi_y, u0_x, u0_y, U_nom_x, U_nom_y, b_nom_x, b_nom_y), may hold NaN/inf.
+        """
         cfg = self.config
-        # Plain floats in the hot path: at 2 kHz every numpy call (~1-3 us here) counts.
-        parts = (xi_xy, support_xy, step_nom_xy, offset_nom_xy, step_lb_xy, step_ub_xy)
-        v = np.concatenate(parts + (offset_lb_xy, offset_ub_xy), dtype=float)
-        if v.shape != (16,):  # one cheap check: eight (2,) arrays make 16 numbers
-            raise ValueError(
-                f"stepping QP: xy arguments must be (2,) each, got {v.shape[0]} values"
-            )
-        xi_x, xi_y, u0_x, u0_y, un_x, un_y, bn_x, bn_y = v[:8].tolist()
-        s_lx, s_ly, s_ux, s_uy, o_lx, o_ly, o_ux, o_uy = v[8:].tolist()
-        t = float(t_since_swing_start_s)
-        decay = math.exp(-self.omega * t) if math.isfinite(t) else math.nan
-        a_x, a_y = (xi_x - u0_x) * decay, (xi_y - u0_y) * decay  # xi(T) - u0 = a tau (eq. 3)
-        data_sum = a_x + a_y + u0_x + u0_y + un_x + un_y + bn_x + bn_y + t_ssp_nom_s
-        # +-inf bounds mean "no limit"; NaN anywhere cannot be solved (NaN != NaN).
-        bounds_nan = s_lx != s_lx or s_ly != s_ly or s_ux != s_ux or s_uy != s_uy
-        bounds_nan = bounds_nan or o_lx != o_lx or o_ly != o_ly or o_ux != o_ux or o_uy != o_uy
-        if not math.isfinite(data_sum) or bounds_nan:
-            return self._fallback("non-finite input", t0, v, t, t_ssp_nom_s)
-        # T_ssp >= t: the foot cannot land before now.
-        tau_lb = math.exp(self.omega * max(cfg.t_ssp_min_s, t))
-        tau_ub = math.exp(self.omega * cfg.t_ssp_max_s)
-        if not (
-            s_lx <= s_ux and s_ly <= s_uy and o_lx <= o_ux and o_ly <= o_uy and tau_lb <= tau_ub
-        ):
-            return self._fallback(
-                "empty bounds (lb > ub, or t > t_ssp_max_s)", t0, v, t, t_ssp_nom_s
-            )
+        xi_x, xi_y, u0_x, u0_y, un_x, un_y, bn_x, bn_y = data
+        t_nom = (
+            t_ssp_nom_s if math.isfinite(t_ssp_nom_s) else 0.5 * (cfg.t_ssp_min_s + cfg.t_ssp_max_s)
+        )
+        t_ssp = min(max(t_nom, cfg.t_ssp_min_s), cfg.t_ssp_max_s)
+        tau = math.exp(self.omega * t_ssp)
+        step_x = un_x if math.isfinite(un_x) else 0.0
+        step_y = un_y if math.isfinite(un_y) else 0.0
+        try:
+            decay = math.exp(-self.omega * t) if math.isfinite(t) else 0.0
+        except OverflowError:
+            decay = _INF
+        off_x = (xi_x - u0_x) * decay * tau + u0_x - step_x
+        off_y = (xi_y - u0_y) * decay * tau + u0_y - step_y
+        if not math.isfinite(off_x):
+            off_x = bn_x if math.isfinite(bn_x) else 0.0
+        if not math.isfinite(off_y):
+            off_y = bn_y if math.isfinite(bn_y) else 0.0
+        _LOG.debug("stepping QP fallback: %s", reason)
+        return SteppingSolution(
+            False,
+            reason,
+            np.array((step_x, step_y)),
+            t_ssp,
+            tau,
+            np.array((off_x, off_y)),
+            time.perf_counter() - t0,
+        )
+
+
+def _why_inputs_fail(data_sum: float, bounds: tuple[float, ...]) -> str:
+    """The fallback reason for inputs that failed the quick checks in ``solve``."""
+    if not math.isfinite(data_sum) or any(v != v for v in bounds):
+        return STATUS_NON_FINITE
+    return STATUS_EMPTY_BOUNDS
+
+
+def _as_xy_arrays(values: tuple) -> list[FloatArray]:
+    """Each value as a (2,) float array; ValueError naming the shape otherwise."""
+    arrays = []
+    for value in values:
+        try:
+            arr = np.asarray(value, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"stepping QP: xy arguments must be (2,) each, got {value!r}") from exc
+        if arr.shape != (2,):
+            raise ValueError(f"stepping QP: xy arguments must be (2,) each, got shape {arr.shape}")
+        arrays.append(arr)
+    return arrays
+
+
+def _closed_form(
+    axis_x: _Axis, axis_y: _Axis, w: _Weights, tau_lb: float, tau_ub: float, tau_nom: float
+) -> _Solution5 | None:
+    """Eq. 7 exactly (module docstring): the tau where V' changes sign, then U and b per axis.
+
+    None if no tau in [tau_lb, tau_ub] lets both axes fit their boxes. (Builtin min/max and
+    sorted() cost several times a comparison here, hence the spelled-out conditionals.)
+    """
+    a_x, u0_x, a_y, u0_y = axis_x[0], axis_x[1], axis_y[0], axis_y[1]
+    lo_x, hi_x, knot_1x, knot_2x, c_2x, c_3x, k_1x, r_1x, k_3x, r_3x = _axis_pieces(axis_x, w)
+    lo_y, hi_y, knot_1y, knot_2y, c_2y, c_3y, k_1y, r_1y, k_3y, r_3y = _axis_pieces(axis_y, w)
+    tau_lo = lo_x if lo_x > tau_lb else tau_lb
+    if lo_y > tau_lo:
+        tau_lo = lo_y
+    tau_hi = hi_x if hi_x < tau_ub else tau_ub
+    if hi_y < tau_hi:
+        tau_hi = hi_y
+    if not tau_lo <= tau_hi:
+        return None
+    knots = []
+    if tau_lo < knot_1x < tau_hi:
+        knots.append(knot_1x)
+    if tau_lo < knot_2x < tau_hi:
+        knots.append(knot_2x)
+    if tau_lo < knot_1y < tau_hi:
+        knots.append(knot_1y)
+    if tau_lo < knot_2y < tau_hi:
+        knots.append(knot_2y)
+    knots.sort()
+    knots.append(tau_hi)
+    w_tau, k_free = w[2], w[4]
+    r_free_x, r_free_y = axis_x[2] + axis_x[3], axis_y[2] + axis_y[3]  # U_nom + b_nom
+    tau, left = tau_hi, tau_lo
+    for right in knots:
+        if right <= left:  # coinciding breakpoints: nothing between them
+            continue
+        # The regime of the open segment, read at its midpoint, makes V' affine on it.
+        mid = 0.5 * (left + right)
+        c_x = a_x * mid + u0_x
+        if c_x < c_2x:
+            k_x, r_x = k_1x, r_1x
+        elif c_x < c_3x:
+            k_x, r_x = k_free, r_free_x
+        else:
+            k_x, r_x = k_3x, r_3x
+        c_y = a_y * mid + u0_y
+        if c_y < c_2y:
+            k_y, r_y = k_1y, r_1y
+        elif c_y < c_3y:
+            k_y, r_y = k_free, r_free_y
+        else:
+            k_y, r_y = k_3y, r_3y
+        slope = a_x * k_x * (c_x - r_x) + a_y * k_y * (c_y - r_y) + w_tau * (mid - tau_nom)
+        curvature = a_x * a_x * k_x + a_y * a_y * k_y + w_tau  # > 0
+        root = mid - slope / curvature
+        if root <= right:  # V' >= 0 at the segment's right end: the optimum is in it
+            tau = root if root > left else left  # left: V' jumps over 0 there
+            break
+        left = right
+    step_x, off_x = _axis_split(tau, axis_x, w)
+    step_y, off_y = _axis_split(tau, axis_y, w)
+    return step_x, step_y, tau, off_x, off_y
+
+
+def _axis_pieces(
+    axis: _Axis, w: _Weights
+) -> tuple[float, float, float, float, float, float, float, float, float, float]:
+    """One axis' price lambda(c) = f'(c) as affine pieces lambda = k (c - r), and their taus.
+
+    Returns (tau_lo, tau_hi, knot, knot, c_2, c_3, k_1, r_1, k_3, r_3): lambda = k_1 (c - r_1)
+    on [c_lo, c_2], the free piece w_F w_b/(w_F + w_b) (c - U_nom - b_nom) on [c_2, c_3]
+    (empty when c_2 = c_3: U and b are both on bounds there and lambda jumps), k_3 (c - r_3)
+    on [c_3, c_hi]. [c_lo, c_hi] = [U_lb + b_lb, U_ub + b_ub] is where the axis is feasible;
+    [tau_lo, tau_hi] and the knots are where c = a tau + u0 meets c_lo, c_hi, c_2 and c_3.
+    Going up in price from -inf, U and b leave their lower bounds at w_F (U_lb - U_nom) and
+    w_b (b_lb - b_nom): the later one ends piece 1, the one that left first is piece 1's free
+    variable. Piece 3 mirrors this with the upper bounds.
+    """
+    a, u0, un, bn, u_lb, u_ub, b_lb, b_ub = axis
+    w_f, w_b = w[0], w[1]
+    if w_f * (u_lb - un) >= w_b * (b_lb - bn):  # b leaves b_lb first: U still on U_lb
+        b_there = bn + w[5] * (u_lb - un)  # b at the price where U leaves U_lb
+        c_2 = u_lb + (b_there if b_there < b_ub else b_ub)
+        k_1, r_1 = w_b, u_lb + bn
+    else:  # U leaves U_lb first: b still on b_lb
+        u_there = un + w[6] * (b_lb - bn)
+        c_2 = b_lb + (u_there if u_there < u_ub else u_ub)
+        k_1, r_1 = w_f, b_lb + un
+    if w_f * (u_ub - un) <= w_b * (b_ub - bn):  # U reaches U_ub first: b still free
+        b_there = bn + w[5] * (u_ub - un)
+        c_3 = u_ub + (b_there if b_there > b_lb else b_lb)
+        k_3, r_3 = w_b, u_ub + bn
+    else:  # b reaches b_ub first: U still free
+        u_there = un + w[6] * (b_ub - bn)
+        c_3 = b_ub + (u_there if u_there > u_lb else u_lb)
+        k_3, r_3 = w_f, b_ub + un
+    c_lo, c_hi = u_lb + b_lb, u_ub + b_ub  # no inf - inf: lb < +inf and ub > -inf
+    # A tiny a overflows these to +-inf: outside every range, as it should be.
+    if a > 0.0:
+        lo, hi, knot_1, knot_2 = (c_lo - u0) / a, (c_hi - u0) / a, (c_2 - u0) / a, (c_3 - u0) / a
+    elif a < 0.0:
+        lo, hi, knot_1, knot_2 = (c_hi - u0) / a, (c_lo - u0) / a, (c_3 - u0) / a, (c_2 - u0) / a
+    elif c_lo <= u0 <= c_hi:  # a = 0: c = u0 for every tau, no knots (+inf is outside)
+        lo, hi, knot_1, knot_2 = -_INF, _INF, _INF, _INF
+    else:
+        lo, hi, knot_1, knot_2 = _INF, -_INF, _INF, _INF
+    return lo, hi, knot_1, knot_2, c_2, c_3, k_1, r_1, k_3, r_3
+
+
+def _axis_split(tau: float, axis: _Axis, w: _Weights) -> tuple[float, float]:
+    """(U, b) of one axis at tau: the minimiser of its cost on U + b = c(tau), clamped."""
+    a, u0, un, bn, u_lb, u_ub, b_lb, b_ub = axis
+    c = a * tau + u0
+    step = un + w[3] * (c - un - bn)
+    low = c - b_ub if c - b_ub > u_lb else u_lb
+    high = c - b_lb if c - b_lb < u_ub else u_ub
+    if step < low:
+        step = low
+    if step > high:  # after low: at a feasible edge low = high up to rounding
+        step = high
+    return step, c - step
+
+
+class _PiqpStepping:
+    """The reference backend: eq. 7 as a 5-variable QP in one native piqp DenseSolver.
+
+    Only the tau column of the equality matrix, the right-hand side, the linear cost and the
+    bounds change between calls; the Hessian is constant.
+    """
+
+    def __init__(self, weights: _Weights):
+        w_f, w_b, w_tau = weights[0], weights[1], weights[2]
+        self._weights = weights
+        self._w = np.array([w_f, w_f, w_tau, w_b, w_b])
+        self._hess = np.asfortranarray(np.diag(self._w))
+        self._a_eq = np.asfortranarray([[1.0, 0.0, 0.0, 1.0, 0.0], [0.0, 1.0, 0.0, 0.0, 1.0]])
+        self._b_eq = np.zeros(2)
+        self._c = np.zeros(5)
+        self._x_l = np.zeros(5)
+        self._x_u = np.zeros(5)
+        self._solver: piqp.DenseSolver | None = None
+
+    def __deepcopy__(self, memo: dict) -> _PiqpStepping:
+        return _PiqpStepping(self._weights)  # the native solver cannot be copied: start afresh
+
+    def solve(
+        self, axis_x: _Axis, axis_y: _Axis, tau_lb: float, tau_ub: float, tau_nom: float
+    ) -> tuple[_Solution5 | None, str]:
+        """(solution or None, piqp status name or the reason of the failure)."""
+        a_x, u0_x, un_x, bn_x, s_lx, s_ux, o_lx, o_ux = axis_x
+        a_y, u0_y, un_y, bn_y, s_ly, s_uy, o_ly, o_uy = axis_y
         x_l, x_u, c, a_eq, b_eq = self._x_l, self._x_u, self._c, self._a_eq, self._b_eq
         x_l[:] = (s_lx, s_ly, tau_lb, o_lx, o_ly)
         x_u[:] = (s_ux, s_uy, tau_ub, o_ux, o_uy)
-        w_s, w_o = cfg.w_step, cfg.w_offset
-        tau_nom = math.exp(self.omega * t_ssp_nom_s)
-        c[:] = (-w_s * un_x, -w_s * un_y, -cfg.w_tau * tau_nom, -w_o * bn_x, -w_o * bn_y)
+        c[:] = (un_x, un_y, tau_nom, bn_x, bn_y)
+        c *= -self._w
         a_eq[:, 2] = (-a_x, -a_y)
         b_eq[:] = (u0_x, u0_y)
         try:
@@ -230,50 +554,29 @@ class SteppingQp:
                 st.num_threads = 1
                 st.eps_abs = 1e-10  # 5 variables: full accuracy costs no extra iteration
                 st.eps_rel = 0.0
+                # The default relative duality gap stops early when the weights are small
+                # (up to 6e-6 m off the closed form); absolute 1e-10 agrees to < 1e-7.
+                st.eps_duality_gap_abs = 1e-10
+                st.eps_duality_gap_rel = 0.0
                 self._solver.setup(self._hess, c, a_eq, b_eq, None, None, None, x_l, x_u)
             else:
                 self._solver.update(c=c, A=a_eq, b=b_eq, x_l=x_l, x_u=x_u)
             status = self._solver.solve()
-            x = self._solver.result.x
+            x = self._solver.result.x.tolist()
         except Exception as exc:  # the 2 kHz loop must never raise
             _LOG.warning("stepping QP raised %r; using fallback", exc)
-            return self._fallback("solver exception", t0, v, t, t_ssp_nom_s)
-        tau = float(x[2])
-        if status != piqp.PIQP_SOLVED or not math.isfinite(float(x.sum())) or tau <= 0.0:
-            return self._fallback(status.name, t0, v, t, t_ssp_nom_s)
-        return SteppingSolution(
-            True,
-            status.name,
-            x[0:2].copy(),
-            math.log(tau) / self.omega,
-            tau,
-            x[3:5].copy(),
-            time.perf_counter() - t0,
-        )
-
-    def _fallback(
-        self, reason: str, t0: float, v: FloatArray, t: float, t_ssp_nom_s: float
-    ) -> SteppingSolution:
-        """Nominal step and nominal time; the offset those imply by eq. 3 (b_nom if unknown)."""
-        cfg = self.config
-        xi, u0, u_nom, b_nom = v[0:2], v[2:4], v[4:6], v[6:8]
-        t_nom = (
-            t_ssp_nom_s if math.isfinite(t_ssp_nom_s) else 0.5 * (cfg.t_ssp_min_s + cfg.t_ssp_max_s)
-        )
-        t_ssp = min(max(t_nom, cfg.t_ssp_min_s), cfg.t_ssp_max_s)
-        tau = math.exp(self.omega * t_ssp)
-        step = np.where(np.isfinite(u_nom), u_nom, 0.0)
-        decay = math.exp(-self.omega * t) if math.isfinite(t) else 0.0
-        offset = (xi - u0) * decay * tau + u0 - step
-        offset = np.where(np.isfinite(offset), offset, np.where(np.isfinite(b_nom), b_nom, 0.0))
-        _LOG.debug("stepping QP fallback: %s", reason)
-        return SteppingSolution(False, reason, step, t_ssp, tau, offset, time.perf_counter() - t0)
+            return None, "solver exception"
+        if status != piqp.PIQP_SOLVED or not math.isfinite(sum(x)) or x[2] <= 0.0:
+            return None, str(status.name)
+        return (x[0], x[1], x[2], x[3], x[4]), str(status.name)
 
 
-def benchmark_stepping(n_solves: int = 2000, seed: int = 0) -> dict[str, float]:
+def benchmark_stepping(
+    n_solves: int = 2000, seed: int = 0, backend: str = "closed_form"
+) -> dict[str, float]:
     """Time ``n_solves`` stepping-QP solves on random push-like instances (p50/p99 in us)."""
     rng = np.random.default_rng(seed)
-    qp = SteppingQp(SteppingConfig())
+    qp = SteppingQp(SteppingConfig(), backend=backend)
     times, n_found = [], 0
     omega, support = qp.omega, np.array([0.0, 0.1225])
     for _ in range(n_solves):
