@@ -10,10 +10,15 @@ transfer inside the DSP needs time); 0.95 leaves 15 ms of a 0.3 s DSP.
 Gains. With s = ||S||^2 the authors' K_s = diag(250, 100), D_s = 50 give S ~ K/D e = 0.1 for a
 2 cm error, i.e. s = 0.01 -- nothing like the paper's 0.3 -> 0.14 s DSP (s ~ 0.53, Fig. 4a),
 which their code reached by a different law (||S|| in seconds, removed from each DSP half).
-For the paper's law, ``gain_for_target_scale(0.5333, 0.02, 0.1, 50)`` = 1838: the defaults
-K_s = (1840, 740) (the authors' x:y ratio 2.5), D_s = 50 give s = 0.534 (T_dsp 0.140 s) for a
-constant 2 cm x error over the whole 0.1 s fix window. The real error grows during the window,
-so the integrator should re-tune K_s against the simulated Fig. 4(a) case.
+For the paper's law, ``gain_for_target_scale(0.5333, 0.02, 0.1, 50)`` = 1838 would give
+s = 0.534 (T_dsp 0.140 s) for a constant 2 cm x error over the whole 0.1 s fix window. The real
+error grows from zero during the window, so K_s was tuned on the simulated Fig. 4(a) case
+(225 N × 0.2 s toward −x at 30 % SSP left; the walking controller latches the stepping QP's
+nominals at the freeze, so the error is the CP's drift, not 50 Hz re-planning jitter). DSP
+after the pushed step, in one run each: K_x = 1840 → 0.224 s, 2100 → 0.193 s, 2300 → 0.170 s,
+2500 → 0.147 s, 2700 → 0.121 s (and the next DSP then collapses to 15 ms). Defaults:
+K_s = (2500, 1000) (the authors' x:y ratio 2.5), D_s = 50 — the paper's 0.14 s within 1 cs.
+Unpushed steps then get s ≈ 0.05 from their few-mm CP drift (DSP ≈ 0.285 s instead of 0.3).
 """
 
 from __future__ import annotations
@@ -30,7 +35,7 @@ from controller.lipm import FloatArray
 class DspScalerConfig:
     """Gains of eq. 8. k_s [1/(m s)], d_s [1/s] per axis (x, y); s_max dimensionless < 1."""
 
-    k_s: tuple[float, float] = (1840.0, 740.0)
+    k_s: tuple[float, float] = (2500.0, 1000.0)
     d_s: tuple[float, float] = (50.0, 50.0)
     s_max: float = 0.95
     enabled: bool = True

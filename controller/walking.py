@@ -120,6 +120,7 @@ class WalkingController:
         self._mpc_first = ((0.0,) * 4,) * 3
         self._f_des: np.ndarray | None = None  # current swing target [m]
         self._f_fix: np.ndarray | None = None
+        self._fix_problem: tuple[np.ndarray, ...] | None = None
         self._liftoff: np.ndarray | None = None
         self._liftoff_yaw = 0.0
         self._ssp_step = -1
@@ -286,6 +287,7 @@ class WalkingController:
                 self._liftoff_yaw = self._foot_yaw(swing_side)
                 self._f_des = np.asarray(self.schedule.landing_xy(k), dtype=float).copy()
                 self._f_fix = None
+                self._fix_problem = None
             t_sw = phase.t_in_phase_s
             t_ssp = phase.duration_s
             frozen = t_sw >= t_ssp - cfg.fix_margin_s
@@ -294,7 +296,7 @@ class WalkingController:
             assert f_des is not None
             if self.stepping is not None and adjustable:
                 f_opt, t_ssp_opt, step_found, step_time = self._stepping_qp(
-                    k, xi, t_sw, df1, swing_side
+                    k, xi, t_sw, df1, swing_side, frozen
                 )
                 if not frozen:
                     f_des = self._f_des = f_opt
@@ -493,11 +495,53 @@ class WalkingController:
         return st.t_dsp_in_s + st.t_dsp_out_s
 
     def _stepping_qp(
-        self, k: int, xi: np.ndarray, t_sw: float, df1: np.ndarray, swing_side: str
+        self,
+        k: int,
+        xi: np.ndarray,
+        t_sw: float,
+        df1: np.ndarray,
+        swing_side: str,
+        frozen: bool,
     ) -> tuple[np.ndarray, float, bool, float]:
         assert self.stepping is not None and self._mpc is not None
         st = self.schedule.step(k)
         u0x, u0y = st.support_xy
+        if frozen and self._fix_problem is not None:
+            problem = self._fix_problem
+        else:
+            problem = self._stepping_problem(k, df1, swing_side, u0x)
+            # After the freeze the QP only feeds the DSP scaler (eq. 8): its nominals and
+            # boxes are latched at the freeze, so F_opt − F_fix measures how far the CP has
+            # drifted since, not the MPC re-planning a step that can no longer move (ΔF₁
+            # and the predicted CP change every 20 ms and made F_opt jitter by ~1 cm).
+            if frozen:
+                self._fix_problem = problem
+        f_nom_a, b_nom_a, f_lb, f_ub, b_lb, b_ub = problem
+        u0 = np.array((u0x, u0y))
+        t_nom = self.t_ssp_nominal_s
+        sol = self.stepping.solve(xi, u0, t_sw, f_nom_a, t_nom, b_nom_a, f_lb, f_ub, b_lb, b_ub)
+        if not sol.found:
+            # Under a large push the nominal offset (from the MPC, which plans ZMP motion the
+            # end-of-step model of eq. 3 does not know) can make eq. 7 infeasible. Dropping
+            # the box on b keeps the problem feasible (U and τ are still bounded) and still
+            # penalises b − b_nom; the failure stays counted in the telemetry.
+            relaxed = self.stepping.solve(
+                xi, u0, t_sw, f_nom_a, t_nom, b_nom_a, f_lb, f_ub, b_nom_a - 10.0, b_nom_a + 10.0
+            )
+            if relaxed.found:
+                return (
+                    relaxed.step_xy,
+                    relaxed.t_ssp_s,
+                    False,
+                    sol.solve_time_s + relaxed.solve_time_s,
+                )
+        return sol.step_xy, sol.t_ssp_s, sol.found, sol.solve_time_s
+
+    def _stepping_problem(
+        self, k: int, df1: np.ndarray, swing_side: str, u0x: float
+    ) -> tuple[np.ndarray, ...]:
+        """Eq. 7's nominals and boxes for step k now: (F_nom, b_nom, U_lb, U_ub, b_lb, b_ub)."""
+        assert self._mpc is not None
         t_end = self.schedule.t_ssp_end_s(k)
         (dfx, dfy) = df1.tolist()
         f_nom, b_nom = stepping_nominals(
@@ -515,29 +559,14 @@ class WalkingController:
         reach = self.config.max_step_x_m
         flx = min(max(flx, u0x - reach), u0x + reach)
         fux = max(min(fux, u0x + reach), flx)
-        u0 = np.array((u0x, u0y))
-        f_nom_a, b_nom_a = np.array(f_nom), np.array(b_nom)
-        f_lb, f_ub = np.array((flx, fly)), np.array((fux, fuy))
-        t_nom = self.t_ssp_nominal_s
-        sol = self.stepping.solve(
-            xi, u0, t_sw, f_nom_a, t_nom, b_nom_a, f_lb, f_ub, np.array(b_lb), np.array(b_ub)
+        return (
+            np.array(f_nom),
+            np.array(b_nom),
+            np.array((flx, fly)),
+            np.array((fux, fuy)),
+            np.array(b_lb),
+            np.array(b_ub),
         )
-        if not sol.found:
-            # Under a large push the nominal offset (from the MPC, which plans ZMP motion the
-            # end-of-step model of eq. 3 does not know) can make eq. 7 infeasible. Dropping
-            # the box on b keeps the problem feasible (U and τ are still bounded) and still
-            # penalises b − b_nom; the failure stays counted in the telemetry.
-            relaxed = self.stepping.solve(
-                xi, u0, t_sw, f_nom_a, t_nom, b_nom_a, f_lb, f_ub, b_nom_a - 10.0, b_nom_a + 10.0
-            )
-            if relaxed.found:
-                return (
-                    relaxed.step_xy,
-                    relaxed.t_ssp_s,
-                    False,
-                    sol.solve_time_s + relaxed.solve_time_s,
-                )
-        return sol.step_xy, sol.t_ssp_s, sol.found, sol.solve_time_s
 
     @property
     def t_ssp_nominal_s(self) -> float:
