@@ -26,6 +26,7 @@ class CompareJob:
     remaining_fraction: float
     max_force_n: float
     resolution_n: float
+    fork: bool = True  # trials forked from one pre-push history per job (same results)
 
 
 def run_job(job: CompareJob) -> tuple[CompareJob, Bisection]:
@@ -37,6 +38,7 @@ def run_job(job: CompareJob) -> tuple[CompareJob, Bisection]:
         hi_n=job.max_force_n,
         resolution_n=job.resolution_n,
         duration_s=PUSH_DURATION_S,
+        fork=job.fork,
     )
     return job, result
 
@@ -75,6 +77,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
             remaining_fraction=args.remaining,
             max_force_n=args.max_force_n,
             resolution_n=args.resolution_ns / PUSH_DURATION_S,
+            fork=not args.no_fork,
         )
         for m in methods
     ]
@@ -103,4 +106,10 @@ def add_compare_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore
     p.add_argument("--dsp-scaler", type=_on_off, default=False, metavar="on|off")
     p.add_argument("--t-dsp", type=float, default=0.3, help="nominal double support [s]")
     p.add_argument("--workers", type=int, default=0, help="processes (default: one per core)")
+    p.add_argument(
+        "--no-fork",
+        action="store_true",
+        help="simulate every trial from t = 0 instead of forking it from the shared pre-push "
+        "history (same results, ~3x slower)",
+    )
     p.set_defaults(func=cmd_compare)

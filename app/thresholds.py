@@ -4,6 +4,11 @@ A trial pushes the pelvis for `duration_s` at a given moment of step 4's SSP and
 survived when the robot has not fallen `SURVIVE_AFTER_S` after the push ended. Bisection on
 the force assumes every weaker push is survived too; callers that care (the sweep) re-check a
 few forces below the answer.
+
+All trials of one bisection share the walk up to the push: with `fork=True` it is simulated
+once per process and every trial forked from it (app/fork_at_push.py; same results, ~3x less
+simulation). Forking is opt-in here because it needs a process whose other threads hold no
+state the child needs (a pool worker, not e.g. a test process running a server thread).
 """
 
 from __future__ import annotations
@@ -12,6 +17,7 @@ import dataclasses
 from dataclasses import dataclass, field
 
 from app.episode import EpisodeConfig, run_episode
+from app.fork_at_push import run_forked
 from app.pushes import Push
 from app.session import SessionConfig, paper_push_start_s
 
@@ -38,7 +44,9 @@ class PushTrial:
         return EpisodeConfig(session=s, duration_s=s.pushes[0].end_s + SURVIVE_AFTER_S)
 
 
-def survives(trial: PushTrial) -> bool:
+def survives(trial: PushTrial, *, fork: bool = False) -> bool:
+    if fork:
+        return run_forked(trial.episode()).result.survived
     return run_episode(trial.episode()).survived
 
 
@@ -64,12 +72,17 @@ def max_endurable_force(
     hi_n: float = 800.0,
     resolution_n: float = 5.0,
     duration_s: float = 0.2,
+    fork: bool = False,
 ) -> Bisection:
-    """Bisect the force in [lo_n, hi_n] to `resolution_n` (lo is assumed survived)."""
+    """Bisect the force in [lo_n, hi_n] to `resolution_n` (lo is assumed survived).
+
+    fork: fork every trial from one simulated pre-push history (see the module docstring).
+    """
     trials: list[tuple[float, bool]] = []
 
     def ok(force: float) -> bool:
-        result = survives(PushTrial(base, direction_deg, remaining_fraction, force, duration_s))
+        trial = PushTrial(base, direction_deg, remaining_fraction, force, duration_s)
+        result = survives(trial, fork=fork)
         trials.append((force, result))
         return result
 
