@@ -30,15 +30,21 @@ and on each regime lambda = k (c - r) is affine in c::
 
 Hence V'(tau) = sum_axes a k (a tau + u0 - r) + w_tau (tau - tau_nom) is piecewise affine and
 non-decreasing; it can jump up where U and b are both on a bound (V has a kink there). The
-regime changes where U or b reaches a bound: at the four prices w_F (U_lb - U_nom),
-w_F (U_ub - U_nom), w_b (b_lb - b_nom), w_b (b_ub - b_nom), i.e. at four c (= U + b at that
-price), i.e. at four tau = (c - u0)/a per axis. tau is restricted to [tau_lb, tau_ub] and,
-per axis, to c in [U_lb + b_lb, U_ub + b_ub] (empty: infeasible, the nominal fallback).
-Walking the sorted breakpoints, the regime of each segment is read at its midpoint; the first
-segment where V' reaches >= 0 holds the optimum: the root of V' there, or the segment's left
-end when V' jumps over 0. Then U = clamp(unconstrained minimiser, L(c), H(c)), b = c - U.
-a = 0 (CP on the support foot) makes c constant: that axis has no breakpoints and only its
-feasibility counts. +-inf bounds give +-inf breakpoints, which never fall inside the range.
+regime changes where U or b reaches a bound: at the prices w_F (U_lb - U_nom),
+w_b (b_lb - b_nom) (leaving the lower bounds) and w_F (U_ub - U_nom), w_b (b_ub - b_nom)
+(reaching the upper ones). Below the lower two both sit on their lower bounds, c = U_lb + b_lb;
+above the upper two on their upper ones, c = U_ub + b_ub: the axis is feasible only for c in
+[U_lb + b_lb, U_ub + b_ub]. In between, lambda(c) has three pieces split at c_2 and c_3 (U + b
+at the later lower and the earlier upper price): one variable free, both free, one free
+(the middle one is empty when a variable reaches its upper bound before the other leaves its
+lower one: then lambda jumps at c_2 = c_3). c = a tau + u0 turns these into a feasible tau
+interval and two breakpoints per axis. Intersected with [tau_lb, tau_ub] (empty: infeasible,
+the nominal fallback), the sorted breakpoints cut tau into at most five segments; the piece
+of each axis is read at the segment midpoint. The first segment where V' reaches >= 0 holds
+the optimum: the root of V' there, or the segment's left end when V' jumps over 0. Then
+U = clamp(unconstrained minimiser, L(c), H(c)) and b = c - U per axis. a = 0 (CP on the
+support foot) makes c constant: that axis has no breakpoints and only its feasibility counts.
++-inf bounds give +-inf breakpoints, which never fall inside the range.
 Everything runs on plain floats: at 2 kHz each numpy call (~1 us) would be a large share.
 """
 
@@ -58,6 +64,7 @@ from controller.lipm import FloatArray
 _LOG = logging.getLogger(__name__)
 
 _INF = math.inf
+_new_tuple = tuple.__new__
 BACKENDS = ("closed_form", "piqp")
 
 
@@ -179,7 +186,7 @@ class SteppingSolution(NamedTuple):
 # (a, u0, U_nom, b_nom, U_lb, U_ub, b_lb, b_ub), a = (xi - u0) e^{-omega t} [m].
 _Axis = tuple[float, float, float, float, float, float, float, float]
 # (w_F, w_b, w_tau, U's share of a CP excess when U and b are free = w_b / (w_F + w_b),
-#  series stiffness w_F w_b / (w_F + w_b), w_F / w_b, w_b / w_F)
+#  series stiffness w_F w_b / (w_F + w_b), 1 / w_F, 1 / w_b)
 _Weights = tuple[float, float, float, float, float, float, float]
 # (U_x, U_y, tau, b_x, b_y)
 _Solution5 = tuple[float, float, float, float, float]
@@ -221,8 +228,8 @@ class SteppingQp:
             w_tau,
             w_b / w_sum,
             w_f * w_b / w_sum,
-            w_f / w_b,
-            w_b / w_f,
+            1.0 / w_f,
+            1.0 / w_b,
         )
         self._t_ssp_min_s, self._t_ssp_max_s = float(cfg.t_ssp_min_s), float(cfg.t_ssp_max_s)
         self._tau_min = math.exp(self.omega * cfg.t_ssp_min_s)
@@ -311,14 +318,18 @@ class SteppingQp:
             if result is not None:
                 step_x, step_y, tau, off_x, off_y = result
                 if math.isfinite(step_x + step_y + tau + off_x + off_y):  # never NaN out
-                    return SteppingSolution(
-                        True,
-                        reason,
-                        np.array([step_x, step_y]),
-                        math.log(tau) / omega,
-                        tau,
-                        np.array([off_x, off_y]),
-                        time.perf_counter() - t0,
+                    # tuple.__new__ is what the NamedTuple constructor calls, minus ~0.4 us
+                    return _new_tuple(
+                        SteppingSolution,
+                        (
+                            True,
+                            reason,
+                            np.array([step_x, step_y]),
+                            math.log(tau) / omega,
+                            tau,
+                            np.array([off_x, off_y]),
+                            time.perf_counter() - t0,
+                        ),
                     )
                 reason = "non-finite solution"
         data = (xi_x, xi_y, u0_x, u0_y, un_x, un_y, bn_x, bn_y)
@@ -447,8 +458,8 @@ def _closed_form(
             tau = root if root > left else left  # left: V' jumps over 0 there
             break
         left = right
-    step_x, off_x = _axis_split(tau, axis_x, w)
-    step_y, off_y = _axis_split(tau, axis_y, w)
+    step_x, off_x = _axis_split(tau, axis_x, w[3])
+    step_y, off_y = _axis_split(tau, axis_y, w[3])
     return step_x, step_y, tau, off_x, off_y
 
 
@@ -467,21 +478,24 @@ def _axis_pieces(
     variable. Piece 3 mirrors this with the upper bounds.
     """
     a, u0, un, bn, u_lb, u_ub, b_lb, b_ub = axis
-    w_f, w_b = w[0], w[1]
-    if w_f * (u_lb - un) >= w_b * (b_lb - bn):  # b leaves b_lb first: U still on U_lb
-        b_there = bn + w[5] * (u_lb - un)  # b at the price where U leaves U_lb
+    w_f, w_b, _, _, _, per_w_f, per_w_b = w
+    # prices where U and b leave their lower bounds (U = U_nom + lambda/w_F, b likewise)
+    price_u, price_b = w_f * (u_lb - un), w_b * (b_lb - bn)
+    if price_u >= price_b:  # b leaves b_lb first: U still on U_lb
+        b_there = bn + price_u * per_w_b  # b at the price where U leaves U_lb
         c_2 = u_lb + (b_there if b_there < b_ub else b_ub)
         k_1, r_1 = w_b, u_lb + bn
     else:  # U leaves U_lb first: b still on b_lb
-        u_there = un + w[6] * (b_lb - bn)
+        u_there = un + price_b * per_w_f
         c_2 = b_lb + (u_there if u_there < u_ub else u_ub)
         k_1, r_1 = w_f, b_lb + un
-    if w_f * (u_ub - un) <= w_b * (b_ub - bn):  # U reaches U_ub first: b still free
-        b_there = bn + w[5] * (u_ub - un)
+    price_u, price_b = w_f * (u_ub - un), w_b * (b_ub - bn)  # ... reach their upper bounds
+    if price_u <= price_b:  # U reaches U_ub first: b still free
+        b_there = bn + price_u * per_w_b
         c_3 = u_ub + (b_there if b_there > b_lb else b_lb)
         k_3, r_3 = w_b, u_ub + bn
     else:  # b reaches b_ub first: U still free
-        u_there = un + w[6] * (b_ub - bn)
+        u_there = un + price_b * per_w_f
         c_3 = b_ub + (u_there if u_there > u_lb else u_lb)
         k_3, r_3 = w_f, b_ub + un
     c_lo, c_hi = u_lb + b_lb, u_ub + b_ub  # no inf - inf: lb < +inf and ub > -inf
@@ -497,17 +511,15 @@ def _axis_pieces(
     return lo, hi, knot_1, knot_2, c_2, c_3, k_1, r_1, k_3, r_3
 
 
-def _axis_split(tau: float, axis: _Axis, w: _Weights) -> tuple[float, float]:
-    """(U, b) of one axis at tau: the minimiser of its cost on U + b = c(tau), clamped."""
+def _axis_split(tau: float, axis: _Axis, u_share: float) -> tuple[float, float]:
+    """(U, b) of one axis at tau: its free minimiser clamped into [L(c), H(c)], b = c - U."""
     a, u0, un, bn, u_lb, u_ub, b_lb, b_ub = axis
     c = a * tau + u0
-    step = un + w[3] * (c - un - bn)
-    low = c - b_ub if c - b_ub > u_lb else u_lb
-    high = c - b_lb if c - b_lb < u_ub else u_ub
-    if step < low:
-        step = low
-    if step > high:  # after low: at a feasible edge low = high up to rounding
-        step = high
+    step = un + u_share * (c - un - bn)
+    if step < u_lb or step < c - b_ub:
+        step = u_lb if u_lb > c - b_ub else c - b_ub
+    if step > u_ub or step > c - b_lb:  # after the lower clamp: at a feasible edge L = H
+        step = u_ub if u_ub < c - b_lb else c - b_lb
     return step, c - step
 
 
