@@ -202,8 +202,8 @@ class SteppingQp:
     """Eq. 7, by default in closed form (module docstring); ``backend="piqp"`` for the solver.
 
     The closed form keeps no state between calls. The piqp backend keeps one native
-    DenseSolver, set up on its first call and ``update()``-d after; a deep copy starts a fresh
-    one (the native object cannot be copied). config and omega are read once, here.
+    DenseSolver, set up on its first call and ``update()``-d after; a deep copy or a pickle
+    starts a fresh one (the native object can be neither). config and omega are read once, here.
     """
 
     def __init__(
@@ -542,8 +542,9 @@ class _PiqpStepping:
         self._x_u = np.zeros(5)
         self._solver: piqp.DenseSolver | None = None
 
-    def __deepcopy__(self, memo: dict) -> _PiqpStepping:
-        return _PiqpStepping(self._weights)  # the native solver cannot be copied: start afresh
+    def __getstate__(self) -> dict:
+        # The native solver can be neither copied nor pickled: a copy sets up its own.
+        return {**self.__dict__, "_solver": None}
 
     def solve(
         self, axis_x: _Axis, axis_y: _Axis, tau_lb: float, tau_ub: float, tau_nom: float

@@ -8,6 +8,7 @@ drawn to hit every regime.
 from __future__ import annotations
 
 import copy
+import pickle
 from collections import Counter
 
 import numpy as np
@@ -428,16 +429,17 @@ def test_cp_on_the_support_foot_keeps_the_nominal_time_and_splits_by_weight() ->
     np.testing.assert_allclose(sol.offset_xy, b_nom + excess * 300.0 / 900.0, atol=1e-15)
 
 
-def test_deepcopy_works_and_the_copy_solves_the_same() -> None:
+@pytest.mark.parametrize("backend", ["closed_form", "piqp"])
+def test_deepcopy_and_pickle_work_and_the_copy_solves_the_same(backend) -> None:
     xi, t = _undisturbed_cp(0.2) + np.array([0.03, -0.02]), 0.2
-    for backend in ("closed_form", "piqp"):
-        qp = SteppingQp(omega_per_s=OMEGA, backend=backend)
-        first = _solve(qp, xi, t)  # the piqp backend now holds a native solver
-        twin = copy.deepcopy(qp)
+    qp = SteppingQp(omega_per_s=OMEGA, backend=backend)
+    first = _solve(qp, xi, t)  # the piqp backend now holds a native solver
+    for twin in (copy.deepcopy(qp), pickle.loads(pickle.dumps(qp))):
         again = _solve(twin, xi, t)
         assert first.found and again.found
         np.testing.assert_allclose(again.step_xy, first.step_xy, atol=1e-12)
         assert again.tau == pytest.approx(first.tau, rel=1e-12)
+    assert _solve(qp, xi, t).tau == pytest.approx(first.tau, rel=1e-9)  # original still works
 
 
 def test_unsolvable_numbers_fall_back_without_raising() -> None:
