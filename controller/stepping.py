@@ -318,7 +318,7 @@ class SteppingQp:
             if result is not None:
                 step_x, step_y, tau, off_x, off_y = result
                 if math.isfinite(step_x + step_y + tau + off_x + off_y):  # never NaN out
-                    # tuple.__new__ is what the NamedTuple constructor calls, minus ~0.4 us
+                    # The NamedTuple constructor only wraps tuple.__new__ (~0.4 us a call).
                     return _new_tuple(
                         SteppingSolution,
                         (
