@@ -121,6 +121,7 @@ class WalkingController:
         self._f_des: np.ndarray | None = None  # current swing target [m]
         self._f_fix: np.ndarray | None = None
         self._fix_problem: tuple[np.ndarray, ...] | None = None
+        self._stance_hold: dict[str, tuple[float, float, float]] = {}
         self._liftoff: np.ndarray | None = None
         self._liftoff_yaw = 0.0
         self._ssp_step = -1
@@ -318,9 +319,17 @@ class WalkingController:
             self.scaler.update(cfg.dt_s, False, _ZERO2, _ZERO2)
             if phase.name == "dsp_out" and self._landed_step != k and 0 <= k:
                 # Touchdown: the landing is where the foot is; the next DSP may be scaled.
+                # A foot still in the air (a long step at the leg's reach lands late) is
+                # taken at its target, and its leg keeps reaching there (the stance hold).
                 self._landed_step = k
                 side = "r" if self.schedule.step(k).support == "L" else "l"
-                landed = self._sole_xy(side)
+                touching = meas.contact_left if side == "l" else meas.contact_right
+                if touching or self._f_des is None:
+                    landed = self._sole_xy(side)
+                else:
+                    landed = self._f_des.copy()
+                    x, y = landed.tolist()
+                    self._stance_hold[side] = (x, y, self._target_yaw(k))
                 self.landings[k] = landed
                 if k + 1 < self.schedule.n_steps:
                     self.schedule.set_landing(k, landed)
@@ -367,8 +376,19 @@ class WalkingController:
                     )
                     q_next = leg_ik_floats(side, pel_p, pel_r, ankle_p, ankle_r)
             else:
-                sx, sy = self._feet_xy[side].tolist()
-                ankle_p, ankle_r = ankle_pose_for_sole_floats(sx, sy, 0.0, self._foot_yaw(side))
+                # A stance foot is held where it is while it touches the floor (so the leg
+                # never fights a foot that slipped), and at its last contact pose (or its
+                # landing target) while it does not: an unloaded foot otherwise drifts
+                # with the leg, and nothing brings it back.
+                if meas.contact_left if side == "l" else meas.contact_right:
+                    sx, sy = self._feet_xy[side].tolist()
+                    syaw = self._foot_yaw(side)
+                    self._stance_hold[side] = (sx, sy, syaw)
+                else:
+                    sx, sy, syaw = self._stance_hold.get(
+                        side, (*self._feet_xy[side].tolist(), self._foot_yaw(side))
+                    )
+                ankle_p, ankle_r = ankle_pose_for_sole_floats(sx, sy, 0.0, syaw)
                 q_now = leg_ik_floats(side, pelvis_pos, pelvis_rot, ankle_p, ankle_r)
                 if refresh_ff:
                     ahead = (pelvis_pos[0] + h * vrx, pelvis_pos[1] + h * vry, pelvis_pos[2])
