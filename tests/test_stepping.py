@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 import qpsolvers
 
+from controller import stepping
 from controller.lipm import cp_end_of_step, natural_frequency
 from controller.stepping import (
     STATUS_INFEASIBLE,
@@ -348,15 +349,37 @@ def _regimes(sol: SteppingSolution, cfg: SteppingConfig, args: tuple) -> set[str
     return names
 
 
-def test_closed_form_matches_piqp_qpsolvers_and_kkt_on_3000_random_instances() -> None:
+def test_closed_form_matches_piqp_qpsolvers_and_kkt_on_3000_random_instances(monkeypatch) -> None:
+    """Both routes of the closed form (Newton confirmed, breakpoint walk) on every instance."""
+    walk = stepping._tau_by_breakpoints
+    n_walks = [0]
+
+    def counted_walk(*args):
+        n_walks[0] += 1
+        return walk(*args)
+
     rng = np.random.default_rng(2026)
     n_cases = 3000
     coverage: Counter[str] = Counter()
-    dev_piqp, dev_ref, worst_kkt = 0.0, 0.0, 0.0
+    dev_piqp, dev_ref, dev_routes, worst_kkt = 0.0, 0.0, 0.0, 0.0
     piqp_unconverged = 0
     for _ in range(n_cases):
         cfg, args = _random_case(rng)
-        sol = SteppingQp(cfg, OMEGA).solve(*args)
+        qp = SteppingQp(cfg, OMEGA)
+        with monkeypatch.context() as patch:
+            patch.setattr(stepping, "_tau_by_newton", lambda *args: None)
+            walked = qp.solve(*args)
+        with monkeypatch.context() as patch:
+            patch.setattr(stepping, "_tau_by_breakpoints", counted_walk)
+            walks_before = n_walks[0]
+            sol = qp.solve(*args)
+        assert walked.found == sol.found
+        if sol.found:
+            coverage["walked" if n_walks[0] > walks_before else "Newton confirmed"] += 1
+            for s in (walked, sol):
+                assert _kkt_violation(s, cfg, args) <= 1e-9, (cfg, args)
+            dev = np.r_[sol.step_xy - walked.step_xy, sol.offset_xy - walked.offset_xy]
+            dev_routes = max(dev_routes, float(np.max(np.abs(dev))), abs(sol.tau / walked.tau - 1))
         ref_backend = SteppingQp(cfg, OMEGA, backend="piqp").solve(*args)
         ref = qpsolvers.solve_problem(
             qpsolvers.Problem(**_qp_matrices(cfg, args)),
@@ -394,11 +417,15 @@ def test_closed_form_matches_piqp_qpsolvers_and_kkt_on_3000_random_instances() -
             assert ref_backend.status != "PIQP_PRIMAL_INFEASIBLE"
             piqp_unconverged += 1
     print(f"closed form vs piqp {dev_piqp:.1e}, vs qpsolvers {dev_ref:.1e}, KKT {worst_kkt:.1e}")
+    print(f"Newton vs breakpoint walk {dev_routes:.1e}")
+    assert dev_routes <= 1e-9
     print(f"piqp unconverged {piqp_unconverged}/{n_cases}; coverage {dict(coverage)}")
     assert dev_ref <= 1e-7
     assert dev_piqp <= 1e-6  # the backend's own tolerances (eps 1e-10) on low-weight cases
     assert piqp_unconverged <= 0.01 * n_cases
     for regime in (
+        "Newton confirmed",
+        "walked",
         "infeasible",
         "U on a bound",
         "b on a bound",
