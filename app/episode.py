@@ -129,6 +129,11 @@ class EpisodeRun:
         self.session = session
         self.recorder = recorder
         pushes = config.session.pushes
+        if pushes and push_start_s is not None and push_start_s != pushes[0].start_s:
+            raise ScenarioError(
+                f"push_start_s={push_start_s} s contradicts the first push's start "
+                f"{pushes[0].start_s} s; pass it only for a push-free config"
+            )
         self.push_start_s = pushes[0].start_s if pushes else push_start_s
         self.n_ticks = int(round(_duration(config, session) / session.sim.dt_s))
         self.ticks_run = 0
