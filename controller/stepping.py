@@ -422,13 +422,16 @@ def _closed_form(
         tau_hi = hi_y
     if not tau_lo <= tau_hi:
         return None
-    tau = _tau_by_newton(tau_lo, tau_hi, axis_x, axis_y, w, tau_nom)
+    a_x, u0_x, a_y, u0_y = axis_x[0], axis_x[1], axis_y[0], axis_y[1]
+    newton = _newton_solution(tau_lo, tau_hi, axis_x, axis_y, w, tau_nom)
     # On a feasibility edge U and b sit on bounds together: leave that to the breakpoints.
-    if tau is None or (tau == tau_lo != tau_lb) or (tau == tau_hi != tau_ub):
+    if newton is None or (newton[0] == tau_lo != tau_lb) or (newton[0] == tau_hi != tau_ub):
         tau = _tau_by_breakpoints(tau_lo, tau_hi, axis_x, axis_y, w, tau_nom)
-    step_x, off_x = _axis_split(tau, axis_x, w[3])
-    step_y, off_y = _axis_split(tau, axis_y, w[3])
-    return step_x, step_y, tau, off_x, off_y
+        step_x = _axis_regime(a_x * tau + u0_x, axis_x, w)[2]
+        step_y = _axis_regime(a_y * tau + u0_y, axis_y, w)[2]
+    else:
+        tau, step_x, step_y = newton
+    return step_x, step_y, tau, a_x * tau + u0_x - step_x, a_y * tau + u0_y - step_y
 
 
 def _axis_feasible_tau(axis: _Axis) -> tuple[float, float]:
@@ -444,15 +447,15 @@ def _axis_feasible_tau(axis: _Axis) -> tuple[float, float]:
     return (-_INF, _INF) if c_lo <= u0 <= c_hi else (_INF, -_INF)
 
 
-def _tau_by_newton(
+def _newton_solution(
     tau_lo: float,
     tau_hi: float,
     axis_x: _Axis,
     axis_y: _Axis,
     w: _Weights,
     tau_nom: float,
-) -> float | None:
-    """The optimal tau if two Newton steps on V' from tau_nom confirm it, else None.
+) -> tuple[float, float, float] | None:
+    """(tau, U_x, U_y) if two Newton steps on V' from tau_nom confirm the optimum, else None.
 
     Each step reads the regime at the current tau, jumps to the root of that regime's affine V'
     and clamps it into range. When the regime at the new tau is the one that produced it, V'
@@ -462,11 +465,9 @@ def _tau_by_newton(
     """
     a_x, u0_x, a_y, u0_y, w_tau = axis_x[0], axis_x[1], axis_y[0], axis_y[1], w[2]
     tau = tau_nom if tau_lo < tau_nom < tau_hi else tau_lo if tau_nom <= tau_lo else tau_hi
-    price_x = _axis_price(a_x * tau + u0_x, axis_x, w)
-    price_y = _axis_price(a_y * tau + u0_y, axis_y, w)
+    k_x, r_x, _ = _axis_regime(a_x * tau + u0_x, axis_x, w)
+    k_y, r_y, _ = _axis_regime(a_y * tau + u0_y, axis_y, w)
     for _ in range(2):
-        k_x, r_x = price_x
-        k_y, r_y = price_y
         slope = (
             a_x * k_x * (a_x * tau + u0_x - r_x)
             + a_y * k_y * (a_y * tau + u0_y - r_y)
@@ -477,29 +478,30 @@ def _tau_by_newton(
             tau = tau_lo
         elif not tau < tau_hi:
             tau = tau_hi
-        new_x = _axis_price(a_x * tau + u0_x, axis_x, w)
-        new_y = _axis_price(a_y * tau + u0_y, axis_y, w)
-        if new_x == price_x and new_y == price_y:
-            return tau
-        price_x, price_y = new_x, new_y
+        new_k_x, new_r_x, step_x = _axis_regime(a_x * tau + u0_x, axis_x, w)
+        new_k_y, new_r_y, step_y = _axis_regime(a_y * tau + u0_y, axis_y, w)
+        if new_k_x == k_x and new_r_x == r_x and new_k_y == k_y and new_r_y == r_y:
+            return tau, step_x, step_y
+        k_x, r_x, k_y, r_y = new_k_x, new_r_x, new_k_y, new_r_y
     return None
 
 
-def _axis_price(c: float, axis: _Axis, w: _Weights) -> tuple[float, float]:
-    """(k, r) of the regime at touch-down CP c: the price lambda = f'(c) = k (c - r)."""
+def _axis_regime(c: float, axis: _Axis, w: _Weights) -> tuple[float, float, float]:
+    """(k, r, U) at touch-down CP c: the price of c is lambda = f'(c) = k (c - r), and U is the
+    minimiser of the axis' cost on U + b = c: the free one clamped into [L(c), H(c)]."""
     _, _, un, bn, u_lb, u_ub, b_lb, b_ub = axis
     u_free = un + w[3] * (c - un - bn)
     u_min_by_b = c - b_ub
     if u_free < u_lb or u_free < u_min_by_b:
         if u_lb >= u_min_by_b:
-            return w[1], u_lb + bn  # U on its lower bound, b takes the rest
-        return w[0], b_ub + un  # b on its upper bound, U takes the rest
+            return w[1], u_lb + bn, u_lb  # U on its lower bound, b takes the rest
+        return w[0], b_ub + un, u_min_by_b  # b on its upper bound, U takes the rest
     u_max_by_b = c - b_lb
     if u_free > u_ub or u_free > u_max_by_b:
         if u_ub <= u_max_by_b:
-            return w[1], u_ub + bn
-        return w[0], b_lb + un
-    return w[4], un + bn
+            return w[1], u_ub + bn, u_ub
+        return w[0], b_lb + un, u_max_by_b
+    return w[4], un + bn, u_free
 
 
 def _tau_by_breakpoints(
@@ -597,18 +599,6 @@ def _axis_pieces(
     if a < 0.0:
         return (c_3 - u0) / a, (c_2 - u0) / a, c_2, c_3, k_1, r_1, k_3, r_3
     return _INF, _INF, c_2, c_3, k_1, r_1, k_3, r_3
-
-
-def _axis_split(tau: float, axis: _Axis, u_share: float) -> tuple[float, float]:
-    """(U, b) of one axis at tau: its free minimiser clamped into [L(c), H(c)], b = c - U."""
-    a, u0, un, bn, u_lb, u_ub, b_lb, b_ub = axis
-    c = a * tau + u0
-    step = un + u_share * (c - un - bn)
-    if step < u_lb or step < c - b_ub:
-        step = u_lb if u_lb > c - b_ub else c - b_ub
-    if step > u_ub or step > c - b_lb:  # after the lower clamp: at a feasible edge L = H
-        step = u_ub if u_ub < c - b_lb else c - b_lb
-    return step, c - step
 
 
 class _PiqpStepping:

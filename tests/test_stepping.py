@@ -367,7 +367,7 @@ def test_closed_form_matches_piqp_qpsolvers_and_kkt_on_3000_random_instances(mon
         cfg, args = _random_case(rng)
         qp = SteppingQp(cfg, OMEGA)
         with monkeypatch.context() as patch:
-            patch.setattr(stepping, "_tau_by_newton", lambda *args: None)
+            patch.setattr(stepping, "_newton_solution", lambda *args: None)
             walked = qp.solve(*args)
         with monkeypatch.context() as patch:
             patch.setattr(stepping, "_tau_by_breakpoints", counted_walk)
