@@ -409,8 +409,8 @@ def _closed_form(
 ) -> _Solution5 | None:
     """Eq. 7 exactly (module docstring): the tau where V' changes sign, then U and b per axis.
 
-    None if no tau in [tau_lb, tau_ub] lets both axes fit their boxes. (Builtin min/max and
-    sorted() cost several times a comparison here, hence the spelled-out conditionals.)
+    None if no tau in [tau_lb, tau_ub] lets both axes fit their boxes. (A builtin min/max
+    call costs several comparisons here, hence the spelled-out conditionals.)
     """
     lo_x, hi_x = _axis_feasible_tau(axis_x)
     lo_y, hi_y = _axis_feasible_tau(axis_y)
