@@ -49,11 +49,17 @@ def bench_standing_tick(seconds: float) -> np.ndarray:
     return out
 
 
-def bench_walking(seconds: float) -> dict[str, np.ndarray]:
+def bench_walking(seconds: float, wholebody_every_ticks: int = 1) -> dict[str, np.ndarray]:
     """The full walking loop (proposed method), in place, from the 2 s stand into walking."""
     from app.session import Session, SessionConfig
 
-    session = Session(SessionConfig(scenario="walk-in-place", method="proposed"))
+    session = Session(
+        SessionConfig(
+            scenario="walk-in-place",
+            method="proposed",
+            wholebody_hz=2000.0 / wholebody_every_ticks,
+        )
+    )
     # Skip the stand; time walking ticks (SSP and DSP alike).
     while session.time_s < 2.0:
         session.tick()
@@ -76,6 +82,7 @@ def bench_walking(seconds: float) -> dict[str, np.ndarray]:
 
 def run_bench(seconds: float = 2.0) -> str:
     walking = bench_walking(max(seconds, 2.0))
+    walking_mr = {n: bench_walking(max(seconds, 2.0), n) for n in (2, 4)}
     physics = bench_physics(seconds)
     physics_noslip = bench_physics(seconds, noslip_iterations=30)
     standing = bench_standing_tick(seconds)
@@ -101,4 +108,11 @@ def run_bench(seconds: float = 2.0) -> str:
         f"ratio walking tick / physics step (mean): {walking['tick'].mean() / physics.mean():.2f}",
         f"walking real-time factor at 2 kHz, one core (mean): {5e-4 / walking['tick'].mean():.2f}",
     ]
+    for n, run in walking_mr.items():
+        hz = 2000 // n
+        speedup = walking["tick"].mean() / run["tick"].mean()
+        lines.append(
+            f"walking real-time factor, whole-body layer at {hz} Hz, joint servo at 2 kHz "
+            f"(mean): {5e-4 / run['tick'].mean():.2f}  (x{speedup:.2f} of the 2 kHz loop)"
+        )
     return "\n".join(lines)

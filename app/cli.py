@@ -52,6 +52,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         vx_mps=args.vx,
         vy_mps=args.vy,
         yaw_rate_radps=args.yaw_rate,
+        wholebody_hz=args.wholebody_hz,
     )
     push = _push_from(args)
     pushes = (push,) if push is not None else scenario_pushes(args.scenario, session)
@@ -105,6 +106,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--dsp-scaler", type=_on_off, default=False, metavar="on|off", help="DSP scaler (eq. 8)"
     )
     run.add_argument("--t-dsp", type=float, default=0.3, help="nominal double support [s]")
+    run.add_argument(
+        "--wholebody-hz",
+        type=float,
+        default=500.0,
+        help="rate of the whole-body layer: 2000 | 1000 | 500 (default; joint servo at 2 kHz)",
+    )
     run.add_argument("--vx", type=float, default=0.0, help="walk: forward speed [m/s]")
     run.add_argument("--vy", type=float, default=0.0, help="walk: lateral speed [m/s]")
     run.add_argument("--yaw-rate", type=float, default=0.0, help="walk: yaw rate [rad/s]")

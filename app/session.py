@@ -26,6 +26,8 @@ from controller.walking import WalkingConfig, WalkingController
 SCENARIOS = ("stand", "walk-in-place", "paper-fig3a", "paper-fig4a", "walk")
 PUSH_STEP_INDEX = 4  # the paper's 5th step, left support
 PAPER_PUSH_N = 225.0
+CONTROL_HZ = 2000.0
+WHOLEBODY_HZ = (2000.0, 1000.0, 500.0)
 
 
 class ScenarioError(ValueError):
@@ -42,6 +44,9 @@ class SessionConfig:
     dsp: DspScalerConfig = field(default_factory=DspScalerConfig)
     t_dsp_s: float = 0.3
     t_ssp_s: float = 0.6
+    # Rate of the walking controller's whole-body layer (controller/walking.py); the joint
+    # servo always runs at the 2 kHz control rate.
+    wholebody_hz: float = 500.0
     n_steps: int = 14
     vx_mps: float = 0.0
     vy_mps: float = 0.0
@@ -55,6 +60,11 @@ class SessionConfig:
                 f"scenario={self.scenario!r} is unknown; valid scenarios: {', '.join(SCENARIOS)}"
             )
         method_spec(self.method)  # raises with the list of valid names
+        if self.wholebody_hz not in WHOLEBODY_HZ:
+            raise ScenarioError(
+                f"wholebody_hz={self.wholebody_hz} is not allowed; valid rates: "
+                f"{', '.join(f'{hz:g}' for hz in WHOLEBODY_HZ)} Hz"
+            )
         if not (0.05 <= self.t_dsp_s <= 0.6):
             raise ScenarioError(
                 f"t_dsp_s={self.t_dsp_s} is outside the allowed range [0.05, 0.6] s"
@@ -106,7 +116,12 @@ class Session:
                 self.robot,
                 self.schedule,
                 self.q_stand,
-                WalkingConfig(method=config.method, dsp_scaler=config.dsp_scaler, dsp=config.dsp),
+                WalkingConfig(
+                    method=config.method,
+                    dsp_scaler=config.dsp_scaler,
+                    dsp=config.dsp,
+                    wholebody_every_ticks=round(CONTROL_HZ / config.wholebody_hz),
+                ),
             )
         for push in config.pushes:
             self.sim.add_push(push)

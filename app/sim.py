@@ -98,9 +98,8 @@ class Sim:
     # -- stepping ----------------------------------------------------------------------------
     def step(self, torque: np.ndarray) -> None:
         """Apply joint torques [N m] (clipped to the motors' limits) for one timestep."""
-        ctrl = self.data.ctrl
-        np.minimum(torque, self.ctrl_high, out=ctrl)
-        np.maximum(ctrl, self.ctrl_low, out=ctrl)
+        # MuJoCo clamps ctrl to the motors' ctrlrange itself (ctrllimited, clampctrl on).
+        self.data.ctrl[:] = torque
         if self.pushes:
             # xfrc_applied acts at the body's CoM, in world coordinates: the paper's push.
             # Written only when the sum of active pushes changes (pushes last ~400 ticks).

@@ -15,10 +15,12 @@ s = 0.534 (T_dsp 0.140 s) for a constant 2 cm x error over the whole 0.1 s fix w
 error grows from zero during the window, so K_s was tuned on the simulated Fig. 4(a) case
 (225 N × 0.2 s toward −x at 30 % SSP left; the walking controller latches the stepping QP's
 nominals at the freeze, so the error is the CP's drift, not 50 Hz re-planning jitter). DSP
-after the pushed step, in one run each: K_x = 1840 → 0.224 s, 2100 → 0.193 s, 2300 → 0.170 s,
-2500 → 0.147 s, 2700 → 0.121 s (and the next DSP then collapses to 15 ms). Defaults:
-K_s = (2500, 1000) (the authors' x:y ratio 2.5), D_s = 50 — the paper's 0.14 s within 1 cs.
-Unpushed steps then get s ≈ 0.05 from their few-mm CP drift (DSP ≈ 0.285 s instead of 0.3).
+after the pushed step, one run each, whole-body layer at 500 Hz (the default): K_x = 2500 →
+0.170 s, 2600 → 0.158 s, 2700 → 0.148 s, 2800 → 0.177 s (at 2 kHz: 1840 → 0.224 s,
+2500 → 0.153 s, 2700 → 0.121 s with the next DSP collapsing to 15 ms). The response is not
+monotonic in K_x near there (the shortened DSP changes the next step's error): read the
+paper's 0.14 s as "about 0.15 ± 0.02 s". Defaults: K_s = (2700, 1080) (the authors' x:y ratio
+2.5), D_s = 50. Unpushed steps get s ≈ 0.05 from their few-mm CP drift (DSP ≈ 0.285 s).
 """
 
 from __future__ import annotations
@@ -35,7 +37,7 @@ from controller.lipm import FloatArray
 class DspScalerConfig:
     """Gains of eq. 8. k_s [1/(m s)], d_s [1/s] per axis (x, y); s_max dimensionless < 1."""
 
-    k_s: tuple[float, float] = (2500.0, 1000.0)
+    k_s: tuple[float, float] = (2700.0, 1080.0)
     d_s: tuple[float, float] = (50.0, 50.0)
     s_max: float = 0.95
     enabled: bool = True

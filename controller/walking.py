@@ -7,6 +7,17 @@ The MPC runs synchronously in the same thread (piqp and pinocchio hold the GIL: 
 thread would starve the physics, stack notes); its outputs are interpolated between solves.
 Which MPC / stepping / scaler runs is chosen by a `MethodSpec` (controller/methods.py); the
 methods share every other piece.
+
+Rates. Physics and the joint servo (PD + feed-forward torque) run every 0.5 ms tick. The
+whole-body layer — estimate, stepping QP and DSP scaler, swing, IK, contact feed-forward —
+runs every `wholebody_every_ticks` ticks (1 = the paper's 2 kHz everywhere; the lab and the
+batch tools default to 4 = 500 Hz through `SessionConfig.wholebody_hz`); between its ticks
+the servo tracks the last joint reference advanced along its velocity feed-forward
+(first-order hold) with the contact feed-forward held. In Python the whole-body layer costs
+~3x the physics step, so this is what brings the loop above 2x real time on one core
+(`pushlab bench`). Measured against 2 kHz: the same Fig. 3(a) steps to 1 mm, the same
+no-stepping threshold (270 N survived, 280 N falls) and the proposed one within one 10 N
+bisection step (420 vs 430 N) — tests/test_walking.py pins the first.
 """
 
 from __future__ import annotations
@@ -75,11 +86,24 @@ class WalkingConfig:
     zmp_measure_every_ticks: int = 10
     velocity_ff_step_s: float = 0.005  # finite-difference step of the joint velocity feed-forward
     velocity_ff_every_ticks: int = 4
+    # The whole-body layer (estimate, stepping QP, DSP scaler, swing, IK, contact
+    # feed-forward) every n-th tick; the joint servo runs every tick (see _servo_tick).
+    wholebody_every_ticks: int = 1
     com_velocity_cutoff_hz: float = 3.0
     # CoP shift from the ZMP reference the ankles may be asked for [m] (x back, x front, y).
     # (sole centre based: the sole reaches −0.15 … +0.15 m in x and ±0.065 m in y)
     ankle_shift_x_m: tuple[float, float] = (-0.12, 0.12)
     ankle_shift_y_m: float = 0.05
+
+    def __post_init__(self) -> None:
+        n = self.wholebody_every_ticks
+        if not (isinstance(n, int) and 1 <= n <= 8):
+            raise ValueError(f"wholebody_every_ticks={n!r} is outside the allowed range [1, 8]")
+        for name in ("mpc_every_ticks", "velocity_ff_every_ticks"):
+            if getattr(self, name) % n != 0:
+                raise ValueError(
+                    f"{name}={getattr(self, name)} must be a multiple of wholebody_every_ticks={n}"
+                )
 
 
 class WalkingController:
@@ -111,7 +135,11 @@ class WalkingController:
         self._v_com_f = (0.0, 0.0)
         self._qd_ref = np.zeros(robot.n_joints)
         self._ff_swing_side: str | None = None
-        self._alpha_lpf = 2 * math.pi * cfg.com_velocity_cutoff_hz * cfg.dt_s
+        self._alpha_lpf = (
+            2 * math.pi * cfg.com_velocity_cutoff_hz * cfg.dt_s * cfg.wholebody_every_ticks
+        )
+        # (time, joint reference, feed-forward torque) of the last whole-body tick
+        self._servo_ref: tuple[float, np.ndarray, np.ndarray] | None = None
         self._mpc: MpcSolution | None = None
         self._mpc_t0 = 0.0
         self._zmp_prev = np.zeros(2)
@@ -246,7 +274,11 @@ class WalkingController:
     # counts, and there were ~150 of them. Arrays are made once, for the telemetry.
     def step(self, meas: Measurement) -> Command:
         cfg = self.config
+        if self.tick % cfg.wholebody_every_ticks != 0 and self._servo_ref is not None:
+            self.tick += 1
+            return self._servo_tick(meas)
         t = meas.time_s
+        dt = cfg.dt_s * cfg.wholebody_every_ticks  # the whole-body layer's period
         self.robot.update(meas.qpos, meas.qvel)
         self._read_feet()
         if not self._started:
@@ -270,8 +302,8 @@ class WalkingController:
         # robot falls within 8 s of walking.)
         w = self.omega
         gx, gy = self._c_ref
-        gx += cfg.dt_s * w * (crx - gx)
-        gy += cfg.dt_s * w * (cry - gy)
+        gx += dt * w * (crx - gx)
+        gy += dt * w * (cry - gy)
         self._c_ref = (gx, gy)
 
         in_ssp = phase.name == "ssp"
@@ -302,7 +334,7 @@ class WalkingController:
                 if not frozen:
                     f_des = self._f_des = f_opt
                     # A step cannot end in the past: at least one more tick of swing.
-                    t_new = max(t_ssp_opt, t_sw + 2 * cfg.dt_s)
+                    t_new = max(t_ssp_opt, t_sw + 2 * dt)
                     # Re-timing the schedule costs ~20 µs; 0.1 ms changes are below a tick.
                     if abs(t_new - t_ssp) > 1e-4:
                         self.schedule.set_current_ssp(k, t_new)
@@ -310,13 +342,13 @@ class WalkingController:
                 self._f_fix = f_des.copy()
             # Eq. 8 counts F_opt − F_fix only inside the fix window (after the freeze).
             self.scaler.update(
-                cfg.dt_s,
+                dt,
                 frozen and f_opt is not None,
                 f_opt if f_opt is not None else f_des,
                 self._f_fix if self._f_fix is not None else f_des,
             )
         else:
-            self.scaler.update(cfg.dt_s, False, _ZERO2, _ZERO2)
+            self.scaler.update(dt, False, _ZERO2, _ZERO2)
             if phase.name == "dsp_out" and self._landed_step != k and 0 <= k:
                 # Touchdown: the landing is where the foot is; the next DSP may be scaled.
                 # A foot still in the air (a long step at the leg's reach lands late) is
@@ -414,6 +446,7 @@ class WalkingController:
         tau = pd_torque(
             self.kp, self.kd, q_ref, meas.q_joints, meas.qd_joints - self._qd_ref, tau_ff
         )
+        self._servo_ref = (t, q_ref, tau_ff)
 
         hx, hy = cfg.zmp_half_x_m, cfg.zmp_half_y_m
         self.telemetry = Telemetry(
@@ -440,6 +473,17 @@ class WalkingController:
             mpc_solve_time_s=self._mpc.solve_time_s,
             stepping_found=step_found,
             stepping_solve_time_s=step_time,
+        )
+        return Command(torque=tau)
+
+    def _servo_tick(self, meas: Measurement) -> Command:
+        """Joint servo between whole-body ticks: PD on the last reference advanced along its
+        velocity feed-forward (first-order hold), the contact feed-forward held."""
+        assert self._servo_ref is not None
+        t0, q_ref, tau_ff = self._servo_ref
+        q_now = q_ref + (meas.time_s - t0) * self._qd_ref
+        tau = pd_torque(
+            self.kp, self.kd, q_now, meas.q_joints, meas.qd_joints - self._qd_ref, tau_ff
         )
         return Command(torque=tau)
 

@@ -137,3 +137,14 @@ def test_scene_steps_one_second_of_random_controls_without_warnings(mj_model):
         (mujoco.mjtWarning(i).name, w.number) for i, w in enumerate(data.warning) if w.number
     ]
     assert np.isfinite(data.qpos).all()
+
+
+def test_sim_step_applies_torques_within_the_motor_limits() -> None:
+    from app.sim import Sim
+
+    sim = Sim()
+    hi = sim.model.actuator_ctrlrange[:, 1]
+    torque = np.where(np.arange(sim.model.nu) % 2 == 0, 10.0 * hi, -10.0 * hi)
+    sim.step(torque)
+    # MuJoCo clamps to ctrlrange (Sim.step relies on it instead of clipping in numpy).
+    np.testing.assert_allclose(sim.data.actuator_force, np.sign(torque) * hi)

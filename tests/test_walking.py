@@ -65,8 +65,8 @@ def test_lateral_push_at_half_ssp_is_survived():
 
 def test_stepping_matters_the_fixed_controller_falls_where_the_proposed_one_recovers():
     """Bisection (10 N, 70 % left, toward −x) measured: without stepping the robot survives
-    270 N and falls at 280 N (56 N s); the full controller survives 280 … 400 N (but not
-    240-260 N: survival is not monotonic in the force, see the closing notes)."""
+    270 N and falls at 280 N (56 N s), with the whole-body layer at 500 Hz and at 2 kHz alike;
+    the full controller survives up to 420 N (430 N at 2 kHz) and every force tried below."""
     fixed = PushTrial(SessionConfig(method="fixed"), 270.0, 0.7, 280.0)
     proposed = PushTrial(SessionConfig(method="proposed"), 270.0, 0.7, 280.0)
     assert not survives(fixed)
@@ -91,3 +91,29 @@ def test_push_timing_follows_the_paper():
     with pytest.raises(ValueError, match=r"remaining_fraction=1.5 is outside the allowed range"):
         paper_push_start_s(base, 1.5)
     assert Push(225, 270, 5.93).impulse_ns == pytest.approx(45.0)
+
+
+def test_whole_body_rate_500_hz_reproduces_the_2_khz_controller(fig3a):
+    """The default runs the whole-body layer at 500 Hz (joint servo at 2 kHz). The paper's
+    2 kHz everywhere gives the same Fig. 3(a) steps to a few mm (measured: 1 mm)."""
+    assert SessionConfig().wholebody_hz == 500.0  # what the fixture ran
+    base = SessionConfig(scenario="paper-fig3a", method="proposed", wholebody_hz=2000.0)
+    pushes = scenario_pushes("paper-fig3a", base)
+    full = run_episode(
+        EpisodeConfig(dataclasses.replace(base, pushes=pushes), duration_s=pushes[0].end_s + 3.0)
+    )
+    assert full.survived
+    for fast, exact in zip(fig3a.steps, full.steps, strict=True):
+        assert np.linalg.norm(np.subtract(fast["landed_xy"], exact["landed_xy"])) < 0.005
+        assert fast["t_ssp_s"] == pytest.approx(exact["t_ssp_s"], abs=0.005)
+
+
+def test_whole_body_rate_is_validated():
+    from controller.walking import WalkingConfig
+
+    with pytest.raises(ValueError, match=r"wholebody_hz=300.0 is not allowed; valid rates: 2000"):
+        SessionConfig(wholebody_hz=300.0)
+    with pytest.raises(ValueError, match=r"mpc_every_ticks=40 must be a multiple of"):
+        WalkingConfig(wholebody_every_ticks=3)
+    with pytest.raises(ValueError, match=r"wholebody_every_ticks=0 is outside the allowed range"):
+        WalkingConfig(wholebody_every_ticks=0)
