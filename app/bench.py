@@ -49,16 +49,12 @@ def bench_standing_tick(seconds: float) -> np.ndarray:
     return out
 
 
-def bench_walking(seconds: float, wholebody_every_ticks: int = 1) -> dict[str, np.ndarray]:
+def bench_walking(seconds: float, wholebody_hz: float) -> dict[str, np.ndarray]:
     """The full walking loop (proposed method), in place, from the 2 s stand into walking."""
     from app.session import Session, SessionConfig
 
     session = Session(
-        SessionConfig(
-            scenario="walk-in-place",
-            method="proposed",
-            wholebody_hz=2000.0 / wholebody_every_ticks,
-        )
+        SessionConfig(scenario="walk-in-place", method="proposed", wholebody_hz=wholebody_hz)
     )
     # Skip the stand; time walking ticks (SSP and DSP alike).
     while session.time_s < 2.0:
@@ -67,12 +63,16 @@ def bench_walking(seconds: float, wholebody_every_ticks: int = 1) -> dict[str, n
     tick = np.empty(n)
     mpc: list[float] = []
     stepping: list[float] = []
+    last = None
     for i in range(n):
         t0 = time.perf_counter()
         session.tick()
         tick[i] = time.perf_counter() - t0
         tel = session.telemetry
         assert tel is not None
+        if tel is last:  # a joint-servo tick between whole-body ticks
+            continue
+        last = tel
         if (session.ticks - 1) % 40 == 0:
             mpc.append(tel.mpc_solve_time_s)
         if tel.f_opt_xy is not None:
@@ -80,9 +80,27 @@ def bench_walking(seconds: float, wholebody_every_ticks: int = 1) -> dict[str, n
     return {"tick": tick, "mpc": np.array(mpc), "stepping": np.array(stepping)}
 
 
+def _walking_lines(label: str, run: dict[str, np.ndarray], physics: np.ndarray) -> list[str]:
+    p50_walk, p99_walk = _percentiles_us(run["tick"])
+    p50_mpc, p99_mpc = _percentiles_us(run["mpc"])
+    p50_step, p99_step = _percentiles_us(run["stepping"])
+    return [
+        f"walking, proposed, {label}:",
+        f"{'  control tick, full loop':<34}{p50_walk:>10.1f}{p99_walk:>10.1f}",
+        f"{'  CP-MPC solve (50 Hz, both axes)':<34}{p50_mpc:>10.1f}{p99_mpc:>10.1f}",
+        f"{'  stepping QP solve':<34}{p50_step:>10.1f}{p99_step:>10.1f}",
+        f"  ratio full loop / physics step per tick (mean): "
+        f"{run['tick'].mean() / physics.mean():.2f}",
+        f"  real-time factor on one core (mean): {5e-4 / run['tick'].mean():.2f}",
+    ]
+
+
 def run_bench(seconds: float = 2.0) -> str:
-    walking = bench_walking(max(seconds, 2.0))
-    walking_mr = {n: bench_walking(max(seconds, 2.0), n) for n in (2, 4)}
+    from app.session import SessionConfig
+
+    default_hz = SessionConfig().wholebody_hz
+    walk_s = max(seconds, 2.0)
+    walking = {hz: bench_walking(walk_s, hz) for hz in (default_hz, 2000.0)}
     physics = bench_physics(seconds)
     physics_noslip = bench_physics(seconds, noslip_iterations=30)
     standing = bench_standing_tick(seconds)
@@ -98,21 +116,12 @@ def run_bench(seconds: float = 2.0) -> str:
         f"ratio standing tick / physics step (p50): {p50_stand / p50_phys:.2f}",
         f"standing real-time factor at 2 kHz (mean): {5e-4 / standing.mean():.2f}",
     ]
-    p50_walk, p99_walk = _percentiles_us(walking["tick"])
-    p50_mpc, p99_mpc = _percentiles_us(walking["mpc"])
-    p50_step, p99_step = _percentiles_us(walking["stepping"])
-    lines += [
-        f"{'walking tick, full loop (proposed)':<34}{p50_walk:>10.1f}{p99_walk:>10.1f}",
-        f"{'  CP-MPC solve (50 Hz, both axes)':<34}{p50_mpc:>10.1f}{p99_mpc:>10.1f}",
-        f"{'  stepping QP solve (SSP ticks)':<34}{p50_step:>10.1f}{p99_step:>10.1f}",
-        f"ratio walking tick / physics step (mean): {walking['tick'].mean() / physics.mean():.2f}",
-        f"walking real-time factor at 2 kHz, one core (mean): {5e-4 / walking['tick'].mean():.2f}",
-    ]
-    for n, run in walking_mr.items():
-        hz = 2000 // n
-        speedup = walking["tick"].mean() / run["tick"].mean()
-        lines.append(
-            f"walking real-time factor, whole-body layer at {hz} Hz, joint servo at 2 kHz "
-            f"(mean): {5e-4 / run['tick'].mean():.2f}  (x{speedup:.2f} of the 2 kHz loop)"
-        )
+    lines += _walking_lines(
+        f"whole-body layer at {default_hz:g} Hz (the default), servo and physics at 2 kHz",
+        walking[default_hz],
+        physics,
+    )
+    lines += _walking_lines("everything at 2 kHz (--wholebody-hz 2000)", walking[2000.0], physics)
+    speedup = walking[2000.0]["tick"].mean() / walking[default_hz]["tick"].mean()
+    lines.append(f"ratio 2 kHz loop / default loop (mean tick): {speedup:.2f}")
     return "\n".join(lines)
