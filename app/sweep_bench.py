@@ -46,7 +46,13 @@ class BenchRun:
     wall_s: float
     histories: int
     utilization: float
+    trial_wall_s_total: float
     load_avg_1min: float
+
+    @property
+    def s_per_trial(self) -> float:
+        """Mean wall time of one trial in its worker [s] (history simulations included)."""
+        return self.trial_wall_s_total / self.trials if self.trials else 0.0
 
     @property
     def trials_per_s(self) -> float:
@@ -81,6 +87,7 @@ def bench_run(cfg: SweepConfig, workers: int, forked: bool) -> BenchRun:
         wall,
         run["histories_simulated"],
         run["worker_utilization"],
+        run["trial_wall_s_total"],
         os.getloadavg()[0],
     )
 
@@ -91,32 +98,45 @@ def parallel_efficiency(one: BenchRun, many: BenchRun) -> float:
 
 
 def run_sweep_bench(
-    cfg: SweepConfig = BENCH_CONFIG, workers: int = 2, full_parallel: bool = False
+    cfg: SweepConfig = BENCH_CONFIG,
+    workers: int = 2,
+    full_parallel: bool = False,
+    full: bool = True,
 ) -> str:
-    """Run the benchmark sweeps and return the report (the text `pushlab bench` would print)."""
+    """Run the benchmark sweeps and return the report (the text `pushlab bench` would print).
+
+    full=False skips the runs from t = 0 (no speedup line, only the forked efficiency).
+    """
     if not (2 <= workers <= (os.cpu_count() or 1)):
         raise ValueError(f"workers={workers} is outside the allowed range [2, {os.cpu_count()}]")
-    runs = [bench_run(cfg, 1, False), bench_run(cfg, 1, True), bench_run(cfg, workers, True)]
-    if full_parallel:
-        runs.append(bench_run(cfg, workers, False))
+    fork1, forkn = bench_run(cfg, 1, True), bench_run(cfg, workers, True)
+    runs = [fork1, forkn]
+    if full:
+        full1 = bench_run(cfg, 1, False)
+        runs.insert(0, full1)
+        if full_parallel:
+            runs.append(bench_run(cfg, workers, False))
     lines = [
         f"sweep bench: {len(cfg.directions_deg())} directions of {', '.join(cfg.methods)}, "
         f"survive window {cfg.survive_after_s:g} s, on {os.cpu_count()} cores",
-        f"{'run':<13}{'trials':>7}{'wall [s]':>10}{'trials/s':>10}{'histories':>10}"
-        f"{'busy':>7}{'load':>6}",
+        f"{'run':<13}{'trials':>7}{'wall [s]':>10}{'trials/s':>10}{'s/trial':>9}"
+        f"{'histories':>10}{'busy':>7}{'load':>6}",
     ]
     for r in runs:
         lines.append(
             f"{r.label():<13}{r.trials:>7}{r.wall_s:>10.1f}{r.trials_per_s:>10.3f}"
-            f"{r.histories:>10}{100 * r.utilization:>6.0f}%{r.load_avg_1min:>6.1f}"
+            f"{r.s_per_trial:>9.2f}{r.histories:>10}{100 * r.utilization:>6.0f}%"
+            f"{r.load_avg_1min:>6.1f}"
         )
-    full1, fork1, forkn = runs[0], runs[1], runs[2]
-    lines.append(f"forking speedup, 1 worker: x{fork1.trials_per_s / full1.trials_per_s:.2f}")
+    if full:
+        speedup = fork1.trials_per_s / full1.trials_per_s
+        lines.append(f"forking speedup, 1 worker: x{speedup:.2f}")
     lines.append(
         f"parallel efficiency, forked, {workers} workers: {parallel_efficiency(fork1, forkn):.2f}"
+        " (s/trial: the cores' sharing; busy: idle round tails)"
     )
-    if full_parallel:
-        eff = parallel_efficiency(full1, runs[3])
+    if full and full_parallel:
+        eff = parallel_efficiency(full1, runs[-1])
         lines.append(f"parallel efficiency, from t=0, {workers} workers: {eff:.2f}")
     return "\n".join(lines)
 
@@ -127,6 +147,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--survive-s", type=float, default=BENCH_CONFIG.survive_after_s)
     p.add_argument("--workers", type=int, default=2, help="workers of the parallel runs")
     p.add_argument("--full-parallel", action="store_true", help="also from t=0 on n workers")
+    p.add_argument("--forked-only", action="store_true", help="skip the runs from t=0")
     args = p.parse_args(argv)
     cfg = SweepConfig(
         methods=BENCH_CONFIG.methods,
@@ -136,7 +157,7 @@ def main(argv: list[str] | None = None) -> int:
         check_fractions=BENCH_CONFIG.check_fractions,
         survive_after_s=args.survive_s,
     )
-    print(run_sweep_bench(cfg, args.workers, args.full_parallel))
+    print(run_sweep_bench(cfg, args.workers, args.full_parallel, full=not args.forked_only))
     return 0
 
 
