@@ -11,6 +11,9 @@ object store, dashboard) for no benefit to a bag of independent 15 s tasks.
 
 Workers must run one task at a time (one thread each): piqp and pinocchio hold the GIL, so
 threads in one worker process would only queue behind each other.
+
+Workers live for the whole sweep on purpose: each keeps the pre-push histories it forks the
+sweep's trials from (app/fork_at_push.py), so it must be a POSIX process that may fork.
 """
 
 from __future__ import annotations
@@ -57,7 +60,8 @@ def _check_workers(workers: int) -> int:
 class LocalPoolEngine:
     """A process pool, one worker per core by default; forkserver so no parent state leaks in.
 
-    Each worker process imports pushlab fresh and compiles its own MuJoCo model per episode.
+    Each worker process imports pushlab fresh and compiles its own MuJoCo model per history
+    or episode.
     """
 
     name = "local"
@@ -93,8 +97,9 @@ class LocalPoolEngine:
 class DaskEngine:
     """A Dask cluster: the one at `address`, or a fresh LocalCluster of `workers` processes.
 
-    Workers of a remote cluster need pushlab installed (same version, same model path) and
-    should be started with `--nthreads 1`.
+    Workers of a remote cluster need pushlab installed (same version, same model path), run
+    on Linux or another POSIX system (trials are forked children of the worker) and should be
+    started with `--nthreads 1`.
     """
 
     name = "dask"

@@ -569,7 +569,7 @@ def format_table(result: SweepResult) -> str:
         lines.append(
             f"{run['trials_run']} trials run, {run['trials_cached']} from cache, "
             f"{run['rounds']} rounds, {run['wall_s']:.0f} s on {run['engine']} x{run['workers']} "
-            f"({run['trials_per_s']:.3f} trials/s)"
+            f"({run['trials_per_s']:.3f} trials = episodes per s)"
         )
         how = (
             f"forked from {run['histories_simulated']} simulated pre-push histories"
