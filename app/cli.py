@@ -73,6 +73,11 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
         print(run_lab_bench(seconds=args.lab_seconds))
         return 0
+    if args.sweep:
+        from app.sweep_bench import run_sweep_bench
+
+        print(run_sweep_bench())
+        return 0
     from app.bench import run_bench
 
     print(run_bench(seconds=args.seconds))
@@ -136,6 +141,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     bench.add_argument(
         "--lab-seconds", type=float, default=60.0, help="--lab: wall seconds measured (default 60)"
+    )
+    bench.add_argument(
+        "--sweep",
+        action="store_true",
+        help="instead: batch trials per second from t = 0 vs forked from the pre-push "
+        "history, on 1 and 2 workers (speedup and parallel efficiency)",
     )
     bench.set_defaults(func=cmd_bench)
     return parser
