@@ -7,8 +7,9 @@ command put on a deque; the loop drains it *between ticks* and nothing else touc
 
 Pacing (mjlab's viewer loop): a sim-time budget accumulates wall time × speed; the loop runs
 ticks while the budget lasts, at most `max_burst_wall_s` of wall time per burst, then throws
-away any budget beyond `max_backlog_s` — a sim slower than real time runs as fast as it can
-and reports its real-time factor, it never builds a backlog to catch up on later.
+away any budget beyond `max_backlog_s` (0.1 s) — a short stall is caught up, but a sim
+slower than real time runs as fast as it can and reports its real-time factor, it never
+builds a longer backlog to catch up on later.
 
 State out: at ~30 Hz the loop publishes an immutable `LabSnapshot` (geom poses, markers, a
 JSON-able info dict); a lock-guarded ring buffer keeps a few seconds of decimated telemetry
@@ -21,6 +22,7 @@ EpisodeRecorder, closed (complete file) when the episode ends and on `stop()`.
 from __future__ import annotations
 
 import collections
+import gc
 import logging
 import math
 import re
@@ -225,7 +227,11 @@ class LabConfig:
     record: bool = True
     speed: float = 1.0
     max_burst_wall_s: float = 1.0 / 60.0  # ticks per burst, at most this much wall time
-    max_backlog_s: float = 0.02  # sim time owed beyond this is dropped, not caught up
+    # Sim time owed beyond this is dropped, not caught up. 0.1 s, not 20 ms: with a
+    # software-rendered browser on the same 2 cores the process stalls for 20-100 ms at
+    # times; at ~2x real time the loop catches such a stall up within a burst or two, and
+    # dropping it instead cost 3-4 % of real time (`pushlab bench --lab`).
+    max_backlog_s: float = 0.1
     snapshot_hz: float = 30.0
     ring_s: float = 6.0  # sim seconds of plot history
     ring_every_ticks: int = 20  # 100 Hz plot / recording rate
@@ -250,6 +256,20 @@ RING_COLUMNS = (
     "zmp_ub_y",
     "dsp_s",
 )
+
+
+def settle_heap() -> float:
+    """Collect once, then freeze what survives (gc.freeze): the cyclic GC's full passes then
+    only scan objects made since, instead of the ~10^5 objects of the app, viser and the
+    session — a full pass over those took ~35 ms, a stall the loop turned into dropped sim
+    time (`pushlab bench --lab`: real-time factor 0.965 -> 0.987 with a browser connected).
+    Unfreezing first lets the previous episode's garbage go. Called at start-up and at each
+    reset (the robot is standing then); returns its wall time [s]."""
+    t0 = time.perf_counter()
+    gc.unfreeze()
+    gc.collect()
+    gc.freeze()
+    return time.perf_counter() - t0
 
 
 @dataclass(frozen=True)
@@ -780,6 +800,7 @@ class Lab:
                 rec.outcome = "reset"
         self._close_recording(reason)
         self.session = self._new_session()
+        log.info("heap settled in %.0f ms", 1e3 * settle_heap())
         self.snapshot = self._make_snapshot()
 
     def _open_recording(self) -> None:

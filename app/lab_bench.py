@@ -21,7 +21,7 @@ process and in the server alike):
   first probe of the window (of the episode, after a reset). It includes every bit of sim
   time the lab dropped (it never catches up), so it only grows when the sim falls behind.
   The lab's own `lag_ms_p50/p99` (the sim time owed at the end of each burst) is reported
-  beside it, but it cannot exceed LabConfig.max_backlog_s (20 ms) by construction: what is
+  beside it, but it cannot exceed LabConfig.max_backlog_s (0.1 s) by construction: what is
   owed beyond that is dropped (`dropped_sim_s`, also reported).
 * Push latency (observed): from the click or from sending POST /api/push, to the first
   GET /api/state reply (polled every ~5 ms by a watcher started before the click/request)
@@ -641,8 +641,8 @@ def _report(
         f"  lab realtime_factor (2 s window) min / p50: {_pct(lab_rtf, 0):.3f} / "
         f"{_pct(lab_rtf, 50):.3f}",
         f"  lab lag_ms_p50 median {_pct(lab_lag50, 50):.2f} ms, lag_ms_p99 max "
-        f"{_pct(lab_lag99, 100):.2f} ms (sim time owed per burst; capped at the 20 ms "
-        f"backlog by design)",
+        f"{_pct(lab_lag99, 100):.2f} ms (sim time owed per burst; capped at the "
+        f"LabConfig.max_backlog_s backlog by design)",
         f"  lag from /api/state time_s instead of the probe: p50 {_pct(snap_lag_ms, 50):.1f} / "
         f"p99 {_pct(snap_lag_ms, 99):.1f} ms (includes the snapshot's 0-33 ms age)",
         f"  lab push latency_ms (submit in server -> first tick with force) p50 / max: "

@@ -67,7 +67,7 @@ def serve(config: ServeConfig, announce: Any = None) -> int:
     import uvicorn
 
     from app.api import create_app
-    from app.lab import Lab, LabConfig
+    from app.lab import Lab, LabConfig, settle_heap
     from app.ui import LabUi
 
     lab = Lab(
@@ -98,6 +98,7 @@ def serve(config: ServeConfig, announce: Any = None) -> int:
             f"Ctrl-C (or SIGTERM) stops the lab and closes the current recording."
         )
         (announce or log.info)(text)
+        settle_heap()  # everything long-lived exists now (lab, viser, the app)
         # uvicorn restores the previous handlers on exit and re-raises the signal it caught;
         # these make that re-raise harmless so we get to close the recording and exit 0.
         for sig in (signal.SIGINT, signal.SIGTERM):

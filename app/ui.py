@@ -8,8 +8,8 @@ push-direction convention drawn on the floor.
 
 Why this shape: GUI callbacks run in viser's thread pool, so they only *submit* commands to
 the `Lab` (it drains them between ticks); the scene and the status are drawn by one UI thread
-from the lab's immutable snapshot at ~30 Hz. The GUI lives on `server.gui`, so every browser
-shares it and sees the same robot; the camera is per client.
+from the lab's immutable snapshot (published at ~30 Hz), at FRAME_HZ. The GUI lives on
+`server.gui`, so every browser shares it and sees the same robot; the camera is per client.
 """
 
 from __future__ import annotations
@@ -44,7 +44,14 @@ from controller.methods import method_names, method_spec
 
 log = logging.getLogger(__name__)
 
-FRAME_HZ = 30.0
+# Scene frames per second sent to the browsers. 20, not 30: every frame costs the UI thread,
+# viser's websocket thread and the browser's renderer, and with one software-rendered
+# (headless) Chromium on the same 2 cores that came out of the simulation's time (15 Hz
+# measured no better than 20 in `pushlab bench --lab`).
+FRAME_HZ = 20.0
+# The camera follows the robot's pelvis beyond this horizontal offset [m]: in-place walking
+# sways ±6 cm, and re-aiming every camera every frame cost ~3 % of a core.
+FOLLOW_DEADBAND_M = 0.08
 STATUS_HZ = 5.0
 ARROW_M_PER_N = 0.002  # push arrow length per newton (225 N -> 0.45 m)
 ARROW_MAX_M = 1.5
@@ -117,6 +124,9 @@ class LabUi:
     def _build_scene(self) -> None:
         scene = self.server.scene
         scene.set_up_direction("+z")
+        # No shadow maps: they render the scene once more per light, and in a software-
+        # rendered browser on the lab's own 2 cores that frame time comes out of the sim's.
+        scene.configure_default_lights(enabled=True, cast_shadow=False)
         self.server.initial_camera.position = (1.5, -1.9, 1.25)
         self.server.initial_camera.look_at = (0.0, 0.0, 0.6)
         scene.add_grid(
@@ -261,7 +271,7 @@ class LabUi:
             cam = client.camera
             look = np.asarray(cam.look_at)
             shift = target - look
-            if float(np.linalg.norm(shift[:2])) < 0.02:
+            if float(np.linalg.norm(shift[:2])) < FOLLOW_DEADBAND_M:
                 continue
             shift[2] = 0.0
             with client.atomic():
