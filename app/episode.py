@@ -38,6 +38,8 @@ class EpisodeResult:
     scenario: str
     method: str
     dsp_scaler: bool
+    t_dsp_s: float  # nominal double support
+    wholebody_hz: float  # rate of the controller's whole-body layer (README, "Rates")
     duration_s: float
     survived: bool
     fell_at_s: float | None
@@ -259,6 +261,8 @@ class EpisodeRun:
             scenario=config.session.scenario,
             method=config.session.method,
             dsp_scaler=config.session.dsp_scaler,
+            t_dsp_s=config.session.t_dsp_s,
+            wholebody_hz=config.session.wholebody_hz,
             duration_s=sim.time_s,
             survived=not sim.fallen,
             fell_at_s=sim.fell_at_s,
