@@ -147,6 +147,9 @@ class EpisodeRun:
         self.mpc_times_s: list[float] = []
         self.step_times_s: list[float] = []
         self.tick_s: list[float] = []
+        # The controller refreshes its telemetry on whole-body ticks only (500 Hz by default);
+        # the joint-servo ticks in between hand back the same object, counted once.
+        self._last_tel: object | None = None
         self.wall_s = 0.0
 
     @property
@@ -178,7 +181,8 @@ class EpisodeRun:
             tel = session.telemetry
             if recorder is not None:
                 _record(recorder, session, i)
-            if tel is not None:
+            if tel is not None and tel is not self._last_tel:
+                self._last_tel = tel
                 err = float(np.linalg.norm(tel.cp_xy - tel.cp_ref_xy))
                 self.max_cp_err_m = max(self.max_cp_err_m, err)
                 if i % 40 == 0:

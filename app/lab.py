@@ -263,8 +263,8 @@ def settle_heap() -> float:
     only scan objects made since, instead of the ~10^5 objects of the app, viser and the
     session — a full pass over those took ~35 ms, a stall the loop turned into dropped sim
     time (`pushlab bench --lab`: real-time factor 0.965 -> 0.987 with a browser connected).
-    Unfreezing first lets the previous episode's garbage go. Called at start-up and at each
-    reset (the robot is standing then); returns its wall time [s]."""
+    Unfreezing first lets the previous episode's garbage go. Called by `serve()` at start-up
+    and by the loop at each reset (the robot is standing then); returns its wall time [s]."""
     t0 = time.perf_counter()
     gc.unfreeze()
     gc.collect()

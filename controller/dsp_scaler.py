@@ -125,7 +125,7 @@ class DspScaler:
             raise ValueError(f"dt_s={dt_s!r} must be in (0, {self._max_dt:.4g}) s for stable Euler")
         if not self.config.enabled:
             return
-        # Plain floats: this runs every 2 kHz tick, mostly with S ~ 0 outside the window.
+        # Plain floats: this runs every whole-body tick, mostly with S ~ 0 outside the window.
         sx, sy = self._state.tolist()
         if not in_fix_window and sx == 0.0 and sy == 0.0:
             return

@@ -55,7 +55,7 @@ def contact_wrench_torque(
     so the body accelerates as planned instead of waiting for a position error to push it.
     """
     # Σ Jᵀ w over the whole 39-vector, sliced once: ndarray.dot on contiguous operands is
-    # ~1 µs, a matmul on the strided joint columns ~2.5 µs (2 kHz loop).
+    # ~1 µs, a matmul on the strided joint columns ~2.5 µs (every whole-body tick).
     jtw = None
     for frame, wrench in zip(frames, wrenches_world, strict=True):
         term = np.asarray(wrench, dtype=float).dot(robot.frame_jacobian(frame))

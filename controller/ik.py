@@ -70,7 +70,7 @@ def leg_ik_floats(
 ) -> tuple[float, float, float, float, float, float]:
     """:func:`leg_ik` on plain floats (positions as 3-tuples, rotations as row tuples).
 
-    The walking loop calls this 2-3 times per 2 kHz tick; numpy's per-call overhead on
+    The walking loop calls this 2-4 times per whole-body tick; numpy's per-call overhead on
     3-vectors would triple its cost.
     """
     (p00, p01, p02), (p10, p11, p12), (p20, p21, p22) = pelvis_rot

@@ -141,7 +141,7 @@ def stepping_nominals(
     double support, where that closed form is off by ~7 cm laterally and drags every step
     ~8 cm off its plan (measured); the reference CP gives the same concept exactly for our
     gait, still without any feedback from the MPC (the baselines stay "independent").
-    Plain floats: this runs every 2 kHz tick of a single support.
+    Plain floats: this runs every whole-body tick of a single support.
     """
     fx, fy = f_ref_xy
     if spec.footstep_from_mpc:

@@ -62,7 +62,7 @@ class Robot:
     def to_pinocchio(qpos: np.ndarray, qvel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """MuJoCo layout -> pinocchio layout (quaternion order, base velocity frame).
 
-        Plain floats for the base: this runs every 2 kHz tick and numpy's per-call overhead
+        Plain floats for the base: this runs every whole-body tick and numpy's per-call overhead
         on 3-vectors made it the costliest line of the state update (20 µs -> ~4 µs).
         """
         q = np.array(qpos, dtype=float)

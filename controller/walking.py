@@ -1,6 +1,6 @@
 """The walking controller: the paper's Fig. 1, composed from the building blocks.
 
-One `step(measurement)` per 2 kHz tick, in the order of the authors' controller:
+One `step(measurement)` per 0.5 ms control tick, in the order of the authors' controller:
 state estimate → where we are in the schedule → (every 40th tick) pattern + MPC → stepping QP
 and DSP scaler → ZMP (ankle) control → swing foot → pelvis → leg IK → PD + gravity.
 The MPC runs synchronously in the same thread (piqp and pinocchio hold the GIL: a background
@@ -15,9 +15,10 @@ batch tools default to 4 = 500 Hz through `SessionConfig.wholebody_hz`); between
 the servo tracks the last joint reference advanced along its velocity feed-forward
 (first-order hold) with the contact feed-forward held. In Python the whole-body layer costs
 ~3x the physics step, so this is what brings the loop above 2x real time on one core
-(`pushlab bench`). Measured against 2 kHz: the same Fig. 3(a) steps to 1 mm, the same
-no-stepping threshold (270 N survived, 280 N falls) and the proposed one within one 10 N
-bisection step (420 vs 430 N) — tests/test_walking.py pins the first.
+(`pushlab bench`). Measured against 2 kHz: the same Fig. 3(a) step timing to 5 ms and
+touchdowns to 1.5 cm, the same no-stepping threshold (270 N survived, 280 N falls) and the
+proposed one within one 10 N bisection step (420 vs 430 N) — tests/test_walking.py pins the
+first. The DSP scaler's gains are tuned at 500 Hz (controller/dsp_scaler.py).
 """
 
 from __future__ import annotations
@@ -83,7 +84,7 @@ class WalkingConfig:
     # ~0.1 s (CP error 3.5 cm RMS); 1.0 and 0.4 s bring it to 1.4 cm (measured, in place).
     com_feedback_gain: float = 1.0
     com_velocity_gain_s: float = 0.4
-    zmp_measure_every_ticks: int = 10
+    zmp_measure_period_s: float = 0.005
     velocity_ff_step_s: float = 0.005  # finite-difference step of the joint velocity feed-forward
     velocity_ff_every_ticks: int = 4
     # The whole-body layer (estimate, stepping QP, DSP scaler, swing, IK, contact
@@ -150,6 +151,8 @@ class WalkingController:
         self._f_fix: np.ndarray | None = None
         self._fix_problem: tuple[np.ndarray, ...] | None = None
         self._stance_hold: dict[str, tuple[float, float, float]] = {}
+        self._next_zmp_meas_s = 0.0
+        self._late_landing: tuple[int, str] | None = None  # (step, side) landed in the air
         self._liftoff: np.ndarray | None = None
         self._liftoff_yaw = 0.0
         self._ssp_step = -1
@@ -270,7 +273,7 @@ class WalkingController:
         return x0 + f * (x1 - x0), y0 + f * (y1 - y0)
 
     # -- the tick ----------------------------------------------------------------------------
-    # The tick works in plain floats: at 2 kHz each numpy call on a 2- or 3-vector (~1 µs)
+    # The tick works in plain floats: at 0.5-2 kHz each numpy call on a 2- or 3-vector (~1 µs)
     # counts, and there were ~150 of them. Arrays are made once, for the telemetry.
     def step(self, meas: Measurement) -> Command:
         cfg = self.config
@@ -362,6 +365,7 @@ class WalkingController:
                     landed = self._f_des.copy()
                     x, y = landed.tolist()
                     self._stance_hold[side] = (x, y, self._target_yaw(k))
+                    self._late_landing = (k, side)
                 self.landings[k] = landed
                 if k + 1 < self.schedule.n_steps:
                     self.schedule.set_landing(k, landed)
@@ -416,6 +420,12 @@ class WalkingController:
                     sx, sy = self._feet_xy[side].tolist()
                     syaw = self._foot_yaw(side)
                     self._stance_hold[side] = (sx, sy, syaw)
+                    if self._late_landing is not None and self._late_landing[1] == side:
+                        # A late touchdown is reported where the foot came down. (The plan
+                        # keeps the target it was given at the scheduled touchdown, which the
+                        # held leg reaches for; measured in Fig. 3(a): 1.6 cm apart.)
+                        self.landings[self._late_landing[0]] = self._feet_xy[side]
+                        self._late_landing = None
                 else:
                     sx, sy, syaw = self._stance_hold.get(
                         side, (*self._feet_xy[side].tolist(), self._foot_yaw(side))
@@ -441,7 +451,8 @@ class WalkingController:
         else:
             loaded = ("l", "r")
         tau_ff = self._contact_feedforward(loaded, cx, cy, pdx, pdy)
-        if self.tick % cfg.zmp_measure_every_ticks == 1:  # telemetry only: 200 Hz is plenty
+        if t >= self._next_zmp_meas_s:  # telemetry only: 200 Hz is plenty
+            self._next_zmp_meas_s = t + cfg.zmp_measure_period_s
             self._zmp_meas = self._measured_zmp(meas)
         tau = pd_torque(
             self.kp, self.kd, q_ref, meas.q_joints, meas.qd_joints - self._qd_ref, tau_ff
