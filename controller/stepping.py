@@ -514,41 +514,19 @@ def _tau_by_breakpoints(
 ) -> float:
     """The optimal tau by walking V's breakpoints in [tau_lo, tau_hi] (module docstring)."""
     a_x, u0_x, a_y, u0_y = axis_x[0], axis_x[1], axis_y[0], axis_y[1]
-    knot_1x, knot_2x, c_2x, c_3x, k_1x, r_1x, k_3x, r_3x = _axis_pieces(axis_x, w)
-    knot_1y, knot_2y, c_2y, c_3y, k_1y, r_1y, k_3y, r_3y = _axis_pieces(axis_y, w)
-    knots = []
-    if tau_lo < knot_1x < tau_hi:
-        knots.append(knot_1x)
-    if tau_lo < knot_2x < tau_hi:
-        knots.append(knot_2x)
-    if tau_lo < knot_1y < tau_hi:
-        knots.append(knot_1y)
-    if tau_lo < knot_2y < tau_hi:
-        knots.append(knot_2y)
+    knots = [k for k in (*_axis_knots(axis_x, w), *_axis_knots(axis_y, w)) if tau_lo < k < tau_hi]
     knots.sort()
     knots.append(tau_hi)
-    w_tau, k_free = w[2], w[4]
-    r_free_x, r_free_y = axis_x[2] + axis_x[3], axis_y[2] + axis_y[3]  # U_nom + b_nom
+    w_tau = w[2]
     left = tau_lo
     for right in knots:
         if right <= left:  # coinciding breakpoints: nothing between them
             continue
         # The pieces of the open segment, read at its midpoint, make V' affine on it.
         mid = 0.5 * (left + right)
-        c_x = a_x * mid + u0_x
-        if c_x < c_2x:
-            k_x, r_x = k_1x, r_1x
-        elif c_x < c_3x:
-            k_x, r_x = k_free, r_free_x
-        else:
-            k_x, r_x = k_3x, r_3x
-        c_y = a_y * mid + u0_y
-        if c_y < c_2y:
-            k_y, r_y = k_1y, r_1y
-        elif c_y < c_3y:
-            k_y, r_y = k_free, r_free_y
-        else:
-            k_y, r_y = k_3y, r_3y
+        c_x, c_y = a_x * mid + u0_x, a_y * mid + u0_y
+        k_x, r_x, _ = _axis_regime(c_x, axis_x, w)
+        k_y, r_y, _ = _axis_regime(c_y, axis_y, w)
         slope = a_x * k_x * (c_x - r_x) + a_y * k_y * (c_y - r_y) + w_tau * (mid - tau_nom)
         curvature = a_x * a_x * k_x + a_y * a_y * k_y + w_tau  # > 0
         root = mid - slope / curvature
@@ -558,19 +536,16 @@ def _tau_by_breakpoints(
     return tau_hi
 
 
-def _axis_pieces(
-    axis: _Axis, w: _Weights
-) -> tuple[float, float, float, float, float, float, float, float]:
-    """One axis' price lambda(c) = f'(c) as affine pieces lambda = k (c - r), and its knots.
+def _axis_knots(axis: _Axis, w: _Weights) -> tuple[float, float]:
+    """The taus where one axis' price lambda(c) = f'(c) changes piece (c = a tau + u0).
 
-    Returns (knot, knot, c_2, c_3, k_1, r_1, k_3, r_3): lambda = k_1 (c - r_1) on
-    [U_lb + b_lb, c_2], the free piece w_F w_b/(w_F + w_b) (c - U_nom - b_nom) on [c_2, c_3]
-    (empty when c_2 = c_3: U and b are both on bounds there and lambda jumps), k_3 (c - r_3)
-    on [c_3, U_ub + b_ub]; the knots are the taus where c = a tau + u0 meets c_2 and c_3,
-    tau-sorted (+inf, i.e. none, for a = 0). Going up in price from -inf, U and b leave their
-    lower bounds at w_F (U_lb - U_nom) and w_b (b_lb - b_nom): the later one ends piece 1,
-    the one that left first is piece 1's free variable. Piece 3 mirrors this at the upper
-    bounds.
+    lambda is affine in c on three pieces: k_1 (c - r_1) on [U_lb + b_lb, c_2], the free piece
+    w_F w_b/(w_F + w_b) (c - U_nom - b_nom) on [c_2, c_3] (empty when c_2 = c_3: U and b are
+    both on bounds there and lambda jumps), k_3 (c - r_3) on [c_3, U_ub + b_ub]
+    (`_axis_regime` gives the piece at a c). Going up in price from -inf, U and b leave their
+    lower bounds at w_F (U_lb - U_nom) and w_b (b_lb - b_nom): the later one ends piece 1.
+    Piece 3 mirrors this at the upper bounds. Returns the two knots tau-sorted, +inf (none)
+    for a = 0.
     """
     a, u0, un, bn, u_lb, u_ub, b_lb, b_ub = axis
     w_f, w_b, _, _, _, per_w_f, per_w_b = w
@@ -579,26 +554,22 @@ def _axis_pieces(
     if price_u >= price_b:  # b leaves b_lb first: U still on U_lb
         b_there = bn + price_u * per_w_b  # b at the price where U leaves U_lb
         c_2 = u_lb + (b_there if b_there < b_ub else b_ub)
-        k_1, r_1 = w_b, u_lb + bn
     else:  # U leaves U_lb first: b still on b_lb
         u_there = un + price_b * per_w_f
         c_2 = b_lb + (u_there if u_there < u_ub else u_ub)
-        k_1, r_1 = w_f, b_lb + un
     price_u, price_b = w_f * (u_ub - un), w_b * (b_ub - bn)  # ... reach their upper bounds
     if price_u <= price_b:  # U reaches U_ub first: b still free
         b_there = bn + price_u * per_w_b
         c_3 = u_ub + (b_there if b_there > b_lb else b_lb)
-        k_3, r_3 = w_b, u_ub + bn
     else:  # b reaches b_ub first: U still free
         u_there = un + price_b * per_w_f
         c_3 = b_ub + (u_there if u_there > u_lb else u_lb)
-        k_3, r_3 = w_f, b_ub + un
     # A tiny a overflows the knots to +-inf: outside every range, as it should be.
     if a > 0.0:
-        return (c_2 - u0) / a, (c_3 - u0) / a, c_2, c_3, k_1, r_1, k_3, r_3
+        return (c_2 - u0) / a, (c_3 - u0) / a
     if a < 0.0:
-        return (c_3 - u0) / a, (c_2 - u0) / a, c_2, c_3, k_1, r_1, k_3, r_3
-    return _INF, _INF, c_2, c_3, k_1, r_1, k_3, r_3
+        return (c_3 - u0) / a, (c_2 - u0) / a
+    return _INF, _INF
 
 
 class _PiqpStepping:
