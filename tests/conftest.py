@@ -5,8 +5,10 @@ from __future__ import annotations
 import importlib.util
 import json
 import os
+import socket
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 import pytest
@@ -15,11 +17,35 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-# rerun and friends write config under $HOME on first use: keep the test run hermetic.
+# rerun and friends write config under $HOME / XDG dirs on first use: the whole test run (and
+# the servers and CLIs it starts, which inherit the environment) gets one temporary home.
 _home = tempfile.mkdtemp(prefix="pushlab-test-home-")
-os.environ.setdefault("XDG_CONFIG_HOME", os.path.join(_home, "config"))
-os.environ.setdefault("XDG_DATA_HOME", os.path.join(_home, "data"))
-os.environ.setdefault("XDG_CACHE_HOME", os.path.join(_home, "cache"))
+os.environ["HOME"] = _home
+for _var, _sub in (
+    ("XDG_CONFIG_HOME", "config"),
+    ("XDG_DATA_HOME", "data"),
+    ("XDG_CACHE_HOME", "cache"),
+):
+    os.environ[_var] = os.path.join(_home, _sub)
+
+
+def free_port() -> int:
+    """A TCP port on 127.0.0.1 that was free a moment ago."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def wait_for(pred, timeout_s: float = 20.0, period_s: float = 0.05):  # noqa: ANN001, ANN201
+    """Poll pred() until it returns something truthy (returned) or fail after timeout_s."""
+    t0 = time.perf_counter()
+    last = None
+    while time.perf_counter() - t0 < timeout_s:
+        last = pred()
+        if last:
+            return last
+        time.sleep(period_s)
+    raise AssertionError(f"condition not met in {timeout_s} s (last: {last!r})")
 
 
 @pytest.fixture(scope="session")

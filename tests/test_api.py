@@ -4,9 +4,7 @@ recordings work; bad inputs get a 4xx naming the problem; and the lab keeps walk
 from __future__ import annotations
 
 import json
-import os
 import signal
-import socket
 import subprocess
 import sys
 import threading
@@ -18,24 +16,14 @@ from typing import Any
 
 import pytest
 import uvicorn
+from conftest import free_port
 
 from app.api import create_app
 from app.lab import Lab, LabConfig
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 @pytest.fixture(scope="module")
 def server(tmp_path_factory):
-    mp = pytest.MonkeyPatch()
-    home = tmp_path_factory.mktemp("home")
-    mp.setenv("HOME", str(home))
-    for var in ("XDG_CONFIG_HOME", "XDG_DATA_HOME", "XDG_CACHE_HOME"):
-        mp.setenv(var, str(home / var.lower()))
     rec = tmp_path_factory.mktemp("rec")
     lab = Lab(LabConfig(recordings_dir=str(rec)))
     lab.start()
@@ -53,7 +41,6 @@ def server(tmp_path_factory):
     srv.should_exit = True
     thread.join(10)
     lab.stop()
-    mp.undo()
 
 
 def call(base: str, method: str, path: str, body: Any = None, raw: bytes | None = None):
@@ -211,16 +198,12 @@ def test_docs_and_landing_page(server):
 
 def test_serve_process_exits_0_on_sigterm_with_a_complete_recording(tmp_path):
     root = Path(__file__).resolve().parents[1]
-    home = tmp_path / "home"
-    env = dict(os.environ, HOME=str(home), XDG_CONFIG_HOME=str(home / "config"))
-    env["XDG_DATA_HOME"], env["XDG_CACHE_HOME"] = str(home / "data"), str(home / "cache")
     rec = tmp_path / "rec"
     port, viser_port = free_port(), free_port()
     proc = subprocess.Popen(
         [sys.executable, "-m", "app.serve", "--port", str(port), "--viser-port", str(viser_port)]
         + ["--recordings", str(rec)],
         cwd=root,
-        env=env,
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         text=True,
@@ -251,6 +234,5 @@ def test_serve_process_exits_0_on_sigterm_with_a_complete_recording(tmp_path):
         capture_output=True,
         text=True,
         timeout=60,
-        env=env,
     )
     assert verify.returncode == 0, verify.stdout + verify.stderr

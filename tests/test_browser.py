@@ -7,13 +7,13 @@ from __future__ import annotations
 
 import json
 import os
-import socket
 import threading
 import time
 import urllib.request
 from pathlib import Path
 
 import pytest
+from conftest import free_port, wait_for
 
 from app.browser import CHROMIUM, launch_chromium
 
@@ -24,26 +24,9 @@ pytestmark = pytest.mark.skipif(
 )
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 def get_json(url: str) -> dict:
     with urllib.request.urlopen(url, timeout=10) as resp:
         return json.loads(resp.read())
-
-
-def wait_for(pred, timeout_s=30.0, period_s=0.1):
-    t0 = time.perf_counter()
-    last = None
-    while time.perf_counter() - t0 < timeout_s:
-        last = pred()
-        if last:
-            return last
-        time.sleep(period_s)
-    raise AssertionError(f"condition not met in {timeout_s} s (last: {last!r})")
 
 
 @pytest.fixture(scope="module")
@@ -55,11 +38,6 @@ def lab_stack(tmp_path_factory):
     from app.lab import Lab, LabConfig
     from app.ui import LabUi
 
-    mp = pytest.MonkeyPatch()
-    home = tmp_path_factory.mktemp("home")
-    mp.setenv("HOME", str(home))
-    for var in ("XDG_CONFIG_HOME", "XDG_DATA_HOME", "XDG_CACHE_HOME"):
-        mp.setenv(var, str(home / var.lower()))
     lab = Lab(LabConfig(recordings_dir=str(tmp_path_factory.mktemp("rec"))))
     lab.start()
     api_port = free_port()
@@ -83,7 +61,6 @@ def lab_stack(tmp_path_factory):
     thread.join(10)
     ui.stop()
     lab.stop()
-    mp.undo()
 
 
 @pytest.fixture(scope="module")

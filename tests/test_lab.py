@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import wait_for
 
 from app.lab import (
     ConfigCommand,
@@ -28,31 +29,11 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture
-def hermetic_home(tmp_path, monkeypatch):
-    home = tmp_path / "home"
-    home.mkdir()
-    monkeypatch.setenv("HOME", str(home))
-    for var in ("XDG_CONFIG_HOME", "XDG_DATA_HOME", "XDG_CACHE_HOME"):
-        monkeypatch.setenv(var, str(home / var.lower()))
-    return home
-
-
-@pytest.fixture
-def lab(tmp_path, hermetic_home):
+def lab(tmp_path):
     lab = Lab(LabConfig(recordings_dir=str(tmp_path / "rec")))
     lab.start()
     yield lab
     lab.stop()
-
-
-def wait_for(pred, timeout_s=20.0, period_s=0.05):
-    t0 = time.perf_counter()
-    while time.perf_counter() - t0 < timeout_s:
-        value = pred()
-        if value:
-            return value
-        time.sleep(period_s)
-    raise AssertionError("condition not met in time")
 
 
 def test_push_is_applied_between_ticks_and_reaches_the_sim(lab):

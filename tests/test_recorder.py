@@ -23,22 +23,6 @@ DECIMATION = 10
 FLUSH_EVERY = 200  # samples: 1 s of sim time at 200 Hz
 
 
-def _hermetic_home(mp: pytest.MonkeyPatch, root: Path) -> None:
-    """rerun writes analytics config under $HOME / XDG dirs on first use."""
-    mp.setenv("HOME", str(root))
-    for var, sub in (
-        ("XDG_CONFIG_HOME", "config"),
-        ("XDG_DATA_HOME", "data"),
-        ("XDG_CACHE_HOME", "cache"),
-    ):
-        mp.setenv(var, str(root / sub))
-
-
-@pytest.fixture(autouse=True)
-def hermetic_home(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
-    _hermetic_home(monkeypatch, tmp_path / "home")
-
-
 def _verify(path: Path) -> None:
     out = subprocess.run(
         [str(RERUN_CLI), "rrd", "verify", str(path)], capture_output=True, text=True, timeout=60
@@ -74,44 +58,42 @@ def _entities(path: Path) -> set[str]:
 def walk(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     """A 3.2 s in-place walk recorded at 200 Hz, with the per-call costs and flush counts."""
     root = tmp_path_factory.mktemp("walk")
-    with pytest.MonkeyPatch.context() as mp:
-        _hermetic_home(mp, root / "home")
-        config = SessionConfig(scenario="walk-in-place", method="proposed")
-        session = Session(config)
-        path = root / "walk.rrd"
-        recorder = EpisodeRecorder(
-            path, episode_metadata(config), decimation=DECIMATION, flush_every_samples=FLUSH_EVERY
-        )
-        counts = {"flush": 0, "send_columns": 0}
-        flush_s: list[float] = []
-        inner_flush, inner_send = recorder.flush, recorder._rec.send_columns
+    config = SessionConfig(scenario="walk-in-place", method="proposed")
+    session = Session(config)
+    path = root / "walk.rrd"
+    recorder = EpisodeRecorder(
+        path, episode_metadata(config), decimation=DECIMATION, flush_every_samples=FLUSH_EVERY
+    )
+    counts = {"flush": 0, "send_columns": 0}
+    flush_s: list[float] = []
+    inner_flush, inner_send = recorder.flush, recorder._rec.send_columns
 
-        def counting_flush() -> None:
-            counts["flush"] += 1
-            t0 = time.perf_counter()
-            inner_flush()
-            flush_s.append(time.perf_counter() - t0)
+    def counting_flush() -> None:
+        counts["flush"] += 1
+        t0 = time.perf_counter()
+        inner_flush()
+        flush_s.append(time.perf_counter() - t0)
 
-        def counting_send(*args: Any, **kwargs: Any) -> None:
-            counts["send_columns"] += 1
-            inner_send(*args, **kwargs)
+    def counting_send(*args: Any, **kwargs: Any) -> None:
+        counts["send_columns"] += 1
+        inner_send(*args, **kwargs)
 
-        recorder.flush = counting_flush  # type: ignore[method-assign]
-        recorder._rec.send_columns = counting_send  # type: ignore[method-assign]
+    recorder.flush = counting_flush  # type: ignore[method-assign]
+    recorder._rec.send_columns = counting_send  # type: ignore[method-assign]
 
-        logged: list[tuple[float, float]] = []
-        call_s: list[float] = []
-        for _ in range(int(round(WALK_S / session.sim.dt_s))):
-            session.tick()
-            tel = session.telemetry
-            if tel is None:
-                continue
-            logged.append((tel.time_s, float(tel.cp_xy[0])))
-            t0 = time.perf_counter()
-            recorder.log_tick(tel)
-            call_s.append(time.perf_counter() - t0)
-        recorder.log_footsteps(session.steps_report())
-        recorder.close()
+    logged: list[tuple[float, float]] = []
+    call_s: list[float] = []
+    for _ in range(int(round(WALK_S / session.sim.dt_s))):
+        session.tick()
+        tel = session.telemetry
+        if tel is None:
+            continue
+        logged.append((tel.time_s, float(tel.cp_xy[0])))
+        t0 = time.perf_counter()
+        recorder.log_tick(tel)
+        call_s.append(time.perf_counter() - t0)
+    recorder.log_footsteps(session.steps_report())
+    recorder.close()
     return {
         "path": path,
         "logged": np.array(logged),
