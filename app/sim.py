@@ -61,8 +61,6 @@ class Sim:
             self._geom_bit[self.model.geom_bodyid == self.foot_body[side]] = bit
         self._geom_bits = self._geom_bit.tolist()  # per-contact lookups in plain Python
         self._contact_bits = 0
-        self.ctrl_low = self.model.actuator_ctrlrange[:, 0].copy()
-        self.ctrl_high = self.model.actuator_ctrlrange[:, 1].copy()
         self.pushes: list[Push] = []
         self.fall_reason: str | None = None
         self.fell_at_s: float | None = None

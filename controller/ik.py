@@ -17,26 +17,10 @@ import numpy as np
 THIGH_M = 0.35
 SHANK_M = 0.35
 # Hip point in the pelvis frame, per side.
-HIP_OFFSET_M = {"l": np.array([0.11, 0.1025, -0.1025]), "r": np.array([0.11, -0.1025, -0.1025])}
-_SOLE_TUPLE = (0.03, 0.0, -0.1585)  # = SOLE_IN_ANKLE_M, as floats for the hot path
-_HIP_OFFSET_TUPLE = {s: tuple(float(v) for v in o) for s, o in HIP_OFFSET_M.items()}
-# Sole centre (on the ground) in the ankle frame; the ankle is 0.1585 m above the sole.
-SOLE_IN_ANKLE_M = np.array([0.03, 0.0, -0.1585])
-
-
-def _rot_x(a: float) -> np.ndarray:
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
-
-
-def _rot_y(a: float) -> np.ndarray:
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
-
-
-def rot_z(a: float) -> np.ndarray:
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+# Hip point in the pelvis frame, per side; sole centre (on the ground) in the ankle frame (the
+# ankle is 0.1585 m above the sole). Plain floats: the hot path reads them every tick.
+_HIP_OFFSET_TUPLE = {"l": (0.11, 0.1025, -0.1025), "r": (0.11, -0.1025, -0.1025)}
+_SOLE_TUPLE = (0.03, 0.0, -0.1585)
 
 
 Vec3 = tuple[float, float, float]
@@ -124,18 +108,18 @@ def leg_ik_floats(
 def ankle_pose_for_sole(
     sole_xyz: np.ndarray | tuple[float, float, float], yaw_rad: float
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Ankle frame pose for a flat foot whose sole centre is at sole_xyz with the given yaw."""
-    c, s = math.cos(yaw_rad), math.sin(yaw_rad)
-    ox, oy, oz = _SOLE_TUPLE
+    """Ankle frame pose for a flat foot whose sole centre is at sole_xyz with the given yaw:
+    the array front end of :func:`ankle_pose_for_sole_floats`."""
     x, y, z = (float(v) for v in sole_xyz)
-    pos = np.array([x - (c * ox - s * oy), y - (s * ox + c * oy), z - oz])
-    return pos, np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    pos, rot = ankle_pose_for_sole_floats(x, y, z, yaw_rad)
+    return np.array(pos), np.array(rot)
 
 
 def ankle_pose_for_sole_floats(
     x_m: float, y_m: float, z_m: float, yaw_rad: float
 ) -> tuple[Vec3, Rot3]:
-    """:func:`ankle_pose_for_sole` on plain floats: (position, rotation rows)."""
+    """Ankle pose for a flat foot, sole centre at (x, y, z) [m], yaw [rad]: (position,
+    rotation rows)."""
     c, s = math.cos(yaw_rad), math.sin(yaw_rad)
     ox, oy, oz = _SOLE_TUPLE
     return (

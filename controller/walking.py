@@ -161,8 +161,6 @@ class WalkingController:
         self._feet_xy: dict[str, np.ndarray] = {}
         self._feet_yaw: dict[str, float] = {}
         self._zmp_meas = np.full(2, np.nan)
-        self._zmp_half = np.array([cfg.zmp_half_x_m, cfg.zmp_half_y_m])
-        self.load_left = 0.5  # step k -> where its swing foot landed
         self._pelvis_z = 0.0
         self._started = False
         self.telemetry = Telemetry.empty()
@@ -560,7 +558,6 @@ class WalkingController:
             sh = share_l if side == "l" else 1.0 - share_l
             frames.append(_SOLE_FRAME[side])
             wrenches.append(foot_wrench((sh * fx, sh * fy, sh * fz), (res_x, res_y)))
-        self.load_left = share_l
         return contact_wrench_torque(self.robot, frames, wrenches)
 
     @property
