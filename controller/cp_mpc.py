@@ -369,6 +369,13 @@ class DenseBoxMpc:
         xi0, xi_ref, lb, ub, sel, prev, df_lb, df_ub = arrays
         cfg = self.config
         if cfg.use_footstep_variables:
+            # A ΔF whose column of S_f is zero moves no ZMP sample: only w_f sees it, so its
+            # optimum is 0 and its box is irrelevant -- but a zero-width box there (lower ==
+            # upper) makes piqp report the whole QP primal infeasible. Such a ΔF gets ±1 m.
+            inactive = ~sel.any(axis=0)
+            if inactive.any():
+                df_lb, df_ub = df_lb.copy(), df_ub.copy()
+                df_lb[inactive], df_ub[inactive] = -1.0, 1.0
             z_lb, z_ub = np.vstack([lb, df_lb]), np.vstack([ub, df_ub])
         else:
             z_lb, z_ub = lb, ub
@@ -377,6 +384,8 @@ class DenseBoxMpc:
         data_ok = np.isfinite(xi0.sum() + xi_ref.sum() + sel.sum() + prev.sum())
         if not data_ok or np.isnan(z_lb).any() or np.isnan(z_ub).any():
             return self._fallback("non-finite input", t0, *arrays)
+        if (z_lb > z_ub).any():  # the caller's bug, not a numerical failure: say so
+            return self._fallback("inconsistent bounds (lower > upper)", t0, *arrays)
         try:
             sol = self._solve_qp(xi0, xi_ref, sel, prev, z_lb, z_ub, t0)
         except Exception as exc:  # the hot path must never raise: log and fall back

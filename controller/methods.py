@@ -151,14 +151,16 @@ def stepping_nominals(
 
 
 def stepping_bounds(
-    spec: MethodSpec, f_nom_xy: XY, b_nom_xy: XY, swing_xy: XY
+    spec: MethodSpec, f_nom_xy: XY, b_nom_xy: XY, swing_anchor_xy: XY
 ) -> tuple[XY, XY, XY, XY]:
-    """(U_lb, U_ub, b_lb, b_ub) as (x, y) floats: proposed boxes around the nominals; the
-    baselines' U_x box around the swing foot's current x (Khadiv's kinematic reach)."""
+    """(U_lb, U_ub, b_lb, b_ub) as (x, y) floats, in the support frame: proposed boxes around
+    the nominals; the baselines' U_x box around where the swing foot is headed on its plan
+    (Khadiv's kinematic reach; the authors' "±0.20 m of the swing foot" walking in place,
+    `WalkingController._swing_anchor`)."""
     assert spec.stepping is not None
     hx, hy = spec.stepping.step_half_width_xy_m
     bhx, bhy = spec.stepping.offset_half_width_xy_m
-    cx = f_nom_xy[0] if spec.footstep_from_mpc else swing_xy[0]
+    cx = f_nom_xy[0] if spec.footstep_from_mpc else swing_anchor_xy[0]
     cy = f_nom_xy[1]
     bx, by = b_nom_xy
     return (cx - hx, cy - hy), (cx + hx, cy + hy), (bx - bhx, by - bhy), (bx + bhx, by + bhy)

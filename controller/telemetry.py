@@ -42,6 +42,8 @@ class Telemetry:
     mpc_solve_time_s: float
     stepping_found: bool = True
     stepping_solve_time_s: float = 0.0
+    mpc_status: str = ""  # the solver's status name (or the fallback's reason)
+    support_yaw_rad: float = 0.0  # heading of the support frame the boxes live in
 
     @property
     def in_ssp(self) -> bool:

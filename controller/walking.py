@@ -25,13 +25,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin  # noqa: F401  (types)
 
 from controller.cp_mpc import MpcSolution, selection_matrix
 from controller.dsp_scaler import DspScaler, DspScalerConfig
-from controller.footsteps import StepSchedule
+from controller.footsteps import Phase, StepSchedule
+from controller.frames import SupportFrame, mean_yaw, yaw_toward
 from controller.gravity import contact_wrench_torque, foot_wrench
 from controller.ik import Rot3, Vec3, ankle_pose_for_sole_floats, leg_ik_floats, rot_z_rows
 from controller.joint_pd import gains_for, pd_torque
@@ -54,6 +56,26 @@ from controller.types import Command, Measurement
 GRAVITY = 9.81
 _ZERO2 = np.zeros(2)  # read only
 _SOLE_FRAME = {"l": "l_sole_site", "r": "r_sole_site"}
+# Narrowest box handed to a QP [m]: piqp's interior point reports a zero-width box (lower ==
+# upper) as PIQP_PRIMAL_INFEASIBLE, so a bound pinched by the leg reach keeps this width.
+MIN_BOX_WIDTH_M = 0.002
+
+
+def reach_interval(
+    anchor_m: float, half_m: float, centre_m: float, reach_m: float
+) -> tuple[float, float]:
+    """[anchor ± half] ∩ [centre ± reach] along one axis, lower < upper by construction.
+
+    When the two do not overlap by MIN_BOX_WIDTH_M the reach wins (a leg cannot go further):
+    a box of that width at the reach's edge on the anchor's side.
+    """
+    lo = max(anchor_m - half_m, centre_m - reach_m)
+    hi = min(anchor_m + half_m, centre_m + reach_m)
+    if hi - lo >= MIN_BOX_WIDTH_M:
+        return lo, hi
+    w = 0.5 * MIN_BOX_WIDTH_M
+    mid = min(max(0.5 * (lo + hi), centre_m - reach_m + w), centre_m + reach_m - w)
+    return mid - w, mid + w
 
 
 @dataclass(frozen=True)
@@ -107,6 +129,19 @@ class WalkingConfig:
                 )
 
 
+class SteppingProblem(NamedTuple):
+    """Eq. 7's data for one step, in the support ``frame``: nominal step F_nom and CP offset
+    b_nom, boxes on U (f_lb, f_ub) and b (b_lb, b_ub), all (2,) [m]."""
+
+    frame: SupportFrame
+    f_nom: np.ndarray
+    b_nom: np.ndarray
+    f_lb: np.ndarray
+    f_ub: np.ndarray
+    b_lb: np.ndarray
+    b_ub: np.ndarray
+
+
 class WalkingController:
     """Walks a `StepSchedule` on the robot; edits the schedule as the stepping QP decides."""
 
@@ -143,13 +178,15 @@ class WalkingController:
         self._servo_ref: tuple[float, np.ndarray, np.ndarray] | None = None
         self._mpc: MpcSolution | None = None
         self._mpc_t0 = 0.0
+        self._mpc_frame = SupportFrame(0.0)
+        self._phase = Phase(-1, "stand", 0.0, 1.0)
         self._zmp_prev = np.zeros(2)
         self._com0_xy = np.zeros(2)
         self._c_ref = (0.0, 0.0)
         self._mpc_first = ((0.0,) * 4,) * 3
         self._f_des: np.ndarray | None = None  # current swing target [m]
         self._f_fix: np.ndarray | None = None
-        self._fix_problem: tuple[np.ndarray, ...] | None = None
+        self._fix_problem: SteppingProblem | None = None
         self._stance_hold: dict[str, tuple[float, float, float]] = {}
         self._next_zmp_meas_s = 0.0
         self._late_landing: tuple[int, str] | None = None  # (step, side) landed in the air
@@ -210,18 +247,42 @@ class WalkingController:
         return self._feet_yaw[side]
 
     # -- MPC ---------------------------------------------------------------------------------
-    def _solve_mpc(self, t: float, xi: np.ndarray, k: int) -> None:
+    def _support_frame(self, k: int) -> SupportFrame:
+        """Frame of the support foot of step k (its measured yaw); standing before the first
+        step or after the last one, the heading half-way between the feet."""
+        if 0 <= k < self.schedule.n_steps:
+            side = "l" if self.schedule.step(k).support == "L" else "r"
+            return SupportFrame(self._feet_yaw[side])
+        return SupportFrame(mean_yaw(self._feet_yaw["l"], self._feet_yaw["r"]))
+
+    def _solve_mpc(self, t: float, xi: np.ndarray, k: int, frame: SupportFrame) -> None:
+        """One MPC solve, built in the support foot's frame (its ZMP box and ΔF bounds are
+        sagittal/lateral, controller/frames.py); the solution is kept in world frame."""
         cfg = self.config
         n = cfg.mpc_horizon
         ref = sample_references(self.schedule, t, n, cfg.mpc_ts_s, self.omega, self._com0_xy)
+        zmp_ref_l = frame.rows_to_local(ref.zmp_ref_xy[:n])
         half = np.array([cfg.zmp_half_x_m, cfg.zmp_half_y_m])
-        lb = ref.zmp_ref_xy[:n] - half
-        ub = ref.zmp_ref_xy[:n] + half
         n_steps = self.schedule.n_steps
         s_f = selection_matrix(ref.step_index[:n], ref.in_ssp[:n], k, 1, n_steps - 2)
-        df_lb, df_ub = self._df_bounds(k)
+        df_lb, df_ub = self._df_bounds(k, frame)
         assert self.mpc is not None
-        self._mpc = self.mpc.solve(xi, ref.cp_ref_xy, lb, ub, s_f, self._zmp_prev, df_lb, df_ub)
+        sol = self.mpc.solve(
+            frame.rows_to_local(xi),
+            frame.rows_to_local(ref.cp_ref_xy),
+            zmp_ref_l - half,
+            zmp_ref_l + half,
+            s_f,
+            frame.rows_to_local(self._zmp_prev),
+            df_lb,
+            df_ub,
+        )
+        self._mpc = sol._replace(
+            zmp_xy=frame.rows_to_world(sol.zmp_xy),
+            df_xy=frame.rows_to_world(sol.df_xy),
+            cp_pred_xy=frame.rows_to_world(sol.cp_pred_xy),
+        )
+        self._mpc_frame = frame
         self._mpc_ref = ref
         self._mpc_t0 = t
         self._zmp_prev = self._mpc.zmp_xy[0].copy()
@@ -233,28 +294,54 @@ class WalkingController:
             tuple(r[0].tolist()) + tuple(r[1].tolist()),
         )
 
-    def _df_bounds(self, k: int) -> tuple[np.ndarray, np.ndarray]:
-        """ΔF bounds (2 steps x 2 axes): x within ±0.15 m of where the foot is now, y never
-        toward the other leg."""
+    def _swing_anchor(self, k: int, side: str) -> tuple[float, float]:
+        """Where step k's swing foot is headed on its plan, in world xy [m]: its position now
+        plus the part of its planned travel still ahead, (1 − σ)(F_plan − lift-off), σ the
+        swing's progress (0 before lift-off, 1 after touchdown).
+
+        The authors bound the landing around the swing foot's *current* x. Walking in place
+        (F_plan = lift-off) that is exactly this; walking forward, their rule would forbid
+        every planned stride at lift-off (the foot is a stride behind its landing), this one
+        centres the box on the plan and moves it with any adjustment the foot has made.
+        """
+        fx, fy = self.schedule.landing_xy(k)
+        nx, ny = self._feet_xy[side].tolist()
+        phase = self._phase
+        if phase.k != k or phase.name == "dsp_out":
+            return nx, ny
+        if phase.name == "ssp" and self._ssp_step == k and self._liftoff is not None:
+            u = min(max(phase.t_in_phase_s / phase.duration_s, 0.0), 1.0)
+            ahead = 1.0 - u * u * (3.0 - 2.0 * u)  # the swing's cubic (controller/swing.py)
+            lx, ly = self._liftoff.tolist()
+        else:  # before lift-off the foot stands where it lifts off
+            ahead, lx, ly = 1.0, nx, ny
+        return nx + ahead * (fx - lx), ny + ahead * (fy - ly)
+
+    def _df_bounds(self, k: int, frame: SupportFrame) -> tuple[np.ndarray, np.ndarray]:
+        """ΔF bounds (rows: next step, the one after; columns: sagittal, lateral of the
+        support ``frame``): sagittal within ±df_half_x_m of where the foot is headed
+        (``_swing_anchor``) and within the leg reach of its support foot; lateral never toward
+        the other leg. lower < upper always (piqp calls a zero-width box infeasible)."""
         cfg = self.config
-        lb = np.zeros((2, 2))
-        ub = np.zeros((2, 2))
+        lb = np.full((2, 2), -1.0)  # steps outside the schedule: ΔF moves nothing there
+        ub = np.full((2, 2), 1.0)
         for j in range(2):
             kk = k + j  # step whose swing foot lands at support of kk+1
             if kk < 0 or kk >= self.schedule.n_steps:
                 continue
-            swing = self.schedule.step(kk).swing
-            side = "l" if swing == "L" else "r"
-            planned = np.asarray(self.schedule.landing_xy(kk))
-            now_x = self._sole_xy(side)[0] if j == 0 else planned[0]
+            st = self.schedule.step(kk)
+            planned_x, _ = frame.to_local(*self.schedule.landing_xy(kk))
+            if j == 0:
+                side = "l" if st.swing == "L" else "r"
+                anchor_x, _ = frame.to_local(*self._swing_anchor(kk, side))
+            else:
+                anchor_x = planned_x
             # Leg reach: a landing more than max_step_x_m from its support foot straightens
             # the legs (the paper's "kinematic constraints to avoid the singularity of legs").
-            support_x = float(self.schedule.step(kk).support_xy[0])
-            lo = max(now_x - cfg.df_half_x_m, support_x - cfg.max_step_x_m)
-            hi = min(now_x + cfg.df_half_x_m, support_x + cfg.max_step_x_m)
-            lb[j, 0] = min(lo, hi) - planned[0]
-            ub[j, 0] = hi - planned[0]
-            if swing == "R":
+            support_x, _ = frame.to_local(*st.support_xy)
+            lo, hi = reach_interval(anchor_x, cfg.df_half_x_m, support_x, cfg.max_step_x_m)
+            lb[j, 0], ub[j, 0] = lo - planned_x, hi - planned_x
+            if st.swing == "R":
                 lb[j, 1], ub[j, 1] = -cfg.df_y_outward_m, cfg.df_y_inward_m
             else:
                 lb[j, 1], ub[j, 1] = -cfg.df_y_inward_m, cfg.df_y_outward_m
@@ -286,10 +373,11 @@ class WalkingController:
             self._start()
         cx, cy, xix, xiy = self._estimate()
         xi = np.array((xix, xiy))
-        phase = self.schedule.locate(t)
+        phase = self._phase = self.schedule.locate(t)
         k = phase.k
+        frame = self._support_frame(k)
         if self.tick % cfg.mpc_every_ticks == 0:
-            self._solve_mpc(t, xi, k)
+            self._solve_mpc(t, xi, k, frame)
         self.tick += 1
         assert self._mpc is not None
         frac = min(1.0, max(0.0, (t - self._mpc_t0) / cfg.mpc_ts_s))
@@ -330,7 +418,7 @@ class WalkingController:
             assert f_des is not None
             if self.stepping is not None and adjustable:
                 f_opt, t_ssp_opt, step_found, step_time = self._stepping_qp(
-                    k, xi, t_sw, df1, swing_side, frozen
+                    k, xi, t_sw, df1, swing_side, frozen, frame
                 )
                 if not frozen:
                     f_des = self._f_des = f_opt
@@ -374,7 +462,8 @@ class WalkingController:
         ph = self.robot.frame_pose("pelvis").homogeneous.tolist()
         pelvis_meas_pos = (ph[0][3], ph[1][3], ph[2][3])
         pelvis_meas_rot = (tuple(ph[0][:3]), tuple(ph[1][:3]), tuple(ph[2][:3]))
-        pelvis_rot = rot_z_rows(0.5 * (self._foot_yaw("l") + self._foot_yaw("r")))
+        pelvis_rot_yaw = mean_yaw(self._feet_yaw["l"], self._feet_yaw["r"])
+        pelvis_rot = rot_z_rows(pelvis_rot_yaw)
         vrx, vry = w * (crx - gx), w * (cry - gy)  # reference CoM velocity
         vfx, vfy = self._v_com_f
         kc, kv = cfg.com_feedback_gain, cfg.com_velocity_gain_s
@@ -398,7 +487,8 @@ class WalkingController:
                 # otherwise move the foot off its target (the prototype's yaw drift).
                 # The velocity feed-forward also follows the pelvis' own motion (predicted from
                 # its measured twist), which the swing leg has to make up for.
-                target_yaw = self._target_yaw(k)
+                # The planned yaw accumulates over turns, the measured one wraps at ±π.
+                target_yaw = yaw_toward(self._liftoff_yaw, self._target_yaw(k))
                 ankle_p, ankle_r = self._swing_ankle(
                     phase.t_in_phase_s, phase.duration_s, target_yaw
                 )
@@ -448,7 +538,10 @@ class WalkingController:
             loaded = ("l",) if support == "L" else ("r",)
         else:
             loaded = ("l", "r")
-        tau_ff = self._contact_feedforward(loaded, cx, cy, pdx, pdy)
+        foot_frame = (
+            frame if len(loaded) == 1 else SupportFrame(pelvis_rot_yaw)
+        )  # the sole's axes, for its CoP limits
+        tau_ff = self._contact_feedforward(loaded, cx, cy, pdx, pdy, foot_frame)
         if t >= self._next_zmp_meas_s:  # telemetry only: 200 Hz is plenty
             self._next_zmp_meas_s = t + cfg.zmp_measure_period_s
             self._zmp_meas = self._measured_zmp(meas)
@@ -457,7 +550,8 @@ class WalkingController:
         )
         self._servo_ref = (t, q_ref, tau_ff)
 
-        hx, hy = cfg.zmp_half_x_m, cfg.zmp_half_y_m
+        # The ZMP box lives in the support frame; the telemetry gives its world-axis extent.
+        hx, hy = self._mpc_frame.box_extent_world(cfg.zmp_half_x_m, cfg.zmp_half_y_m)
         self.telemetry = Telemetry(
             time_s=t,
             step_index=k,
@@ -479,6 +573,8 @@ class WalkingController:
             dsp_S=self.scaler.S,
             dsp_s=self.scaler.s,
             mpc_found=bool(self._mpc.found),
+            mpc_status=self._mpc.status,
+            support_yaw_rad=frame.yaw_rad,
             mpc_solve_time_s=self._mpc.solve_time_s,
             stepping_found=step_found,
             stepping_solve_time_s=step_time,
@@ -529,11 +625,18 @@ class WalkingController:
         return new_pos, new_rot  # type: ignore[return-value]
 
     def _contact_feedforward(
-        self, loaded: tuple[str, ...], cx: float, cy: float, px: float, py: float
+        self,
+        loaded: tuple[str, ...],
+        cx: float,
+        cy: float,
+        px: float,
+        py: float,
+        foot_frame: SupportFrame,
     ) -> np.ndarray:
         """Foot wrenches that realise the desired ZMP p_des: the weight split between the
-        loaded feet by where p_des lies between them, each foot's CoP shifted (inside its sole)
-        by what the split leaves over, and the LIPM horizontal force m ω² (c − p_des)."""
+        loaded feet by where p_des lies between them, each foot's CoP shifted (inside its sole,
+        whose axes are ``foot_frame``'s) by what the split leaves over, and the LIPM horizontal
+        force m ω² (c − p_des)."""
         cfg = self.config
         mass = self.robot.mass_kg
         if len(loaded) == 2:
@@ -548,8 +651,10 @@ class WalkingController:
             share_l = 1.0 if loaded[0] == "l" else 0.0
             sx, sy = self._feet_xy[loaded[0]].tolist()
         lo_x, hi_x = cfg.ankle_shift_x_m
-        res_x = min(hi_x, max(lo_x, px - sx))
-        res_y = min(cfg.ankle_shift_y_m, max(-cfg.ankle_shift_y_m, py - sy))
+        sag, lat = foot_frame.to_local(px - sx, py - sy)
+        res_x, res_y = foot_frame.to_world(
+            min(hi_x, max(lo_x, sag)), min(cfg.ankle_shift_y_m, max(-cfg.ankle_shift_y_m, lat))
+        )
         w2 = mass * self.omega**2
         fx, fy = w2 * (cx - px), w2 * (cy - py)
         fz = mass * GRAVITY
@@ -574,64 +679,69 @@ class WalkingController:
         df1: np.ndarray,
         swing_side: str,
         frozen: bool,
+        frame: SupportFrame,
     ) -> tuple[np.ndarray, float, bool, float]:
+        """Eq. 7 for step k, built and solved in the support frame; the step in world xy."""
         assert self.stepping is not None and self._mpc is not None
-        st = self.schedule.step(k)
-        u0x, u0y = st.support_xy
         if frozen and self._fix_problem is not None:
             problem = self._fix_problem
         else:
-            problem = self._stepping_problem(k, df1, swing_side, u0x)
+            problem = self._stepping_problem(k, df1, swing_side, frame)
             # After the freeze the QP only feeds the DSP scaler (eq. 8): its nominals and
             # boxes are latched at the freeze, so F_opt − F_fix measures how far the CP has
             # drifted since, not the MPC re-planning a step that can no longer move (ΔF₁
             # and the predicted CP change every 20 ms and made F_opt jitter by ~1 cm).
             if frozen:
                 self._fix_problem = problem
-        f_nom_a, b_nom_a, f_lb, f_ub, b_lb, b_ub = problem
-        u0 = np.array((u0x, u0y))
+        frame = problem.frame
+        xi_l = np.array(frame.to_local(*xi.tolist()))
+        u0 = np.array(frame.to_local(*self.schedule.step(k).support_xy))
         t_nom = self.t_ssp_nominal_s
-        sol = self.stepping.solve(xi, u0, t_sw, f_nom_a, t_nom, b_nom_a, f_lb, f_ub, b_lb, b_ub)
-        if not sol.found:
+        f_nom, b_nom, f_lb, f_ub, b_lb, b_ub = (
+            problem.f_nom,
+            problem.b_nom,
+            problem.f_lb,
+            problem.f_ub,
+            problem.b_lb,
+            problem.b_ub,
+        )
+        sol = self.stepping.solve(xi_l, u0, t_sw, f_nom, t_nom, b_nom, f_lb, f_ub, b_lb, b_ub)
+        found, solve_time = sol.found, sol.solve_time_s
+        if not found:
             # Under a large push the nominal offset (from the MPC, which plans ZMP motion the
             # end-of-step model of eq. 3 does not know) can make eq. 7 infeasible. Dropping
             # the box on b keeps the problem feasible (U and τ are still bounded) and still
             # penalises b − b_nom; the failure stays counted in the telemetry.
             relaxed = self.stepping.solve(
-                xi, u0, t_sw, f_nom_a, t_nom, b_nom_a, f_lb, f_ub, b_nom_a - 10.0, b_nom_a + 10.0
+                xi_l, u0, t_sw, f_nom, t_nom, b_nom, f_lb, f_ub, b_nom - 10.0, b_nom + 10.0
             )
+            solve_time += relaxed.solve_time_s
             if relaxed.found:
-                return (
-                    relaxed.step_xy,
-                    relaxed.t_ssp_s,
-                    False,
-                    sol.solve_time_s + relaxed.solve_time_s,
-                )
-        return sol.step_xy, sol.t_ssp_s, sol.found, sol.solve_time_s
+                sol = relaxed
+        step_xy = np.array(frame.to_world(*sol.step_xy.tolist()))
+        return step_xy, sol.t_ssp_s, found, solve_time
 
     def _stepping_problem(
-        self, k: int, df1: np.ndarray, swing_side: str, u0x: float
-    ) -> tuple[np.ndarray, ...]:
-        """Eq. 7's nominals and boxes for step k now: (F_nom, b_nom, U_lb, U_ub, b_lb, b_ub)."""
+        self, k: int, df1: np.ndarray, swing_side: str, frame: SupportFrame
+    ) -> SteppingProblem:
+        """Eq. 7's nominals and boxes for step k now, in the support ``frame``."""
         assert self._mpc is not None
         t_end = self.schedule.t_ssp_end_s(k)
-        (dfx, dfy) = df1.tolist()
+        u0x, _ = frame.to_local(*self.schedule.step(k).support_xy)
         f_nom, b_nom = stepping_nominals(
             self.spec,
-            self.schedule.landing_xy(k),
-            (dfx, dfy),
-            self._sampled_at(self._mpc.cp_pred_xy, t_end),
-            self._sampled_at(self._mpc_ref.cp_ref_xy, t_end),
+            frame.to_local(*self.schedule.landing_xy(k)),
+            frame.to_local(*df1.tolist()),
+            frame.to_local(*self._sampled_at(self._mpc.cp_pred_xy, t_end)),
+            frame.to_local(*self._sampled_at(self._mpc_ref.cp_ref_xy, t_end)),
         )
-        sw = self._feet_xy[swing_side].tolist()
-        (flx, fly), (fux, fuy), b_lb, b_ub = stepping_bounds(
-            self.spec, f_nom, b_nom, (sw[0], sw[1])
-        )
-        # Leg reach: the landing stays within max_step_x_m of the support foot in x.
+        anchor = frame.to_local(*self._swing_anchor(k, swing_side))
+        (flx, fly), (fux, fuy), b_lb, b_ub = stepping_bounds(self.spec, f_nom, b_nom, anchor)
+        # Leg reach: the landing stays within max_step_x_m of the support foot (sagittal).
         reach = self.config.max_step_x_m
-        flx = min(max(flx, u0x - reach), u0x + reach)
-        fux = max(min(fux, u0x + reach), flx)
-        return (
+        flx, fux = reach_interval(0.5 * (flx + fux), 0.5 * (fux - flx), u0x, reach)
+        return SteppingProblem(
+            frame,
             np.array(f_nom),
             np.array(b_nom),
             np.array((flx, fly)),

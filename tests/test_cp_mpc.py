@@ -217,7 +217,8 @@ def test_infeasible_bounds_return_not_found_with_a_finite_fallback() -> None:
     lb[10, 0] = w.ub[10, 0] + 0.05  # empty box on one sample
     sol = mpc.solve(w.xi_ref[0], w.xi_ref, lb, w.ub, w.s_f, w.zmp_ref[0], w.df_lb, w.df_ub)
     assert not sol.found
-    assert "INFEASIBLE" in sol.status or "MAX_ITER" in sol.status or "NUMERICS" in sol.status
+    # caught before the solver: an empty box is the caller's error, named as such
+    assert sol.status == "inconsistent bounds (lower > upper)"
     for arr in (sol.zmp_xy, sol.df_xy, sol.cp_pred_xy):
         assert np.all(np.isfinite(arr))
     # the fallback is the previous plan shifted by one sample, clipped to the bounds (the
@@ -226,6 +227,20 @@ def test_infeasible_bounds_return_not_found_with_a_finite_fallback() -> None:
     assert sol.zmp_xy[10, 0] == w.ub[10, 0]
     # and the solver recovers on the next good instance
     assert _solve(mpc, w, w.xi_ref[0]).found
+
+
+def test_zero_width_box_on_an_inactive_footstep_variable_still_solves() -> None:
+    """A ΔF whose S_f column is zero moves no ZMP sample; a zero-width box on it (lower ==
+    upper, e.g. a step beyond the schedule) once made piqp report PIQP_PRIMAL_INFEASIBLE."""
+    mpc = CpMpc(CFG)
+    w = walking_instance(4.3)
+    s_f = w.s_f.copy()
+    s_f[:, 1] = 0.0
+    df_lb, df_ub = w.df_lb.copy(), w.df_ub.copy()
+    df_lb[1] = df_ub[1] = 0.03  # pinned, and irrelevant
+    sol = mpc.solve(w.xi_ref[0], w.xi_ref, w.lb, w.ub, s_f, w.zmp_ref[0], df_lb, df_ub)
+    assert sol.found, sol.status
+    assert sol.df_xy[1] == pytest.approx((0.0, 0.0), abs=1e-6)  # w_f alone: optimum 0
 
 
 def test_nan_measurement_returns_not_found_without_nan() -> None:
