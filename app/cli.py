@@ -100,6 +100,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_compare_parser(sub)
 
+    from app.envelope import add_envelope_parser
+
+    add_envelope_parser(sub)
+
     run = sub.add_parser("run", help="run one headless episode and report it")
     run.add_argument(
         "--scenario",

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from app.session import SCENARIOS, ScenarioError, Session, SessionConfig
+from controller.frames import wrap_angle
 
 __all__ = ["SCENARIOS", "EpisodeConfig", "EpisodeResult", "ScenarioError", "run_episode"]
 
@@ -53,7 +54,11 @@ class EpisodeResult:
     max_cp_error_m: float | None
     steps: list[dict[str, Any]]
     mpc_failures: int
+    # MPC failures by the solver's status (or the fallback's reason), e.g. {"PIQP_MAX_ITER": 1}
+    mpc_failure_statuses: dict[str, int]
     stepping_failures: int
+    # Heading change of the pelvis over the episode, unwrapped [rad] (several turns > 2π)
+    heading_turned_rad: float | None
     timing: dict[str, float]
 
     def to_dict(self) -> dict[str, Any]:
@@ -143,6 +148,9 @@ class EpisodeRun:
         self.peak_m = 0.0
         self.max_cp_err_m = 0.0
         self.mpc_failures = 0
+        self.mpc_failure_statuses: dict[str, int] = {}
+        self._yaw_start = self._yaw_last = session.sim.pelvis_yaw_rad()
+        self.turned_rad = 0.0
         self.stepping_failures = 0
         self.mpc_times_s: list[float] = []
         self.step_times_s: list[float] = []
@@ -187,7 +195,13 @@ class EpisodeRun:
                 self.max_cp_err_m = max(self.max_cp_err_m, err)
                 if i % 40 == 0:
                     self.mpc_times_s.append(tel.mpc_solve_time_s)
-                    self.mpc_failures += not tel.mpc_found
+                    if not tel.mpc_found:
+                        self.mpc_failures += 1
+                        st = self.mpc_failure_statuses
+                        st[tel.mpc_status] = st.get(tel.mpc_status, 0) + 1
+                    yaw = sim.pelvis_yaw_rad()  # unwrapped at 50 Hz: < π between samples
+                    self.turned_rad += wrap_angle(yaw - self._yaw_last)
+                    self._yaw_last = yaw
                 if tel.f_opt_xy is not None:
                     self.step_times_s.append(tel.stepping_solve_time_s)
                     self.stepping_failures += not tel.stepping_found
@@ -278,6 +292,8 @@ class EpisodeRun:
             max_cp_error_m=self.max_cp_err_m if session.walker is not None else None,
             steps=session.steps_report(),
             mpc_failures=self.mpc_failures,
+            mpc_failure_statuses=dict(self.mpc_failure_statuses),
             stepping_failures=self.stepping_failures,
+            heading_turned_rad=self.turned_rad if session.walker is not None else None,
             timing=timing,
         )

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -168,3 +169,8 @@ class Sim:
 
     def pelvis_position(self) -> np.ndarray:
         return self.data.xpos[self.pelvis_id].copy()
+
+    def pelvis_yaw_rad(self) -> float:
+        """Heading of the pelvis about world z [rad], in (−π, π]."""
+        w, x, y, z = self.data.xquat[self.pelvis_id].tolist()
+        return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))

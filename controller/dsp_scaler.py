@@ -32,15 +32,31 @@ import numpy as np
 
 from controller.lipm import FloatArray
 
+LAWS = ("paper", "coded")
+XYLike = FloatArray | tuple[float, float]
+
 
 @dataclass(frozen=True)
 class DspScalerConfig:
-    """Gains of eq. 8. k_s [1/(m s)], d_s [1/s] per axis (x, y); s_max dimensionless < 1."""
+    """Eq. 8 and how its state becomes a double support.
+
+    k_s [1/(m s)] (paper law) or [s/(m s)] (coded law), d_s [1/s], per axis (sagittal, lateral
+    of the support foot). law: 'paper' — s = ||S||^2 clamped to [0, s_max], T_dsp (1 − s);
+    'coded' — the authors' code: r = min(||S||, r_max_s) seconds removed from each half of the
+    DSP, T_dsp − 2r. outward_only: count an error only when it points outward, i.e. extends the
+    step (sagittal: the sign of the step F_fix − u0; lateral: away from the support foot), as
+    the authors' code does. min_dsp_s: no law shortens a DSP below this (nor a nominal DSP
+    shorter than it): 0.06 s holds the two 0.03 s weight transfers of the authors' DSP.
+    """
 
     k_s: tuple[float, float] = (2700.0, 1080.0)
     d_s: tuple[float, float] = (50.0, 50.0)
     s_max: float = 0.95
     enabled: bool = True
+    law: str = "paper"
+    outward_only: bool = False
+    r_max_s: float = 0.08
+    min_dsp_s: float = 0.06
 
     def __post_init__(self) -> None:
         if len(self.k_s) != 2 or min(self.k_s) < 0.0 or not all(map(math.isfinite, self.k_s)):
@@ -49,11 +65,25 @@ class DspScalerConfig:
             raise ValueError(f"d_s={self.d_s!r} must be two finite dampings > 0 1/s")
         if not 0.0 <= self.s_max < 1.0:
             raise ValueError(f"s_max={self.s_max!r} must be in [0, 1): T_dsp must stay > 0")
+        if self.law not in LAWS:
+            raise ValueError(f"law={self.law!r} is unknown; valid laws: {', '.join(LAWS)}")
+        if not (math.isfinite(self.r_max_s) and 0.0 <= self.r_max_s <= 0.3):
+            raise ValueError(f"r_max_s={self.r_max_s!r} s is outside the allowed range [0, 0.3]")
+        if not (math.isfinite(self.min_dsp_s) and 0.0 <= self.min_dsp_s <= 0.6):
+            raise ValueError(
+                f"min_dsp_s={self.min_dsp_s!r} s is outside the allowed range [0, 0.6]"
+            )
 
     @classmethod
     def authors_fig4(cls) -> DspScalerConfig:
         """The gains of the authors' simulation (Fig. 4), used with the paper's law s = ||S||^2."""
         return cls(k_s=(250.0, 100.0), d_s=(50.0, 50.0))
+
+    @classmethod
+    def authors_code(cls) -> DspScalerConfig:
+        """The authors' coded scaler: their Fig. 4 gains, outward errors only, ||S|| seconds
+        (at most r_max_s = 0.08 s) off each DSP half."""
+        return cls(k_s=(250.0, 100.0), d_s=(50.0, 50.0), law="coded", outward_only=True)
 
 
 def scale_after_constant_error(
@@ -105,19 +135,36 @@ class DspScaler:
 
     @property
     def s(self) -> float:
-        """Scale factor ||S||^2 clamped to [0, s_max]; 0 when disabled."""
-        if not self.config.enabled:
+        """How much of the next DSP goes, as a fraction of the nominal 0.3 s: the paper's
+        ||S||^2 clamped to [0, s_max], or the coded law's 2 r / 0.3 s; 0 when disabled.
+        (Telemetry; ``t_dsp_scaled`` applies the law to the actual nominal and the floor.)"""
+        cfg = self.config
+        if not cfg.enabled:
             return 0.0
-        return min(float(self._state @ self._state), self.config.s_max)
+        if cfg.law == "coded":
+            return 2.0 * self.r_s / 0.3
+        return min(float(self._state @ self._state), cfg.s_max)
+
+    @property
+    def r_s(self) -> float:
+        """Coded law: seconds off each DSP half, min(||S||, r_max_s)."""
+        return min(math.hypot(*self._state.tolist()), self.config.r_max_s)
 
     def reset(self) -> None:
         self._state[:] = 0.0
 
     def update(
-        self, dt_s: float, in_fix_window: bool, f_opt_xy: FloatArray, f_fix_xy: FloatArray
+        self,
+        dt_s: float,
+        in_fix_window: bool,
+        f_opt_xy: XYLike,
+        f_fix_xy: XYLike,
+        support_xy: XYLike | None = None,
     ) -> None:
         """One Euler step of eq. 8 over dt_s [s]; the error term only inside the fix window.
 
+        All xy in the support foot's frame (sagittal, lateral) [m]; ``support_xy`` (u0) is
+        needed with ``outward_only``: the step F_fix − u0 says which way is outward.
         A non-finite step location counts as zero error (the state stays finite).
         """
         if not 0.0 < dt_s < self._max_dt:
@@ -132,10 +179,16 @@ class DspScaler:
         (kx, ky), (dx, dy) = self.config.k_s, self.config.d_s
         rx, ry = -dx * sx, -dy * sy
         if in_fix_window:
-            ex = abs(float(f_opt_xy[0]) - float(f_fix_xy[0]))
-            ey = abs(float(f_opt_xy[1]) - float(f_fix_xy[1]))
-            rx += kx * (ex if math.isfinite(ex) else 0.0)
-            ry += ky * (ey if math.isfinite(ey) else 0.0)
+            ex = float(f_opt_xy[0]) - float(f_fix_xy[0])
+            ey = float(f_opt_xy[1]) - float(f_fix_xy[1])
+            if self.config.outward_only:
+                if support_xy is None:
+                    raise ValueError("outward_only needs support_xy (the support foot u0)")
+                # outward = the error extends the step from the support foot
+                ex = ex if ex * (float(f_fix_xy[0]) - float(support_xy[0])) > 0.0 else 0.0
+                ey = ey if ey * (float(f_fix_xy[1]) - float(support_xy[1])) > 0.0 else 0.0
+            rx += kx * (abs(ex) if math.isfinite(ex) else 0.0)
+            ry += ky * (abs(ey) if math.isfinite(ey) else 0.0)
         sx += dt_s * rx
         sy += dt_s * ry
         # Below 1e-12 the decay is over: snap to zero so the idle fast path above applies.
@@ -143,5 +196,13 @@ class DspScaler:
         self._state[1] = sy if abs(sy) > 1e-12 else 0.0
 
     def t_dsp_scaled(self, t_dsp_nominal_s: float) -> float:
-        """T_dsp_opt = T_dsp (1 - s) [s]."""
-        return t_dsp_nominal_s * (1.0 - self.s)
+        """The next DSP [s]: T_dsp (1 − s) (paper) or T_dsp − 2 r (coded), never below
+        min_dsp_s (nor below a nominal that is shorter than it)."""
+        cfg = self.config
+        if not cfg.enabled:
+            return t_dsp_nominal_s
+        if cfg.law == "coded":
+            scaled = t_dsp_nominal_s - 2.0 * self.r_s
+        else:
+            scaled = t_dsp_nominal_s * (1.0 - self.s)
+        return max(scaled, min(cfg.min_dsp_s, t_dsp_nominal_s))

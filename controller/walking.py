@@ -429,13 +429,19 @@ class WalkingController:
                         self.schedule.set_current_ssp(k, t_new)
             if frozen and self._f_fix is None:
                 self._f_fix = f_des.copy()
-            # Eq. 8 counts F_opt − F_fix only inside the fix window (after the freeze).
-            self.scaler.update(
-                dt,
-                frozen and f_opt is not None,
-                f_opt if f_opt is not None else f_des,
-                self._f_fix if self._f_fix is not None else f_des,
-            )
+            # Eq. 8 counts F_opt − F_fix only inside the fix window (after the freeze), in
+            # the support frame (its gains and the outward rule are sagittal / lateral).
+            if frozen and f_opt is not None and self._f_fix is not None:
+                fr = self._fix_problem.frame if self._fix_problem is not None else frame
+                self.scaler.update(
+                    dt,
+                    True,
+                    fr.to_local(*f_opt.tolist()),
+                    fr.to_local(*self._f_fix.tolist()),
+                    fr.to_local(*self.schedule.step(k).support_xy),
+                )
+            else:
+                self.scaler.update(dt, False, _ZERO2, _ZERO2)
         else:
             self.scaler.update(dt, False, _ZERO2, _ZERO2)
             if phase.name == "dsp_out" and self._landed_step != k and 0 <= k:

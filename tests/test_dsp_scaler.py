@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from app.session import SessionConfig
 from controller.dsp_scaler import (
     DspScaler,
     DspScalerConfig,
@@ -14,7 +15,8 @@ from controller.dsp_scaler import (
     scale_after_constant_error,
 )
 
-DT = 0.0005  # 2 kHz control
+# The scaler runs in the whole-body layer: 500 Hz by default (SessionConfig.wholebody_hz).
+DT = 1.0 / SessionConfig().wholebody_hz
 F_FIX = np.array([-0.10, -0.1225])
 F_OPT = F_FIX + np.array([-0.02, 0.0])  # 2 cm further back than the frozen step
 
@@ -49,19 +51,65 @@ def test_state_decays_with_D_outside_the_window() -> None:
     _run(scaler, 0.1, in_fix=True)
     s_end = scaler.S
     _run(scaler, 0.02, in_fix=False)
-    # explicit Euler: exactly (1 - D dt)^n; that is e^{-D t} up to D t * D dt / 2 = 1.25 %
-    np.testing.assert_allclose(scaler.S, s_end * (1 - 50.0 * DT) ** 40, rtol=1e-12)
-    assert scaler.S[0] == pytest.approx(s_end[0] * math.exp(-50.0 * 0.02), rel=0.015)
+    # explicit Euler: exactly (1 - D dt)^n; that is e^{-D t} up to ~ D t * D dt / 2 (5 % at
+    # D t = 1, D dt = 0.1)
+    n = round(0.02 / DT)
+    np.testing.assert_allclose(scaler.S, s_end * (1 - 50.0 * DT) ** n, rtol=1e-12)
+    assert scaler.S[0] == pytest.approx(s_end[0] * math.exp(-50.0 * 0.02), rel=0.06)
     assert scaler.S[0] < 0.4 * s_end[0]
 
 
-def test_scale_is_clamped_below_one_and_dsp_stays_positive() -> None:
-    scaler = DspScaler(DspScalerConfig(s_max=0.95))
+def test_scale_is_clamped_below_one_and_dsp_floored() -> None:
+    scaler = DspScaler(DspScalerConfig(s_max=0.95, min_dsp_s=0.0))
     _run(scaler, 0.1, True, F_FIX + np.array([-0.3, 0.2]))  # absurd 30 cm error
     assert float(scaler.S @ scaler.S) > 1.0
     assert scaler.s == 0.95
     assert scaler.t_dsp_scaled(0.3) == pytest.approx(0.015)
-    assert scaler.t_dsp_scaled(0.3) > 0.0
+    floored = DspScaler(DspScalerConfig(s_max=0.95))  # default floor: two 0.03 s transfers
+    _run(floored, 0.1, True, F_FIX + np.array([-0.3, 0.2]))
+    assert floored.t_dsp_scaled(0.3) == 0.06
+    assert floored.t_dsp_scaled(0.04) == 0.04  # a nominal below the floor is kept
+
+
+def _run_coded(scaler: DspScaler, duration_s: float, f_opt, support=(0.0, 0.1225)) -> None:
+    for _ in range(round(duration_s / DT)):
+        scaler.update(DT, True, f_opt, F_FIX, np.array(support))
+
+
+def test_coded_law_counts_only_outward_errors() -> None:
+    """Step F_fix − u0 points back (−x) and right (−y): only errors that extend it count."""
+    out, back_in, side_in = (DspScaler(DspScalerConfig.authors_code()) for _ in range(3))
+    _run_coded(out, 0.05, F_FIX + np.array([-0.01, -0.01]))  # further back and right
+    _run_coded(back_in, 0.05, F_FIX + np.array([+0.01, 0.0]))  # toward the support foot
+    _run_coded(side_in, 0.05, F_FIX + np.array([0.0, +0.01]))
+    assert out.S[0] > 0.0 and out.S[1] > 0.0
+    assert np.all(back_in.S == 0.0) and np.all(side_in.S == 0.0)
+    assert back_in.t_dsp_scaled(0.3) == 0.3
+
+
+def test_coded_law_removes_norm_of_S_seconds_from_each_half_capped() -> None:
+    cfg = DspScalerConfig.authors_code()
+    small = DspScaler(cfg)
+    _run_coded(small, 0.1, F_FIX + np.array([-0.004, 0.0]))
+    # dS/dt = K e − D S from 0 over 0.1 s (Euler at DT): S_x = K e / D (1 − (1 − D DT)^n)
+    n = round(0.1 / DT)
+    r = 250.0 * 0.004 / 50.0 * (1.0 - (1.0 - 50.0 * DT) ** n)
+    assert small.r_s == pytest.approx(r, rel=1e-9)
+    assert small.t_dsp_scaled(0.3) == pytest.approx(0.3 - 2.0 * r, rel=1e-9)
+    big = DspScaler(cfg)
+    _run_coded(big, 0.1, F_FIX + np.array([-0.05, -0.05]))
+    assert big.r_s == cfg.r_max_s == 0.08
+    assert big.t_dsp_scaled(0.3) == pytest.approx(0.14)  # the paper's Fig. 4(a) value
+
+
+def test_outward_rule_needs_the_support_foot() -> None:
+    with pytest.raises(ValueError, match="outward_only needs support_xy"):
+        DspScaler(DspScalerConfig.authors_code()).update(DT, True, F_OPT, F_FIX)
+
+
+def test_unknown_law_is_rejected_with_the_valid_ones() -> None:
+    with pytest.raises(ValueError, match="law='fast' is unknown; valid laws: paper, coded"):
+        DspScalerConfig(law="fast")
 
 
 def test_s_max_of_one_or_more_is_rejected() -> None:
@@ -82,14 +130,15 @@ def test_closed_form_matches_euler_integration() -> None:
     error = (0.015, 0.004)
     _run(scaler, 0.1, True, F_FIX + np.array([error[0], -error[1]]))
     closed = scale_after_constant_error(cfg.k_s, cfg.d_s, error, 0.1)
-    # growth to ~K e / D: Euler's error is 0.08 % after D T = 5
-    assert float(scaler.S @ scaler.S) == pytest.approx(closed, rel=2e-3)
+    # growth to ~K e / D: Euler leaves (1 − D dt)^n = 0.9^50 = 0.0052 instead of e^-5 = 0.0067
+    # of the way, 0.16 % on S, 0.3 % on s
+    assert float(scaler.S @ scaler.S) == pytest.approx(closed, rel=4e-3)
     # with an initial state and a decay-only window (error 0); Euler's error on s is
-    # 2 * D t * D dt / 2 = 1.25 % after 10 ms
+    # 2 (0.9^5 / e^-0.5 − 1) = 5.3 % after 10 ms at D dt = 0.1
     s0 = tuple(scaler.S)
     _run(scaler, 0.01, False)
     assert float(scaler.S @ scaler.S) == pytest.approx(
-        scale_after_constant_error(cfg.k_s, cfg.d_s, (0.0, 0.0), 0.01, s0), rel=0.015
+        scale_after_constant_error(cfg.k_s, cfg.d_s, (0.0, 0.0), 0.01, s0), rel=0.06
     )
 
 
@@ -112,7 +161,7 @@ def test_default_gains_against_the_constant_error_design_rule() -> None:
     n = round(0.1 / DT)
     for i in range(n):  # x error ramping 0 -> 1.67 cm over the fix window
         scaler.update(DT, True, F_FIX + np.array([0.0167 * (i + 1) / n, 0.0]), F_FIX)
-    assert scaler.t_dsp_scaled(0.3) == pytest.approx(0.142, abs=0.005)
+    assert scaler.t_dsp_scaled(0.3) == pytest.approx(0.14, abs=0.01)  # 0.136 s at 500 Hz
 
 
 def test_non_finite_step_counts_as_zero_error() -> None:
