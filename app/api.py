@@ -62,7 +62,7 @@ class WalkingRequest(BaseModel):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
     mode: Literal["in_place", "velocity", "stop"] = "in_place"
-    vx_mps: float = Field(0.0, ge=-_LIM.max_vx_mps, le=_LIM.max_vx_mps)
+    vx_mps: float = Field(0.0, ge=_LIM.min_vx_mps, le=_LIM.max_vx_mps)
     vy_mps: float = Field(0.0, ge=-_LIM.max_vy_mps, le=_LIM.max_vy_mps)
     yaw_rate_radps: float = Field(0.0, ge=-_LIM.max_yaw_rate_radps, le=_LIM.max_yaw_rate_radps)
 

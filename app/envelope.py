@@ -37,25 +37,23 @@ def envelope_commands(limits: StepLimits | None = None, grid: str = "full") -> l
     of each axis alone and two combinations.
     """
     lim = limits or StepLimits()
-    vx, vy, wz = lim.max_vx_mps, lim.max_vy_mps, lim.max_yaw_rate_radps
+    vx, bx, vy, wz = lim.max_vx_mps, lim.min_vx_mps, lim.max_vy_mps, lim.max_yaw_rate_radps
     if grid == "coarse":
-        return [(vx, 0.0, 0.0), (-vx, 0.0, 0.0), (0.0, vy, 0.0), (0.0, 0.0, wz), (vx, -vy, -wz)]
+        return [(vx, 0.0, 0.0), (bx, 0.0, 0.0), (0.0, vy, 0.0), (0.0, 0.0, wz), (vx, -vy, -wz)]
     if grid != "full":
         raise ValueError(f"grid={grid!r} is unknown; valid grids: full, coarse")
     cmds: list[Command] = [(0.0, 0.0, 0.0)]
     for f in (0.5, 1.0):
+        cmds += [(f * vx, 0.0, 0.0), (f * bx, 0.0, 0.0)]
         for sign in (1.0, -1.0):
-            cmds += [
-                (sign * f * vx, 0.0, 0.0),
-                (0.0, sign * f * vy, 0.0),
-                (0.0, 0.0, sign * f * wz),
-            ]
+            cmds += [(0.0, sign * f * vy, 0.0), (0.0, 0.0, sign * f * wz)]
     cmds += [
         (vx, 0.0, wz),
-        (-vx, 0.0, -wz),
+        (bx, 0.0, -wz),
         (vx, vy, 0.0),
         (0.5 * vx, -vy, 0.5 * wz),
         (vx, -vy, -wz),
+        (bx, vy, wz),
     ]
     return cmds
 

@@ -120,14 +120,10 @@ class WalkCommand:
             raise LabError(f"mode={self.mode!r} is unknown; allowed: in_place, velocity, stop")
         from controller.footsteps import StepLimits
 
-        lim = StepLimits()
-        for name, v, vmax in (
-            ("vx_mps", self.vx_mps, lim.max_vx_mps),
-            ("vy_mps", self.vy_mps, lim.max_vy_mps),
-            ("yaw_rate_radps", self.yaw_rate_radps, lim.max_yaw_rate_radps),
-        ):
-            if not (math.isfinite(v) and abs(v) <= vmax):
-                raise LabError(f"{name}={v!r} is outside the allowed range [-{vmax}, {vmax}]")
+        try:
+            StepLimits().check(self.vx_mps, self.vy_mps, self.yaw_rate_radps)
+        except ValueError as exc:
+            raise LabError(str(exc)) from None
 
 
 @dataclass(frozen=True)
@@ -935,6 +931,10 @@ class Lab:
             "cp_ref_xy": None if tel is None else [float(v) for v in tel.cp_ref_xy],
             "zmp_des_xy": None if tel is None else [float(v) for v in tel.zmp_des_xy],
             "dsp_s": None if tel is None else float(tel.dsp_s),
+            # failed MPC solves of this episode by solver status (0 on a well-posed walk)
+            "mpc_failures": (
+                {} if self.session.walker is None else dict(self.session.walker.mpc_failure_counts)
+            ),
             "fallen": sim.fallen,
             "fall_reason": sim.fall_reason,
             "fell_at_s": sim.fell_at_s,

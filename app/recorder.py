@@ -349,7 +349,9 @@ class EpisodeRecorder:
             self._mpc_failing = not tel.mpc_found
             if self._mpc_failing:
                 self.log_event(
-                    tel.time_s, "solver_failure", f"CP-MPC failed at step {tel.step_index}"
+                    tel.time_s,
+                    "solver_failure",
+                    f"CP-MPC failed at step {tel.step_index}: {tel.mpc_status}",
                 )
         if tel.stepping_found == self._stepping_failing:
             self._stepping_failing = not tel.stepping_found

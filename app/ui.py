@@ -341,8 +341,8 @@ class LabUi:
         lim = StepLimits()
         with tabs.add_tab("Walking"):
             self.walk_mode = gui.add_button_group("Walk", ("In place", "Velocity", "Stop"))
-            self.vx = gui.add_slider("vx [m/s]", -lim.max_vx_mps, lim.max_vx_mps, 0.05, 0.0)
-            self.vy = gui.add_slider("vy [m/s]", -lim.max_vy_mps, lim.max_vy_mps, 0.05, 0.0)
+            self.vx = gui.add_slider("vx [m/s]", lim.min_vx_mps, lim.max_vx_mps, 0.02, 0.0)
+            self.vy = gui.add_slider("vy [m/s]", -lim.max_vy_mps, lim.max_vy_mps, 0.01, 0.0)
             self.yaw = gui.add_slider(
                 "yaw rate [rad/s]", -lim.max_yaw_rate_radps, lim.max_yaw_rate_radps, 0.05, 0.0
             )
@@ -518,6 +518,10 @@ class LabUi:
             f"real-time factor **{info['realtime_factor']:.2f}** · step {info['step_index']} "
             f"({info['phase']}) · {s['method']}" + (" + DSP scaler" if s["dsp_scaler"] else "")
         )
+        failures = info.get("mpc_failures") or {}
+        if failures:
+            line += " · **MPC failures " + ", ".join(f"{n}× {s}" for s, n in failures.items())
+            line += "**"
         if info["fallen"]:
             line += (
                 f"\n\n**The robot fell** at t = {info['fell_at_s']:.2f} s ({info['fall_reason']})"

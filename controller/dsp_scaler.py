@@ -9,18 +9,27 @@ transfer inside the DSP needs time); 0.95 leaves 15 ms of a 0.3 s DSP.
 
 Gains. With s = ||S||^2 the authors' K_s = diag(250, 100), D_s = 50 give S ~ K/D e = 0.1 for a
 2 cm error, i.e. s = 0.01 -- nothing like the paper's 0.3 -> 0.14 s DSP (s ~ 0.53, Fig. 4a),
-which their code reached by a different law (||S|| in seconds, removed from each DSP half).
-For the paper's law, ``gain_for_target_scale(0.5333, 0.02, 0.1, 50)`` = 1838 would give
-s = 0.534 (T_dsp 0.140 s) for a constant 2 cm x error over the whole 0.1 s fix window. The real
-error grows from zero during the window, so K_s was tuned on the simulated Fig. 4(a) case
-(225 N × 0.2 s toward −x at 30 % SSP left; the walking controller latches the stepping QP's
-nominals at the freeze, so the error is the CP's drift, not 50 Hz re-planning jitter). DSP
-after the pushed step, one run each, whole-body layer at 500 Hz (the default): K_x = 2500 →
-0.170 s, 2600 → 0.158 s, 2700 → 0.148 s, 2800 → 0.177 s (at 2 kHz: 1840 → 0.224 s,
-2500 → 0.153 s, 2700 → 0.121 s with the next DSP collapsing to 15 ms). The response is not
-monotonic in K_x near there (the shortened DSP changes the next step's error): read the
-paper's 0.14 s as "about 0.15 ± 0.02 s". Defaults: K_s = (2700, 1080) (the authors' x:y ratio
-2.5), D_s = 50. Unpushed steps get s ≈ 0.05 from their few-mm CP drift (DSP ≈ 0.285 s).
+which their code reached by a different law (||S|| in seconds, removed from each DSP half;
+``law='coded'``, ``DspScalerConfig.authors_code()``). For the paper's law,
+``gain_for_target_scale(0.5333, 0.02, 0.1, 50)`` = 1838 would give s = 0.534 (T_dsp 0.140 s)
+for a constant 2 cm x error over the whole 0.1 s fix window.
+
+The error. F^opt moves in the fix window even on an undisturbed step: eq. 7 models the ZMP
+at the support foot's centre for the rest of the SSP, while the MPC keeps it a centimetre or
+so off to track the CP. Measured in the fix windows (max |F^opt − F^opt_fix| per step, x):
+5.4 mm on every in-place step and 8-17 mm walking at 0.2 m/s, against 16.6 mm for Fig. 4(a)'s
+push; the paper's law then shortened unpushed double supports to 0.282 s in place and
+0.141 s at 0.2 m/s, the coded law to 0.258 s in place. So by default (``error_reference
+= 'plan'``) the error is taken against F^opt_fix carried along the drift that the MPC's plan
+at the freeze predicts (WalkingController._expected_drift): 1.8 mm in place, <= 3.8 mm at
+0.2 m/s, 29.7 mm for Fig. 4(a); ``'fix'`` is the paper's F^opt − F^opt_fix as written.
+
+Tuning (the paper's law, plan reference, whole-body layer at 500 Hz): K_x on the simulated
+Fig. 4(a) case (225 N x 0.2 s toward −x at 30 % SSP left; nominals latched at the freeze),
+DSP after the pushed step, one run each: 1400 -> 0.176 s, 1600 -> 0.140 s, 1800 -> 0.094 s,
+2000 -> 0.06 s (the floor). Defaults: K_s = (1600, 640) (the authors' x:y ratio 2.5),
+D_s = 50. (With the 'fix' reference the tuning was K_x = 2700 -> 0.148 s.) Unpushed, every
+DSP stays within 2.3 % of nominal across the walking envelope (`pushlab envelope`).
 """
 
 from __future__ import annotations
@@ -33,6 +42,10 @@ import numpy as np
 from controller.lipm import FloatArray
 
 LAWS = ("paper", "coded")
+# What F^opt is compared with in the fix window: 'fix' -- F^opt_fix, the step frozen at the
+# fix margin (the paper); 'plan' -- F^opt_fix moved along the drift the MPC's plan at the
+# freeze predicts (controller/walking.py, WalkingController._expected_drift).
+ERROR_REFERENCES = ("fix", "plan")
 XYLike = FloatArray | tuple[float, float]
 
 
@@ -49,7 +62,7 @@ class DspScalerConfig:
     shorter than it): 0.06 s holds the two 0.03 s weight transfers of the authors' DSP.
     """
 
-    k_s: tuple[float, float] = (2700.0, 1080.0)
+    k_s: tuple[float, float] = (1600.0, 640.0)
     d_s: tuple[float, float] = (50.0, 50.0)
     s_max: float = 0.95
     enabled: bool = True
@@ -57,6 +70,7 @@ class DspScalerConfig:
     outward_only: bool = False
     r_max_s: float = 0.08
     min_dsp_s: float = 0.06
+    error_reference: str = "plan"
 
     def __post_init__(self) -> None:
         if len(self.k_s) != 2 or min(self.k_s) < 0.0 or not all(map(math.isfinite, self.k_s)):
@@ -65,6 +79,11 @@ class DspScalerConfig:
             raise ValueError(f"d_s={self.d_s!r} must be two finite dampings > 0 1/s")
         if not 0.0 <= self.s_max < 1.0:
             raise ValueError(f"s_max={self.s_max!r} must be in [0, 1): T_dsp must stay > 0")
+        if self.error_reference not in ERROR_REFERENCES:
+            raise ValueError(
+                f"error_reference={self.error_reference!r} is unknown; valid: "
+                f"{', '.join(ERROR_REFERENCES)}"
+            )
         if self.law not in LAWS:
             raise ValueError(f"law={self.law!r} is unknown; valid laws: {', '.join(LAWS)}")
         if not (math.isfinite(self.r_max_s) and 0.0 <= self.r_max_s <= 0.3):

@@ -485,14 +485,33 @@ class StepLimits:
     closer than the nominal width); ``max_dyaw_rad`` heading change per step. A command within
     the ``max_*`` ranges but beyond what a step allows saturates at the step clamp; commands
     outside the ranges are refused.
+
+    These are the ranges the CLI, the API and the UI accept, proven by ``pushlab envelope``
+    (every method, the DSP scaler on and off, 60 s each; README "Walking envelope"): at the
+    nominal 0.9 s step, forward 0.2 m/s (0.18 m strides: the stepping QP's ±5 cm box still
+    fits inside the 0.25 m leg reach, ``WalkingConfig.max_step_x_m``), backward 0.1 m/s,
+    sideways 0.06 m/s (0.11 m extra width on the outward step: wider, the outer leg nears
+    full stretch and the method without stepping falls), any yaw rate up to 0.8 rad/s
+    (0.3 rad a step, 0.33 rad/s). Beyond them walking falls unpushed (measured; README).
     """
 
-    max_dx_m: float = 0.3
-    max_dy_m: float = 0.15
+    max_dx_m: float = 0.2
+    max_dy_m: float = 0.11
     max_dyaw_rad: float = 0.3
-    max_vx_mps: float = 0.5
-    max_vy_mps: float = 0.3
+    max_vx_mps: float = 0.2
+    min_vx_mps: float = -0.1
+    max_vy_mps: float = 0.06
     max_yaw_rate_radps: float = 0.8
+
+    def check(self, vx_mps: float, vy_mps: float, yaw_rate_radps: float) -> None:
+        """ValueError naming the first command outside its range, and the range."""
+        for name, v, lo, hi in (
+            ("vx_mps", vx_mps, self.min_vx_mps, self.max_vx_mps),
+            ("vy_mps", vy_mps, -self.max_vy_mps, self.max_vy_mps),
+            ("yaw_rate_radps", yaw_rate_radps, -self.max_yaw_rate_radps, self.max_yaw_rate_radps),
+        ):
+            if not (math.isfinite(v) and lo <= v <= hi):
+                raise ValueError(f"{name}={v!r} is outside the allowed range [{lo}, {hi}]")
 
 
 class VelocityPlanner:
@@ -582,14 +601,7 @@ class VelocityPlanner:
         Refused (ValueError) outside +-limits.max_vx_mps, max_vy_mps, max_yaw_rate_radps, and
         (RuntimeError) after ``stop``.
         """
-        lim = self._limits
-        for name, v, vmax in (
-            ("vx_mps", vx_mps, lim.max_vx_mps),
-            ("vy_mps", vy_mps, lim.max_vy_mps),
-            ("yaw_rate_radps", yaw_rate_radps, lim.max_yaw_rate_radps),
-        ):
-            if not (math.isfinite(v) and abs(v) <= vmax):
-                raise ValueError(f"{name}={v!r} is out of range: need a value in [-{vmax}, {vmax}]")
+        self._limits.check(vx_mps, vy_mps, yaw_rate_radps)
         if self._stopped or self._stop_requested:
             raise RuntimeError("set_command after stop(): the planner has ended its schedule")
         self._cmd = (float(vx_mps), float(vy_mps), float(yaw_rate_radps))

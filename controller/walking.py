@@ -179,6 +179,7 @@ class WalkingController:
         self._mpc: MpcSolution | None = None
         self._mpc_t0 = 0.0
         self._mpc_frame = SupportFrame(0.0)
+        self.mpc_failure_counts: dict[str, int] = {}  # failed MPC solves by solver status
         self._phase = Phase(-1, "stand", 0.0, 1.0)
         self._zmp_prev = np.zeros(2)
         self._com0_xy = np.zeros(2)
@@ -187,6 +188,8 @@ class WalkingController:
         self._f_des: np.ndarray | None = None  # current swing target [m]
         self._f_fix: np.ndarray | None = None
         self._fix_problem: SteppingProblem | None = None
+        # (MPC's predicted CP samples, their t0, the QP's step on it at the freeze)
+        self._fix_plan: tuple[np.ndarray, float, np.ndarray | None] | None = None
         self._stance_hold: dict[str, tuple[float, float, float]] = {}
         self._next_zmp_meas_s = 0.0
         self._late_landing: tuple[int, str] | None = None  # (step, side) landed in the air
@@ -277,6 +280,8 @@ class WalkingController:
             df_lb,
             df_ub,
         )
+        if not sol.found:  # counted by status; the lab and the reports show it
+            self.mpc_failure_counts[sol.status] = self.mpc_failure_counts.get(sol.status, 0) + 1
         self._mpc = sol._replace(
             zmp_xy=frame.rows_to_world(sol.zmp_xy),
             df_xy=frame.rows_to_world(sol.df_xy),
@@ -410,6 +415,7 @@ class WalkingController:
                 self._f_des = np.asarray(self.schedule.landing_xy(k), dtype=float).copy()
                 self._f_fix = None
                 self._fix_problem = None
+                self._fix_plan = None
             t_sw = phase.t_in_phase_s
             t_ssp = phase.duration_s
             frozen = t_sw >= t_ssp - cfg.fix_margin_s
@@ -429,15 +435,20 @@ class WalkingController:
                         self.schedule.set_current_ssp(k, t_new)
             if frozen and self._f_fix is None:
                 self._f_fix = f_des.copy()
+                if self._mpc is not None:  # the plan the "expected drift" follows
+                    self._fix_plan = (self._mpc.cp_pred_xy, self._mpc_t0, None)
             # Eq. 8 counts F_opt − F_fix only inside the fix window (after the freeze), in
             # the support frame (its gains and the outward rule are sagittal / lateral).
             if frozen and f_opt is not None and self._f_fix is not None:
                 fr = self._fix_problem.frame if self._fix_problem is not None else frame
+                f_fix = self._f_fix
+                if cfg.dsp.error_reference == "plan":
+                    f_fix = f_fix + self._expected_drift(k, t, t_sw)
                 self.scaler.update(
                     dt,
                     True,
                     fr.to_local(*f_opt.tolist()),
-                    fr.to_local(*self._f_fix.tolist()),
+                    fr.to_local(*f_fix.tolist()),
                     fr.to_local(*self.schedule.step(k).support_xy),
                 )
             else:
@@ -726,6 +737,44 @@ class WalkingController:
                 sol = relaxed
         step_xy = np.array(frame.to_world(*sol.step_xy.tolist()))
         return step_xy, sol.t_ssp_s, found, solve_time
+
+    def _expected_drift(self, k: int, t: float, t_sw: float) -> np.ndarray:
+        """How far the QP's step would have moved since the freeze had the CP followed the
+        MPC's plan made before it (world xy [m]; DspScalerConfig.error_reference 'plan').
+
+        Eq. 7 models the ZMP at the support foot's centre for the rest of the SSP; the MPC
+        plans it a centimetre or so off (it tracks the CP), so on an undisturbed step F^opt
+        drifts anyway (measured: 5.4 mm in every in-place step's fix window, 8-17 mm walking
+        at 0.2 m/s -- as much as Fig. 4(a)'s push gives, 16.6 mm). The scaler is to react to
+        a disturbance, so this planned part is taken out.
+        """
+        assert self._fix_plan is not None and self._fix_problem is not None
+        assert self.stepping is not None
+        samples, t0, at_freeze = self._fix_plan
+        j = (t - t0) / self.config.mpc_ts_s
+        j = min(max(j, 0.0), len(samples) - 1.0)
+        i = min(int(j), len(samples) - 2)
+        f = j - i
+        xi = samples[i] + f * (samples[i + 1] - samples[i])
+        pr = self._fix_problem
+        fr = pr.frame
+        sol = self.stepping.solve(
+            np.array(fr.to_local(*xi.tolist())),
+            np.array(fr.to_local(*self.schedule.step(k).support_xy)),
+            t_sw,
+            pr.f_nom,
+            self.t_ssp_nominal_s,
+            pr.b_nom,
+            pr.f_lb,
+            pr.f_ub,
+            pr.b_nom - 10.0,  # the expected step only needs the equality, not b's box
+            pr.b_nom + 10.0,
+        )
+        step = np.array(fr.to_world(*sol.step_xy.tolist()))
+        if at_freeze is None:
+            self._fix_plan = (samples, t0, step)
+            return np.zeros(2)
+        return step - at_freeze
 
     def _stepping_problem(
         self, k: int, df1: np.ndarray, swing_side: str, frame: SupportFrame

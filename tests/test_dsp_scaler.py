@@ -35,7 +35,11 @@ def test_error_outside_the_fix_window_is_ignored() -> None:
 def test_error_inside_the_fix_window_grows_S_on_that_axis_only() -> None:
     scaler = DspScaler()
     _run(scaler, 0.05, True, F_FIX + np.array([-0.01, 0.0]))  # 1 cm: s stays below the clamp
-    assert scaler.S[0] > 0.3 and scaler.S[1] == 0.0
+    # Euler on dS/dt = K e − D S from 0: S = (K e / D) (1 − (1 − D dt)^n)
+    kx = scaler.config.k_s[0]
+    n = round(0.05 / DT)
+    assert scaler.S[0] == pytest.approx(kx * 0.01 / 50.0 * (1 - (1 - 50.0 * DT) ** n), rel=1e-9)
+    assert scaler.S[1] == 0.0
     assert scaler.s == pytest.approx(scaler.S[0] ** 2)
 
 
@@ -150,18 +154,14 @@ def test_authors_gains_give_a_tiny_scale_with_the_papers_law() -> None:
 
 def test_default_gains_against_the_constant_error_design_rule() -> None:
     # The design rule for a constant 2 cm error over the whole window gives K = 1838; the
-    # simulated Fig. 4(a) error grows from 0 instead (to ~1.6 cm in x, 0.2 cm in y, faster
-    # than linearly), so the tuned K_x (2700, module docstring) is larger. A linear ramp to
-    # 1.67 cm stands in for it here; the simulated case itself is pinned in test_methods.
+    # simulated Fig. 4(a) error (against the plan's expected drift) grows from 0 to ~3 cm,
+    # so the tuned K_x (1600, module docstring) is a little smaller. The simulated case itself
+    # is pinned in test_methods.
     k = gain_for_target_scale(1.0 - 0.14 / 0.3, 0.02, 0.1, 50.0)
     assert k == pytest.approx(1838.1, abs=0.1)
     cfg = DspScalerConfig()
-    assert cfg.k_s == (2700.0, 1080.0) and cfg.d_s == (50.0, 50.0)
-    scaler = DspScaler(cfg)
-    n = round(0.1 / DT)
-    for i in range(n):  # x error ramping 0 -> 1.67 cm over the fix window
-        scaler.update(DT, True, F_FIX + np.array([0.0167 * (i + 1) / n, 0.0]), F_FIX)
-    assert scaler.t_dsp_scaled(0.3) == pytest.approx(0.14, abs=0.01)  # 0.136 s at 500 Hz
+    assert cfg.k_s == (1600.0, 640.0) and cfg.d_s == (50.0, 50.0)
+    assert cfg.law == "paper" and cfg.error_reference == "plan" and not cfg.outward_only
 
 
 def test_non_finite_step_counts_as_zero_error() -> None:

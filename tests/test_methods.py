@@ -60,8 +60,8 @@ def test_dsp_scaler_shortens_the_double_support_after_the_pushed_step(fig4a_on_o
     dsp = [s["t_dsp_s"] for s in on.steps]
     # The pushed step (index 4) gets the shortest double support of the walk.
     assert dsp[4] < 0.3 and dsp[4] == min(dsp)
-    # Tuned to the paper's 0.14 s (controller/dsp_scaler.py): 0.148 s when measured.
-    assert dsp[4] == pytest.approx(0.148, abs=0.02)
+    # Tuned to the paper's 0.14 s (controller/dsp_scaler.py): 0.140 s when measured.
+    assert dsp[4] == pytest.approx(0.14, abs=0.02)
     assert all(0.0 < d <= 0.3 for d in dsp)
     # Steps 0 and the last are never adjusted (no stepping QP there).
     assert dsp[0] == pytest.approx(0.3, abs=1e-12)

@@ -40,7 +40,8 @@ def test_in_place_walk_takes_all_14_steps_on_plan(in_place):
     # Without a push the stepping QP keeps the nominal timing.
     assert all(abs(s["t_ssp_s"] - 0.6) < 0.01 for s in in_place.steps)
     assert in_place.max_cp_error_m is not None and in_place.max_cp_error_m < 0.05
-    assert in_place.mpc_failures <= 2 and in_place.stepping_failures == 0
+    # The bounds are consistent by construction: no MPC failure on an undisturbed walk.
+    assert in_place.mpc_failures == 0 and in_place.stepping_failures == 0
 
 
 def test_paper_fig3a_push_is_survived_by_stepping_back(fig3a):
