@@ -27,10 +27,22 @@ class CompareJob:
     max_force_n: float
     resolution_n: float
     fork: bool = True  # trials forked from one pre-push history per job (same results)
+    scenario: str = "walk-in-place"  # or 'walk' from the velocity command below
+    vx_mps: float = 0.0
+    vy_mps: float = 0.0
+    yaw_rate_radps: float = 0.0
 
 
 def run_job(job: CompareJob) -> tuple[CompareJob, Bisection]:
-    base = SessionConfig(method=job.method, dsp_scaler=job.dsp_scaler, t_dsp_s=job.t_dsp_s)
+    base = SessionConfig(
+        scenario=job.scenario,
+        method=job.method,
+        dsp_scaler=job.dsp_scaler,
+        t_dsp_s=job.t_dsp_s,
+        vx_mps=job.vx_mps,
+        vy_mps=job.vy_mps,
+        yaw_rate_radps=job.yaw_rate_radps,
+    )
     result = max_endurable_force(
         base,
         job.direction_deg,
@@ -66,6 +78,12 @@ def cmd_compare(args: argparse.Namespace) -> int:
         method_spec(m)  # refuses unknown names with the valid list
     if not (0.0 < args.remaining <= 1.0):
         raise ValueError(f"--remaining={args.remaining} is outside the allowed range (0, 1]")
+    if args.scenario not in ("walk-in-place", "walk"):
+        raise ValueError(f"--scenario={args.scenario!r} is not allowed: walk-in-place or walk")
+    if args.scenario == "walk":
+        from controller.footsteps import StepLimits
+
+        StepLimits().check(args.vx, args.vy, args.yaw_rate)
     if not (0.0 < args.resolution_ns <= 50.0):
         raise ValueError(f"--resolution-ns={args.resolution_ns} is outside (0, 50] N s")
     jobs = [
@@ -78,6 +96,10 @@ def cmd_compare(args: argparse.Namespace) -> int:
             max_force_n=args.max_force_n,
             resolution_n=args.resolution_ns / PUSH_DURATION_S,
             fork=not args.no_fork,
+            scenario=args.scenario,
+            vx_mps=args.vx,
+            vy_mps=args.vy,
+            yaw_rate_radps=args.yaw_rate,
         )
         for m in methods
     ]
@@ -89,6 +111,11 @@ def cmd_compare(args: argparse.Namespace) -> int:
     print(
         f"largest endurable impulse, push toward θ = {args.direction:g} deg for "
         f"{PUSH_DURATION_S} s at {args.remaining:.0%} of step 4's SSP left"
+        + (
+            f", walking at vx {args.vx:g}, vy {args.vy:g} m/s, yaw rate {args.yaw_rate:g} rad/s"
+            if args.scenario == "walk"
+            else ", walking in place"
+        )
     )
     print(format_table(rows))
     return 0
@@ -105,6 +132,14 @@ def add_compare_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore
     p.add_argument("--max-force-n", type=float, default=800.0, help="upper end of the search [N]")
     p.add_argument("--dsp-scaler", type=_on_off, default=False, metavar="on|off")
     p.add_argument("--t-dsp", type=float, default=0.3, help="nominal double support [s]")
+    p.add_argument(
+        "--scenario",
+        default="walk-in-place",
+        help="walk-in-place (the paper's protocol, default) | walk (from --vx/--vy/--yaw-rate)",
+    )
+    p.add_argument("--vx", type=float, default=0.0, help="walk: forward speed [m/s]")
+    p.add_argument("--vy", type=float, default=0.0, help="walk: lateral speed [m/s]")
+    p.add_argument("--yaw-rate", type=float, default=0.0, help="walk: yaw rate [rad/s]")
     p.add_argument("--workers", type=int, default=0, help="processes (default: one per core)")
     p.add_argument(
         "--no-fork",

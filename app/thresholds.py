@@ -26,7 +26,8 @@ SURVIVE_AFTER_S = 3.0
 
 @dataclass(frozen=True)
 class PushTrial:
-    """One push on the in-place walk: direction θ [deg], force [N], fraction of SSP left."""
+    """One push on the in-place walk (or, for a 'walk' base, on walking from its velocity
+    command): direction θ [deg], force [N], fraction of step 4's SSP left."""
 
     base: SessionConfig
     direction_deg: float
@@ -37,7 +38,9 @@ class PushTrial:
     def session(self) -> SessionConfig:
         start = paper_push_start_s(self.base, self.remaining_fraction)
         push = Push(self.force_n, self.direction_deg, start, self.duration_s)
-        return dataclasses.replace(self.base, scenario="walk-in-place", pushes=(push,))
+        # Step 4's planned timing is the same walking in place and from a velocity command.
+        scenario = "walk" if self.base.scenario == "walk" else "walk-in-place"
+        return dataclasses.replace(self.base, scenario=scenario, pushes=(push,))
 
     def episode(self) -> EpisodeConfig:
         s = self.session()
