@@ -8,6 +8,7 @@ import logging
 import sys
 from pathlib import Path
 
+from app.overrides import add_set_argument, parse_overrides
 from app.pushes import Push, PushError
 
 
@@ -53,6 +54,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         vy_mps=args.vy,
         yaw_rate_radps=args.yaw_rate,
         wholebody_hz=args.wholebody_hz,
+        overrides=parse_overrides(args.overrides),
     )
     push = _push_from(args)
     pushes = (push,) if push is not None else scenario_pushes(args.scenario, session)
@@ -133,6 +135,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--json", help="write the result to this JSON file")
     run.add_argument("--rrd", help="write a rerun recording (.rrd) of the episode")
     _add_push_args(run)
+    add_set_argument(run)
     run.set_defaults(func=cmd_run)
 
     bench = sub.add_parser("bench", help="measure per-tick costs, as ratios from one run")

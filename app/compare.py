@@ -8,7 +8,9 @@ import multiprocessing
 import os
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
+from typing import Any
 
+from app.overrides import add_set_argument, parse_overrides
 from app.session import SessionConfig
 from app.thresholds import Bisection, max_endurable_force
 from controller.methods import method_names, method_spec
@@ -31,6 +33,7 @@ class CompareJob:
     vx_mps: float = 0.0
     vy_mps: float = 0.0
     yaw_rate_radps: float = 0.0
+    overrides: tuple[tuple[str, Any], ...] = ()  # --set (app/overrides.py)
 
 
 def run_job(job: CompareJob) -> tuple[CompareJob, Bisection]:
@@ -42,6 +45,7 @@ def run_job(job: CompareJob) -> tuple[CompareJob, Bisection]:
         vx_mps=job.vx_mps,
         vy_mps=job.vy_mps,
         yaw_rate_radps=job.yaw_rate_radps,
+        overrides=job.overrides,
     )
     result = max_endurable_force(
         base,
@@ -86,6 +90,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
         StepLimits().check(args.vx, args.vy, args.yaw_rate)
     if not (0.0 < args.resolution_ns <= 50.0):
         raise ValueError(f"--resolution-ns={args.resolution_ns} is outside (0, 50] N s")
+    overrides = parse_overrides(args.overrides)
     jobs = [
         CompareJob(
             method=m,
@@ -100,6 +105,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
             vx_mps=args.vx,
             vy_mps=args.vy,
             yaw_rate_radps=args.yaw_rate,
+            overrides=overrides,
         )
         for m in methods
     ]
@@ -147,4 +153,5 @@ def add_compare_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore
         help="simulate every trial from t = 0 instead of forking it from the shared pre-push "
         "history (same results, ~3x slower)",
     )
+    add_set_argument(p)
     p.set_defaults(func=cmd_compare)

@@ -22,6 +22,7 @@ from typing import Any
 
 from app.engines import make_engine
 from app.episode import EpisodeConfig, run_episode
+from app.overrides import add_set_argument, parse_overrides
 from app.session import SessionConfig
 from controller.footsteps import StepLimits
 from controller.methods import METHODS, method_names
@@ -59,7 +60,11 @@ def envelope_commands(limits: StepLimits | None = None, grid: str = "full") -> l
 
 
 def envelope_configs(
-    methods: list[str], scaler: list[bool], commands: list[Command], seconds: float
+    methods: list[str],
+    scaler: list[bool],
+    commands: list[Command],
+    seconds: float,
+    overrides: tuple[tuple[str, Any], ...] = (),
 ) -> list[EpisodeConfig]:
     out = []
     for method in methods:
@@ -74,6 +79,7 @@ def envelope_configs(
                     vx_mps=vx,
                     vy_mps=vy,
                     yaw_rate_radps=wz,
+                    overrides=overrides,
                 )
                 out.append(EpisodeConfig(session=session, duration_s=seconds))
     return out
@@ -163,8 +169,9 @@ def run_envelope(
     grid: str,
     seconds: float,
     workers: int | None = None,
+    overrides: tuple[tuple[str, Any], ...] = (),
 ) -> tuple[list[EnvelopeRow], float]:
-    configs = envelope_configs(methods, scaler, envelope_commands(grid=grid), seconds)
+    configs = envelope_configs(methods, scaler, envelope_commands(grid=grid), seconds, overrides)
     engine = make_engine("local", workers=workers)
     t0 = time.perf_counter()
     try:
@@ -192,7 +199,14 @@ def _scaler(text: str) -> list[bool]:
 
 
 def cmd_envelope(args: argparse.Namespace) -> int:
-    rows, wall = run_envelope(args.methods, args.dsp_scaler, args.grid, args.seconds, args.workers)
+    rows, wall = run_envelope(
+        args.methods,
+        args.dsp_scaler,
+        args.grid,
+        args.seconds,
+        args.workers,
+        parse_overrides(args.overrides),
+    )
     table = format_table(rows)
     print(table)
     print(f"wall time {wall:.0f} s for {len(rows)} episodes of {args.seconds:g} s")
@@ -227,4 +241,5 @@ def add_envelope_parser(sub: Any) -> None:
     p.add_argument("--seconds", type=float, default=60.0, help="simulated seconds per command")
     p.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
     p.add_argument("--out", help="also write envelope.txt and envelope.json here")
+    add_set_argument(p)
     p.set_defaults(func=cmd_envelope)

@@ -41,6 +41,8 @@ class EpisodeResult:
     dsp_scaler: bool
     t_dsp_s: float  # nominal double support
     wholebody_hz: float  # rate of the controller's whole-body layer (README, "Rates")
+    # controller settings changed from their defaults (`--set`, app/overrides.py): {key: value}
+    overrides: dict[str, Any]
     duration_s: float
     survived: bool
     fell_at_s: float | None
@@ -281,6 +283,7 @@ class EpisodeRun:
             dsp_scaler=config.session.dsp_scaler,
             t_dsp_s=config.session.t_dsp_s,
             wholebody_hz=config.session.wholebody_hz,
+            overrides=dict(config.session.overrides),
             duration_s=sim.time_s,
             survived=not sim.fallen,
             fell_at_s=sim.fell_at_s,

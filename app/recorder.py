@@ -185,6 +185,7 @@ def episode_metadata(config: Any) -> dict[str, Any]:
         "t_dsp_s": config.t_dsp_s,
         "t_ssp_s": config.t_ssp_s,
         "pushes": [p.to_dict() for p in config.pushes],
+        "overrides": [f"{k}={v}" for k, v in getattr(config, "overrides", ())],
     }
 
 

@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from app.overrides import walking_config
 from app.pushes import Push
 from app.sim import Sim, SimConfig
 from controller.dsp_scaler import DspScalerConfig
@@ -53,6 +54,8 @@ class SessionConfig:
     yaw_rate_radps: float = 0.0
     pushes: tuple[Push, ...] = ()
     sim: SimConfig = field(default_factory=SimConfig)
+    # ("section.field", value) pairs on the controller's configs (app/overrides.py, --set)
+    overrides: tuple[tuple[str, Any], ...] = ()
 
     def __post_init__(self) -> None:
         if self.scenario not in SCENARIOS:
@@ -71,6 +74,17 @@ class SessionConfig:
             )
         if not (1 <= self.n_steps <= 200):
             raise ScenarioError(f"n_steps={self.n_steps} is outside the allowed range [1, 200]")
+        self.walking_config()  # an override that cannot apply is refused here, by name
+
+    def walking_config(self) -> WalkingConfig:
+        """The walking controller's config: method, scaler, rate and the overrides."""
+        return walking_config(
+            self.method,
+            self.dsp_scaler,
+            self.dsp,
+            round(CONTROL_HZ / self.wholebody_hz),
+            self.overrides,
+        )
 
 
 def paper_push_start_s(config: SessionConfig, remaining_fraction: float) -> float:
@@ -116,12 +130,7 @@ class Session:
                 self.robot,
                 self.schedule,
                 self.q_stand,
-                WalkingConfig(
-                    method=config.method,
-                    dsp_scaler=config.dsp_scaler,
-                    dsp=config.dsp,
-                    wholebody_every_ticks=round(CONTROL_HZ / config.wholebody_hz),
-                ),
+                config.walking_config(),
             )
         for push in config.pushes:
             self.sim.add_push(push)

@@ -38,6 +38,7 @@ from typing import Any
 from app.engines import ENGINES, Engine, EngineError, make_engine
 from app.episode import EpisodeConfig
 from app.fork_at_push import EpisodeOutput, run_forked, run_full
+from app.overrides import OverrideError, add_set_argument, parse_overrides
 from app.polygons import PolygonError, dp_area_ns2, percent_larger, plot_polygons
 from app.pushes import MAX_FORCE_N, PushError
 from app.session import ScenarioError, SessionConfig
@@ -150,6 +151,7 @@ class Variant:
     method: str
     dsp_scaler: bool
     t_dsp_s: float
+    overrides: tuple[tuple[str, Any], ...] = ()
 
     def label(self, config: SweepConfig) -> str:
         out = self.method
@@ -160,7 +162,12 @@ class Variant:
         return out
 
     def base(self) -> SessionConfig:
-        return SessionConfig(method=self.method, dsp_scaler=self.dsp_scaler, t_dsp_s=self.t_dsp_s)
+        return SessionConfig(
+            method=self.method,
+            dsp_scaler=self.dsp_scaler,
+            t_dsp_s=self.t_dsp_s,
+            overrides=self.overrides,
+        )
 
 
 def case_label(remaining_fraction: float) -> str:
@@ -186,6 +193,8 @@ class SweepConfig:
     push_duration_s: float = 0.2
     check_fractions: tuple[float, ...] = (0.25, 0.5, 0.75)
     survive_after_s: float = SURVIVE_AFTER_S
+    # controller settings changed for every trial (`--set`, app/overrides.py)
+    overrides: tuple[tuple[str, Any], ...] = ()
 
     def __post_init__(self) -> None:
         valid = method_names()
@@ -214,6 +223,8 @@ class SweepConfig:
         for c in self.check_fractions:
             if not (0.0 < c < 1.0):
                 raise SweepError(f"check fraction {c} is outside the allowed range (0, 1)")
+        for variant in self.variants():
+            variant.base()  # a bad override is refused before any trial runs
 
     @property
     def max_impulse_ns(self) -> float:
@@ -228,7 +239,7 @@ class SweepConfig:
 
     def variants(self) -> tuple[Variant, ...]:
         return tuple(
-            Variant(m, s, t)
+            Variant(m, s, t, self.overrides)
             for m, s, t in itertools.product(self.methods, self.dsp_scalers, self.t_dsp_s)
         )
 
@@ -655,6 +666,7 @@ def add_sweep_parser(subparsers: Any) -> None:
         help="simulate every trial from t = 0 instead of forking it from the shared pre-push "
         "history (same results, ~3x slower)",
     )
+    add_set_argument(p)
     p.set_defaults(func=cmd_sweep)
 
 
@@ -669,6 +681,7 @@ def config_from_args(args: argparse.Namespace) -> SweepConfig:
         max_force_n=args.max_force_n,
         check_fractions=tuple(args.checks),
         survive_after_s=args.survive_s,
+        overrides=parse_overrides(args.overrides),
     )
 
 
@@ -679,7 +692,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         # Dask narrates every worker start and client connect at INFO: keep the table readable.
         logging.getLogger("distributed").setLevel(logging.WARNING)
         engine = make_engine(engine_name, address=args.address, workers=args.workers)
-    except (SweepError, EngineError, ScenarioError, PushError) as exc:
+    except (SweepError, EngineError, ScenarioError, PushError, OverrideError) as exc:
         print(f"pushlab sweep: {exc}", file=sys.stderr)
         return 2
     args.out.mkdir(parents=True, exist_ok=True)

@@ -7,7 +7,7 @@ The walking controller runs every method through the same code path.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Protocol
 
 import numpy as np
@@ -109,10 +109,22 @@ def method_spec(name: str) -> MethodSpec:
     return METHODS[name]
 
 
-def build_balance_mpc(spec: MethodSpec, omega: float, n: int, ts_s: float) -> BalanceMpc:
+def build_balance_mpc(
+    spec: MethodSpec,
+    omega: float,
+    n: int,
+    ts_s: float,
+    *,
+    cp_mpc: CpMpcConfig | None = None,
+    zmp_mpc: ZmpMpcConfig | None = None,
+    instant_cp: InstantCpConfig | None = None,
+) -> BalanceMpc:
+    """The method's balance MPC: weights and solver settings from the given configs (their
+    defaults if None); horizon n, sample time ts_s, ω and the ΔF switch set here."""
     if spec.mpc in ("cp-mpc-df", "cp-mpc"):
         return CpMpc(
-            CpMpcConfig(
+            replace(
+                cp_mpc or CpMpcConfig(),
                 n_samples=n,
                 ts_s=ts_s,
                 omega_per_s=omega,
@@ -120,9 +132,11 @@ def build_balance_mpc(spec: MethodSpec, omega: float, n: int, ts_s: float) -> Ba
             )
         )
     if spec.mpc == "zmp-mpc":
-        return ZmpMpc(ZmpMpcConfig(n_samples=n, ts_s=ts_s, omega_per_s=omega))
+        cfg = zmp_mpc or ZmpMpcConfig()
+        return ZmpMpc(replace(cfg, n_samples=n, ts_s=ts_s, omega_per_s=omega))
     if spec.mpc == "instant-cp":
-        return InstantCp(InstantCpConfig(n_samples=n, ts_s=ts_s, omega_per_s=omega))
+        icfg = instant_cp or InstantCpConfig()
+        return InstantCp(replace(icfg, n_samples=n, ts_s=ts_s, omega_per_s=omega))
     raise ValueError(f"MPC kind {spec.mpc!r} of method {spec.name!r} is not available")
 
 

@@ -23,6 +23,7 @@ first. The DSP scaler's gains are tuned at 500 Hz (controller/dsp_scaler.py).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import NamedTuple
@@ -30,12 +31,13 @@ from typing import NamedTuple
 import numpy as np
 import pinocchio as pin  # noqa: F401  (types)
 
-from controller.cp_mpc import MpcSolution, selection_matrix
+from controller.cp_mpc import CpMpcConfig, MpcSolution, selection_matrix
 from controller.dsp_scaler import DspScaler, DspScalerConfig
 from controller.footsteps import Phase, StepSchedule
 from controller.frames import SupportFrame, mean_yaw, yaw_toward
 from controller.gravity import contact_wrench_torque, foot_wrench
 from controller.ik import Rot3, Vec3, ankle_pose_for_sole_floats, leg_ik_floats, rot_z_rows
+from controller.instant_cp import InstantCpConfig
 from controller.joint_pd import gains_for, pd_torque
 from controller.lipm import natural_frequency
 from controller.methods import (
@@ -48,10 +50,11 @@ from controller.methods import (
 )
 from controller.pattern import sample_references
 from controller.robot import LEG_JOINTS, Robot
-from controller.stepping import SteppingQp
+from controller.stepping import SteppingConfig, SteppingQp
 from controller.swing import swing_pose
 from controller.telemetry import Telemetry
 from controller.types import Command, Measurement
+from controller.zmp_mpc import ZmpMpcConfig
 
 GRAVITY = 9.81
 _ZERO2 = np.zeros(2)  # read only
@@ -85,6 +88,13 @@ class WalkingConfig:
     method: str = "proposed"
     dsp_scaler: bool = False
     dsp: DspScalerConfig = field(default_factory=DspScalerConfig)
+    # The balance MPCs' weights and solver settings; their horizon, sample time, ω and whether
+    # ΔF exists come from this config and the method (build_balance_mpc).
+    cp_mpc: CpMpcConfig = field(default_factory=CpMpcConfig)
+    zmp_mpc: ZmpMpcConfig = field(default_factory=ZmpMpcConfig)
+    instant_cp: InstantCpConfig = field(default_factory=InstantCpConfig)
+    # The stepping QP's weights and boxes; None: the method's own preset (controller/methods.py)
+    stepping: SteppingConfig | None = None
     dt_s: float = 0.0005
     mpc_every_ticks: int = 40  # 50 Hz
     mpc_horizon: int = 75
@@ -155,7 +165,10 @@ class WalkingController:
     ) -> None:
         self.robot = robot
         self.config = cfg = config or WalkingConfig()
-        self.spec: MethodSpec = method_spec(cfg.method)
+        spec = method_spec(cfg.method)
+        if cfg.stepping is not None and spec.stepping is not None:
+            spec = dataclasses.replace(spec, stepping=cfg.stepping)
+        self.spec: MethodSpec = spec
         self.schedule = schedule
         self.q_stand = np.asarray(q_stand, dtype=float).copy()
         self.kp, self.kd = gains_for(robot.joint_names)
@@ -213,7 +226,15 @@ class WalkingController:
         z_c = self._com_height if self._com_height is not None else float(c[2] - ankle_z)
         self.omega = natural_frequency(z_c)
         cfg = self.config
-        self.mpc = build_balance_mpc(self.spec, self.omega, cfg.mpc_horizon, cfg.mpc_ts_s)
+        self.mpc = build_balance_mpc(
+            self.spec,
+            self.omega,
+            cfg.mpc_horizon,
+            cfg.mpc_ts_s,
+            cp_mpc=cfg.cp_mpc,
+            zmp_mpc=cfg.zmp_mpc,
+            instant_cp=cfg.instant_cp,
+        )
         if self.spec.stepping is not None:
             self.stepping = SteppingQp(self.spec.stepping, omega_per_s=self.omega)
         self._com0_xy = c[:2].copy()
