@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from controller.footsteps import Step, StepSchedule, VelocityPlanner, plan_in_place
+from controller.footsteps import Step, StepLimits, StepSchedule, VelocityPlanner, plan_in_place
 
 
 def test_in_place_schedule_matches_paper_protocol() -> None:
@@ -194,11 +194,17 @@ def test_planner_command_does_not_touch_current_and_next_step() -> None:
 
 
 def test_planner_clamps_step_length_and_lateral_motion() -> None:
-    p = VelocityPlanner()
-    p.set_command(0.5, 0.0, 0.0)  # 0.45 m per step requested, clamped to 0.3 m
+    # within the advertised range a command is honoured: 0.2 m/s x 0.9 s = 0.18 m a step
+    p0 = VelocityPlanner()
+    p0.set_command(0.2, 0.0, 0.0)
+    xs0 = [st.support_xy[0] for st in p0.update(0.0).steps[1:]]
+    np.testing.assert_allclose(np.diff(xs0), 0.18, atol=1e-12)
+    # a step clamp below the command saturates the stride
+    p = VelocityPlanner(limits=StepLimits(max_dx_m=0.1))
+    p.set_command(0.2, 0.0, 0.0)  # 0.18 m per step requested, clamped to 0.1 m
     s = p.update(0.0)
     xs = [st.support_xy[0] for st in s.steps[1:]]
-    np.testing.assert_allclose(np.diff(xs), 0.3, atol=1e-12)
+    np.testing.assert_allclose(np.diff(xs), 0.1, atol=1e-12)
     p2 = VelocityPlanner()
     p2.set_command(0.0, 0.05, 0.0)  # 2 * 0.05 * 0.9 = 0.09 m on every left step
     s2 = p2.update(0.0)
@@ -239,8 +245,9 @@ def test_stop_brings_feet_together_and_ends() -> None:
 @pytest.mark.parametrize(
     ("cmd", "match"),
     [
-        ((0.6, 0.0, 0.0), r"vx_mps=0\.6 .*\[-0\.5, 0\.5\]"),
-        ((0.0, -0.4, 0.0), r"vy_mps=-0\.4 .*\[-0\.3, 0\.3\]"),
+        ((0.3, 0.0, 0.0), r"vx_mps=0\.3 .*\[-0\.1, 0\.2\]"),
+        ((-0.15, 0.0, 0.0), r"vx_mps=-0\.15 .*\[-0\.1, 0\.2\]"),  # backward is narrower
+        ((0.0, -0.1, 0.0), r"vy_mps=-0\.1 .*\[-0\.06, 0\.06\]"),
         ((0.0, 0.0, float("nan")), r"yaw_rate_radps=nan"),
     ],
 )
