@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from oracles import pendulum_cp
 
 from controller.instant_cp import InstantCp, InstantCpConfig, instant_cp_gain, instant_cp_zmp
 from controller.lipm import cp_end_of_step, natural_frequency
@@ -46,17 +47,26 @@ def test_backward_cp_error_moves_the_zmp_further_back_and_clips_at_the_bound() -
     assert lb[1] <= big[1] <= ub[1]
 
 
-def test_mpc_interface_returns_the_law_and_zero_footstep_change() -> None:
+def test_mpc_interface_zmp_brings_the_pendulum_onto_the_reference_after_the_preview() -> None:
+    """Every row k of the plan, held for the 0.1 s preview by the integrated pendulum
+    (tests/oracles.py) from the predicted CP k, lands on the reference 5 samples later; the
+    predicted CP is the pendulum's under the planned ZMP; dF is zero."""
     cfg = InstantCpConfig()
-    n = cfg.n_samples
-    ref = np.zeros((n + 1, 2))
-    lb, ub = np.full((n, 2), -0.1), np.full((n, 2), 0.1)
+    n, ts = cfg.n_samples, cfg.ts_s
+    t = ts * np.arange(n + 1)
+    # A moving reference (a drift in x, a sway in y) within reach of an unclipped law.
+    ref = np.stack([0.01 + 0.05 * t, 0.03 * np.sin(2.0 * t)], axis=1)
+    lb, ub = np.full((n, 2), -1.0), np.full((n, 2), 1.0)
     xi0 = np.array([-0.02, 0.01])
     sol = InstantCp(cfg).solve(xi0, ref, lb, ub)
     assert sol.found and sol.zmp_xy.shape == (n, 2) and sol.cp_pred_xy.shape == (n + 1, 2)
-    np.testing.assert_allclose(sol.zmp_xy[0], instant_cp_zmp(xi0, ref[5], OMEGA, 0.1, lb[0], ub[0]))
+    np.testing.assert_array_equal(sol.cp_pred_xy[0], xi0)
+    lead = 5  # 0.1 s / 20 ms
+    xi, p = sol.cp_pred_xy[:-1], sol.zmp_xy  # row k: the CP the law saw, the ZMP it chose
+    targets = ref[np.minimum(np.arange(n) + lead, n)]
+    np.testing.assert_allclose(pendulum_cp(xi, p, cfg.preview_s), targets, atol=1e-9)
+    np.testing.assert_allclose(pendulum_cp(xi, p, ts), sol.cp_pred_xy[1:], atol=1e-9)
     np.testing.assert_array_equal(sol.df_xy, 0.0)
-    assert np.max(np.abs(sol.cp_pred_xy[-1])) < 1e-4  # the closed loop converges to the ref
 
 
 def test_mpc_interface_with_nan_cp_is_not_found_and_finite() -> None:

@@ -1,9 +1,15 @@
-"""LIPM / capture-point model: eq. 3 (analytic) and eq. 4 (discrete) agree."""
+"""LIPM / capture-point model: eq. 3 (analytic) and eq. 4 (discrete) agree with the pendulum.
+
+The oracle is the linear inverted pendulum itself, x'' = (g / z_c) (x - p), integrated with
+RK4 by tests/oracles.py (no code of controller/): its capture point x + x'/omega, sampled at
+the end of the integration, is what eq. 3 and eq. 4 must give.
+"""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
+from oracles import pendulum, pendulum_cp
 
 from controller.lipm import (
     cp_end_of_step,
@@ -17,8 +23,23 @@ OMEGA = natural_frequency(0.73)
 
 
 def test_natural_frequency_of_tocabi_height_is_3_666_per_s() -> None:
-    assert natural_frequency(0.73) == pytest.approx(np.sqrt(9.81 / 0.73), rel=1e-15)
+    """Pinned: sqrt(9.81 / 0.73) = 3.66584 1/s (the number the paper's eq. 1 gives TOCABI)."""
     assert natural_frequency(0.73) == pytest.approx(3.6658, abs=1e-4)
+
+
+@pytest.mark.parametrize(("z_c_m", "g_mps2"), [(0.73, 9.81), (0.5, 9.81), (0.9, 1.62)])
+def test_natural_frequency_makes_a_cp_at_the_zmp_a_capture_point_of_thependulum(
+    z_c_m: float, g_mps2: float
+) -> None:
+    """Started with x + x'/omega = p, the integrated pendulum comes to rest over p; with any
+    other omega (1 % off) the divergent mode is excited and it falls away (checked)."""
+    p = 0.02
+    x0 = np.array([0.1, -0.05])
+    omega = natural_frequency(z_c_m, g_mps2)
+    t = np.array(4.0)
+    for w, captured in ((omega, True), (1.01 * omega, False)):
+        x, v = pendulum(x0, w * (p - x0), np.array(p), g_mps2, z_c_m, t, 4000)
+        assert (np.max(np.abs(x - p)) < 1e-3 and np.max(np.abs(v)) < 3e-3) == captured, (w, x, v)
 
 
 def test_natural_frequency_rejects_non_positive_height_with_the_value() -> None:
@@ -26,21 +47,27 @@ def test_natural_frequency_rejects_non_positive_height_with_the_value() -> None:
         natural_frequency(-0.1)
 
 
-def test_discrete_coefficients_are_exp_and_one_minus_exp() -> None:
-    a, b = discrete_cp_coefficients(OMEGA, 0.02)
-    assert a == pytest.approx(np.exp(OMEGA * 0.02), rel=1e-15)
+@pytest.mark.parametrize("ts_s", [0.0005, 0.02, 0.05])
+def test_discrete_coefficients_are_the_integrated_pendulums_cp_response(ts_s: float) -> None:
+    """A = the CP after ts from xi = 1, p = 0; B = from xi = 0, p = 1 (pendulum by RK4)."""
+    a, b = discrete_cp_coefficients(OMEGA, ts_s)
+    assert a == pytest.approx(float(pendulum_cp(np.array(1.0), np.array(0.0), np.array(ts_s))))
+    assert b == pytest.approx(float(pendulum_cp(np.array(0.0), np.array(1.0), np.array(ts_s))))
     assert a + b == pytest.approx(1.0, abs=1e-15)  # a constant CP at the ZMP stays there
 
 
-def test_discrete_step_equals_analytic_cp_for_random_data() -> None:
+def test_discrete_step_and_eq3_equal_the_integrated_pendulum_for_random_data() -> None:
     rng = np.random.default_rng(1)
     xi = rng.uniform(-0.5, 0.5, 1000)
     p = rng.uniform(-0.2, 0.2, 1000)
+    t0 = rng.uniform(-1.0, 5.0, 1000)  # eq. 3 depends on T - t only
     ts = rng.uniform(0.001, 0.05, 1000)
-    a = np.exp(OMEGA * ts)
-    discrete = a * xi + (1.0 - a) * p
-    analytic = cp_end_of_step(xi, p, OMEGA, 0.0, ts)
-    np.testing.assert_allclose(discrete, analytic, rtol=0, atol=1e-12)
+    pendulum = pendulum_cp(xi, p, ts)
+    a, b = discrete_cp_coefficients(OMEGA, 0.02)
+    np.testing.assert_allclose(cp_end_of_step(xi, p, OMEGA, t0, t0 + ts), pendulum, atol=1e-12)
+    one = slice(0, 200)  # eq. 4 at the MPC's 20 ms sample
+    pendulum_20ms = pendulum_cp(xi[one], p[one], np.array(0.02))
+    np.testing.assert_allclose(a * xi[one] + b * p[one], pendulum_20ms, atol=1e-12)
 
 
 def test_rollout_with_constant_zmp_equals_eq3_over_the_whole_horizon() -> None:
