@@ -131,12 +131,25 @@ def test_every_series_and_the_world_are_in_the_file(walk: dict[str, Any]) -> Non
 
 
 def test_flushes_follow_the_flush_period_not_the_tick_rate(walk: dict[str, Any]) -> None:
-    counts, n_samples = walk["counts"], walk["recorder"].samples_logged
-    # Periodic flushes every FLUSH_EVERY samples plus the one in close().
-    expected_flushes = n_samples // FLUSH_EVERY + (n_samples % FLUSH_EVERY > 0)
-    assert abs(counts["flush"] - WALK_S) <= 1.0
-    assert counts["flush"] == expected_flushes
-    assert counts["send_columns"] == expected_flushes * (len(SERIES) + len(POINTS))
+    """3.2 s at 2 kHz is 6400 ticks, 640 samples at every 10th: three full blocks of 200
+    and the rest (40) at close, so 4 flushes; and the file holds, for every series, exactly
+    those 4 chunks of 200, 200, 200 and 40 rows (read back from the .rrd)."""
+    from rerun.chunk import RrdReader
+
+    n_samples = round(WALK_S * 2000) // DECIMATION
+    assert n_samples == 640
+    blocks = [FLUSH_EVERY] * (n_samples // FLUSH_EVERY) + [n_samples % FLUSH_EVERY]
+    assert blocks == [200, 200, 200, 40]
+    counts = walk["counts"]
+    assert counts["flush"] == len(blocks)  # periodic flushes plus the one in close()
+    assert counts["send_columns"] == len(blocks) * (len(SERIES) + len(POINTS))
+    rows: dict[str, list[int]] = {}
+    for chunk in RrdReader(walk["path"]).stream():
+        if not chunk.is_static and chunk.entity_path.startswith("/plots/"):
+            rows.setdefault(chunk.entity_path, []).append(chunk.to_record_batch().num_rows)
+    assert set(rows) == {"/" + s.path for s in SERIES}
+    for path, sizes in rows.items():
+        assert sorted(sizes, reverse=True) == blocks, path
     call_us = walk["call_s"] * 1e6
     sampled = np.arange(len(call_us)) % DECIMATION == 0
     flushing = np.zeros(len(call_us), dtype=bool)

@@ -78,10 +78,14 @@ def test_local_pool_bisects_every_direction_and_rechecks_below(local_run) -> Non
         if not d["at_cap"]:
             assert min(f for f in failed if f > d["force_n"]) - d["force_n"] <= TINY.resolution_n
         assert d["non_monotonic"] == any(f < d["force_n"] for f in failed)
+        assert d["impulse_ns"] == pytest.approx(d["force_n"] * 0.2)  # 0.2 s pushes
+    # Three directions 120° apart: a triangle of three sectors ½ r_i r_j sin 120° (closed
+    # form, not app/polygons.py).
     (area,) = res["areas"]
-    assert area["area_ns2"] == pytest.approx(
-        dp_area_ns2([0.0, 120.0, 240.0], [d["impulse_ns"] for d in res["directions"]])
-    )
+    r = [d["impulse_ns"] for d in res["directions"]]
+    triangle = math.sqrt(3.0) / 4.0 * (r[0] * r[1] + r[1] * r[2] + r[2] * r[0])
+    assert area["area_ns2"] == pytest.approx(triangle, rel=1e-12)
+    assert area["area_ns2"] > 0.0
 
 
 @pytest.mark.slow
