@@ -15,13 +15,19 @@ from pathlib import Path
 import pytest
 from conftest import free_port, wait_for
 
-from app.browser import CHROMIUM, launch_chromium
+from app.browser import HOW_TO_INSTALL, find_chromium, launch_chromium
 
 SCREENSHOT_DIR = Path(os.environ.get("PUSHLAB_SCREENSHOT_DIR", "/tmp/pushlab-screenshots"))
 
-pytestmark = pytest.mark.skipif(
-    not Path(CHROMIUM).exists(), reason=f"{CHROMIUM} is absent (apt-get install -y chromium)"
-)
+
+@pytest.fixture(scope="module")
+def chromium() -> str:
+    """The browser these tests drive. None is a failure, never a skip: a run without it
+    would be green with no browser test run."""
+    path = find_chromium()
+    if path is None:
+        pytest.fail(f"the browser tests need Chromium and found none: {HOW_TO_INSTALL}")
+    return path
 
 
 def get_json(url: str) -> dict:
@@ -64,7 +70,7 @@ def lab_stack(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def browser_context(tmp_path_factory):
+def browser_context(tmp_path_factory, chromium):
     from playwright.sync_api import sync_playwright
 
     with sync_playwright() as p:
