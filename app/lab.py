@@ -435,13 +435,14 @@ class Lab:
         return out
 
     def recordings(self) -> list[dict[str, Any]]:
-        """Our .rrd files, newest first."""
+        """Our .rrd files, newest first: those `recording_file` serves (a symlink out of the
+        folder is not ours, and listing it would show the outside file's size and date)."""
         if not self.recordings_dir.is_dir():
             return []
         current = self.recording_path.name if self.recording_path is not None else None
         out: list[dict[str, Any]] = []
         for p in self.recordings_dir.iterdir():
-            if p.is_file() and RECORDING_NAME.match(p.name):
+            if self.recording_file(p.name) is not None:
                 st = p.stat()
                 out.append(
                     {
