@@ -82,3 +82,20 @@ def test_mpc_interface_with_nan_cp_is_not_found_and_finite() -> None:
 def test_preview_must_be_a_multiple_of_the_sample_time() -> None:
     with pytest.raises(ValueError, match=r"preview_s=0.03 must be a multiple of ts_s=0.02"):
         InstantCpConfig(preview_s=0.03)
+
+
+def test_a_longer_preview_is_honoured_and_nan_bounds_leave_that_side_free() -> None:
+    """preview_s = 0.2 s (10 samples): the pendulum lands on the reference 10 samples later;
+    a NaN lower bound is no bound (the law may go below any number), a NaN upper one too."""
+    cfg = InstantCpConfig(preview_s=0.2)
+    n, ts = cfg.n_samples, cfg.ts_s
+    t = ts * np.arange(n + 1)
+    ref = np.stack([0.02 + 0.04 * t, -0.01 + 0.0 * t], axis=1)
+    lb, ub = np.full((n, 2), np.nan), np.full((n, 2), np.nan)
+    xi0 = np.array([0.5, -0.4])  # far off: the law asks for a ZMP far beyond +-0.1 m
+    sol = InstantCp(cfg).solve(xi0, ref, lb, ub)
+    assert sol.found and abs(sol.zmp_xy[0, 0]) > 0.5 and abs(sol.zmp_xy[0, 1]) > 0.3
+    targets = ref[np.minimum(np.arange(n) + 10, n)]
+    np.testing.assert_allclose(
+        pendulum_cp(sol.cp_pred_xy[:-1], sol.zmp_xy, 0.2), targets, atol=1e-9
+    )

@@ -100,3 +100,23 @@ def test_prediction_matrices_reproduce_the_rollout() -> None:
         p = rng.uniform(-0.1, 0.1, n)
         stacked = pred.phi * xi0 + pred.gamma @ p
         np.testing.assert_allclose(stacked, cp_rollout(xi0, p, OMEGA, 0.02)[1:], atol=1e-12)
+
+
+def test_every_model_parameter_is_refused_at_zero_and_accepted_just_above() -> None:
+    for bad in (0.0, -1.0, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="z_c_m="):
+            natural_frequency(bad)
+        with pytest.raises(ValueError, match="g_mps2="):
+            natural_frequency(0.73, bad)
+        with pytest.raises(ValueError, match="omega="):
+            discrete_cp_coefficients(bad, 0.02)
+        with pytest.raises(ValueError, match="ts_s="):
+            discrete_cp_coefficients(OMEGA, bad)
+    # Small but positive values are a model, not an error (e.g. the Moon, a slow pendulum).
+    assert natural_frequency(0.73, 0.5) == pytest.approx(np.sqrt(0.5 / 0.73))
+    a, _ = discrete_cp_coefficients(0.5, 1e-4)
+    assert a == pytest.approx(float(pendulum_cp(np.array(1.0), np.array(0.0), 1e-4, 0.5**2, 1.0)))
+    with pytest.raises(ValueError, match="n_samples=0"):
+        cp_prediction_matrices(OMEGA, 0.02, 0)
+    one = cp_prediction_matrices(OMEGA, 0.02, 1)  # a one-sample horizon is allowed
+    assert one.phi.shape == (1,) and one.gamma[0, 0] == pytest.approx(1.0 - one.phi[0])
