@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import wait_for
+from labtools import unlimited
 
 from app.lab import (
     ConfigCommand,
@@ -61,7 +62,7 @@ def test_push_force_acts_in_mujoco_from_its_tick_and_moves_the_robot():
     from its data, is 120 N along +x (θ = 90°) from the push's tick for its 0.1 s, and
     the robot's CoM moves along +x against an unpushed twin session (same config, same
     ticks: bit-identical until the push)."""
-    lab = Lab(LabConfig(record=False))
+    lab = Lab(unlimited(record=False))
     assert lab.submit(PlayCommand(False)).wait(0.0) is False  # queued before the loop starts
     lab.start()
     try:
@@ -112,7 +113,7 @@ def test_push_force_acts_in_mujoco_from_its_tick_and_moves_the_robot():
     "tick grid); the fork-at-push history cut relies on the same comparison",
 )
 def test_a_lab_push_acts_for_exactly_its_duration():
-    lab = Lab(LabConfig(record=False))
+    lab = Lab(unlimited(record=False))
     lab.submit(PlayCommand(False))
     lab.start()
     try:

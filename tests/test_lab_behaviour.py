@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 import pytest
 from conftest import wait_for
+from labtools import unlimited
 
 from app.lab import (
     CP_RECOVERED_M,
@@ -43,7 +44,7 @@ class PausedLab:
 
     def __init__(self, tmp_path: Path, **config: Any) -> None:
         config.setdefault("recordings_dir", str(tmp_path / "rec"))
-        self.lab = Lab(LabConfig(**config))
+        self.lab = Lab(unlimited(**config))
         self.lab.submit(PlayCommand(False))
         self.lab.start()
 
@@ -76,13 +77,17 @@ class PausedLab:
     def push_record(self, push_id: int) -> dict[str, Any]:
         return next(p for p in self.state()["pushes"] if p["id"] == push_id)
 
-    def run_until_fallen(self, max_s: float) -> None:
+    def run_until_fallen(self, max_s: float) -> float:
         """Small steps until MuJoCo reports a fall (the auto reset counts wall time from it,
-        so stepping must stop there)."""
+        so stepping must stop there); returns the wall time [s, perf_counter] just before the
+        step in which it fell: the fall came after it."""
         sim = self.lab.session.sim
         t_end = sim.time_s + max_s
+        before = time.perf_counter()
         while not sim.fallen and sim.time_s < t_end:
+            before = time.perf_counter()
             self.run(0.02)
+        return before
 
     def stop(self) -> None:
         self.lab.stop()
@@ -208,14 +213,12 @@ def test_a_push_it_falls_from_is_fell_and_the_lab_resets_itself_after_fall_reset
     episode = lab.state()["episode"]
     push = p.submit(PushCommand(600.0, 270.0, 0.2))["push"]
     sim = lab.session.sim
-    p.run_until_fallen(2.0)
+    fell_after_wall = p.run_until_fallen(2.0)
     assert sim.fallen  # MuJoCo: the pelvis low or a non-foot geom on the floor
-    fell_wall = time.perf_counter()
     assert push["start_s"] < sim.fell_at_s < push["start_s"] + 2.0
     fallen_recording = lab.recording_path
     info = wait_for(lambda: (s := lab.state())["episode"] == episode + 1 and s, timeout_s=20)
-    # Not before fall_reset_s (less the one 20 ms step that may have run after the fall).
-    assert time.perf_counter() - fell_wall > 0.5 - 0.1
+    assert time.perf_counter() - fell_after_wall >= 0.5  # not before fall_reset_s
     assert not info["fallen"] and info["time_s"] < 0.1
     (rec,) = [r for r in info["pushes"] if r["id"] == push["id"]]
     assert rec["outcome"] == "fell"  # kept through the reset, not turned into 'reset'
