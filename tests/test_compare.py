@@ -64,7 +64,7 @@ def test_the_trials_are_a_bisection_ending_on_a_bracket_one_resolution_wide(
 
 @pytest.mark.slow
 @pytest.mark.parametrize("method", ["fixed", "proposed"])
-def test_the_bracket_agrees_with_the_finer_measurement(bisections, method) -> None:
+def test_the_bracket_contains_the_pinned_finer_measurement(bisections, method) -> None:
     """Regression pin (2 N s measurement): the 8 N s bracket contains its threshold."""
     b = bisections[method]
     survived_ns, failed_ns = MEASURED_NS[method]

@@ -22,13 +22,13 @@ from controller.lipm import (
 OMEGA = natural_frequency(0.73)
 
 
-def test_natural_frequency_of_tocabi_height_is_3_666_per_s() -> None:
+def test_natural_frequency_of_tocabi_height_is_pinned_at_3_666_per_s() -> None:
     """Pinned: sqrt(9.81 / 0.73) = 3.66584 1/s (the number the paper's eq. 1 gives TOCABI)."""
     assert natural_frequency(0.73) == pytest.approx(3.6658, abs=1e-4)
 
 
 @pytest.mark.parametrize(("z_c_m", "g_mps2"), [(0.73, 9.81), (0.5, 9.81), (0.9, 1.62)])
-def test_natural_frequency_makes_a_cp_at_the_zmp_a_capture_point_of_thependulum(
+def test_natural_frequency_makes_a_cp_at_the_zmp_a_capture_point_of_the_pendulum(
     z_c_m: float, g_mps2: float
 ) -> None:
     """Started with x + x'/omega = p, the integrated pendulum comes to rest over p; with any
