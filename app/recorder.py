@@ -234,6 +234,60 @@ def to_block(samples: Sequence[tuple[float, ...]]) -> Block:
     return block[np.isfinite(block[:, 0])]
 
 
+def release_streams() -> None:
+    """Free the native side of every RecordingStream nobody references any more.
+
+    Why: rerun 0.41 keeps each stream in a process-wide registry after its last Python
+    reference is gone; `disconnect()` closes the file but the stream's two threads (batcher
+    and sink) and its buffers stay. Measured in the live lab: +2 threads and ~4 MB of RSS per
+    episode, none of it visible to tracemalloc (it is Rust memory). Only
+    `flush_and_cleanup_orphaned_recordings` (what `rr.init` calls) lets them go; it also
+    flushes the streams still in use, which costs nothing when the caller has just closed its
+    own (the lab closes one episode's recording before it opens the next). Never raises.
+    """
+    try:
+        from rerun_bindings import flush_and_cleanup_orphaned_recordings
+
+        flush_and_cleanup_orphaned_recordings()
+    except Exception as exc:  # noqa: BLE001 - a leak is better than a crash on close
+        logger.warning("could not free closed rerun streams: %r", exc)
+
+
+def send_blueprint(rec: rr.RecordingStream, blueprint: rrb.Blueprint) -> None:
+    """`rec.send_blueprint(blueprint, make_active=True, make_default=True)`, minus its leak.
+
+    Why not the one-liner: rerun 0.41 builds the blueprint in a temporary blueprint stream
+    with a memory sink, and that sink's storage and the stream hold each other, so the
+    stream (two threads, its buffers) outlives everything: measured +2 threads and ~2 MB of
+    RSS per episode in the live lab. This does the same steps (rerun's
+    `create_in_memory_blueprint`) and then disconnects the temporary stream, which breaks
+    the cycle so `release_streams()` can free it. The same bytes reach the file (checked
+    with `rerun rrd print`). Falls back to the one-liner if rerun's internals moved.
+    """
+    try:
+        import rerun_bindings as bindings
+
+        stream = rr.RecordingStream._from_native(
+            bindings.new_blueprint(
+                application_id=APPLICATION_ID,
+                make_default=False,
+                make_thread_default=False,
+                default_enabled=True,
+            )
+        )
+        stream.set_time("blueprint", sequence=0)
+        blueprint.to_blueprint()._log_to_stream(stream)
+    except (AttributeError, ImportError, TypeError) as exc:
+        logger.warning("rerun internals changed (%r): sending the blueprint the leaky way", exc)
+        rec.send_blueprint(blueprint, make_active=True, make_default=True)
+        return
+    try:
+        storage = bindings.memory_recording(recording=stream.to_native())
+        bindings.send_blueprint(storage, True, True, recording=rec.to_native())
+    finally:
+        stream.disconnect()
+
+
 class EpisodeRecorder:
     """Writes one episode to one .rrd file. Owned by the loop's thread; not thread-safe.
 
@@ -277,7 +331,7 @@ class EpisodeRecorder:
         self._rec.save(self.path)
         # Active, not only default: the viewer would otherwise reuse a layout it remembers
         # for the "pushlab" application id from an earlier session.
-        self._rec.send_blueprint(default_blueprint(), make_active=True, make_default=True)
+        send_blueprint(self._rec, default_blueprint())
         meta = dict(metadata or {})
         name = " / ".join(str(meta[k]) for k in ("scenario", "method") if k in meta)
         self._rec.send_recording_name(name or self.path.stem)
@@ -440,6 +494,9 @@ class EpisodeRecorder:
             self._rec.disconnect()
         except Exception as exc:  # noqa: BLE001 - also called on error paths
             self._report("closing the recording failed", exc)
+        # Drop the last reference, then have rerun free the stream: see release_streams().
+        del self._rec
+        release_streams()
 
     @property
     def closed(self) -> bool:
