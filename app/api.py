@@ -4,17 +4,22 @@ Handlers, like viser callbacks, only validate and *submit* commands to the `Lab`
 thread applies them between ticks. Inputs are pydantic models with ranges, so a bad value is a
 422 naming the field before it gets anywhere near the simulation. Recordings are served by
 name from the lab's own folder only: anything that is not one of our .rrd files is a 404.
-OpenAPI docs at /docs.
+Commands beyond the lab's rates (LabConfig: 20 pushes/s, 2 resets or controller switches/s,
+50 other commands/s, each with a one-second burst) are a 429 with Retry-After. OpenAPI docs at
+/docs.
 """
 
 from __future__ import annotations
 
 import logging
+import math
+import os
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, BinaryIO, Literal
 
 from fastapi import FastAPI, HTTPException
-from fastapi.responses import FileResponse
+from fastapi.responses import StreamingResponse
 from fastapi.staticfiles import StaticFiles
 from pydantic import BaseModel, ConfigDict, Field, StrictBool, field_validator
 
@@ -27,6 +32,7 @@ from app.lab import (
     LabError,
     PlayCommand,
     PushCommand,
+    RateLimited,
     ResetCommand,
     SpeedCommand,
     Ticket,
@@ -101,8 +107,26 @@ def _wait(ticket: Ticket, timeout_s: float = 3.0) -> dict[str, Any]:
 def _submit(lab: Lab, command: Any) -> Ticket:
     try:
         return lab.submit(command, source="api")
+    except RateLimited as exc:
+        # Politely: the documented rate in the message, when to come back in the header.
+        retry = str(max(1, math.ceil(exc.retry_after_s)))
+        raise HTTPException(
+            status_code=429, detail=str(exc), headers={"Retry-After": retry}
+        ) from exc
     except (PushError, LabError, ValueError) as exc:
         raise HTTPException(status_code=422, detail=str(exc)) from exc
+
+
+def _read_chunks(f: BinaryIO, size_b: int, chunk_b: int = 1 << 16) -> Iterator[bytes]:
+    """The first `size_b` bytes of an open file, in chunks; closes it."""
+    with f:
+        left = size_b
+        while left > 0:
+            chunk = f.read(min(chunk_b, left))
+            if not chunk:
+                break
+            left -= len(chunk)
+            yield chunk
 
 
 def create_app(lab: Lab, viser_url: str | None = None, static_dir: Path = STATIC_DIR) -> FastAPI:
@@ -136,6 +160,15 @@ def create_app(lab: Lab, viser_url: str | None = None, static_dir: Path = STATIC
             "speed": info["speed"],
             "playing": info["playing"],
             "methods": method_names(),
+            "limits": {
+                "max_pushes_per_s": lab.config.max_pushes_per_s,
+                "max_resets_per_s": lab.config.max_resets_per_s,
+                "max_commands_per_s": lab.config.max_commands_per_s,
+                "max_queued_commands": lab.config.max_queued_commands,
+                "max_recordings": lab.config.max_recordings,
+                "max_recordings_mb": lab.config.max_recordings_mb,
+                "min_free_disk_mb": lab.config.min_free_disk_mb,
+            },
         }
 
     @app.put("/api/config")
@@ -166,11 +199,26 @@ def create_app(lab: Lab, viser_url: str | None = None, static_dir: Path = STATIC
         return lab.recordings()
 
     @app.get("/api/recordings/{name}")
-    def get_recording(name: str) -> FileResponse:
+    def get_recording(name: str) -> StreamingResponse:
+        """One recording's bytes. The file is opened here and sent from that open file, with
+        the size it had then: retention may delete it, or the loop append to it (the current
+        episode's), while it is being sent, and neither may break the answer."""
         path = lab.recording_file(name)
-        if path is None:
-            raise HTTPException(status_code=404, detail=f"no recording named {name!r}")
-        return FileResponse(path, media_type="application/octet-stream", filename=path.name)
+        try:
+            if path is None:
+                raise FileNotFoundError(name)
+            f = path.open("rb")
+        except OSError as exc:
+            raise HTTPException(status_code=404, detail=f"no recording named {name!r}") from exc
+        size = os.fstat(f.fileno()).st_size
+        return StreamingResponse(
+            _read_chunks(f, size),
+            media_type="application/octet-stream",
+            headers={
+                "Content-Length": str(size),
+                "Content-Disposition": f'attachment; filename="{path.name}"',
+            },
+        )
 
     @app.get("/api/links")
     def get_links() -> dict[str, Any]:

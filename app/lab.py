@@ -22,10 +22,13 @@ EpisodeRecorder, closed (complete file) when the episode ends and on `stop()`.
 from __future__ import annotations
 
 import collections
+import ctypes
+import ctypes.util
 import gc
 import logging
 import math
 import re
+import stat
 import threading
 import time
 from collections.abc import Callable
@@ -36,6 +39,8 @@ from typing import Any, Literal, Protocol
 import numpy as np
 
 from app.pushes import Push, PushError
+from app.rate_limit import TokenBucket
+from app.recordings import free_disk_mb, mark_incomplete, prune_recordings
 from app.scene import support_polygon_xy
 from app.session import Session, SessionConfig
 from controller.methods import method_names
@@ -50,12 +55,22 @@ SSP_START_FRACTION_MIN = 0.0  # a push at "0 % of the SSP remaining" is at touch
 PUSH_SETTLE_S = 2.0
 # CP error [m] under which the robot counts as back on its reference (for "steps taken").
 CP_RECOVERED_M = 0.03
+DISK_CHECK_EVERY_S = 2.0  # wall seconds between free-space checks while recording
 MARKERS = ("cp", "cp_ref", "zmp_des", "zmp_meas", "planned", "f_des", "f_fix")
 RECORDING_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*\.rrd$")
 
 
 class LabError(ValueError):
     """A refused lab command; the message names the value and what is allowed."""
+
+
+class RateLimited(LabError):
+    """A command beyond the lab's documented rate (LabConfig.max_*_per_s) or with the queue
+    full: try again after `retry_after_s` (HTTP 429 with Retry-After)."""
+
+    def __init__(self, message: str, retry_after_s: float) -> None:
+        super().__init__(message)
+        self.retry_after_s = retry_after_s
 
 
 # --- commands (frozen: built in any thread, applied in the loop thread) -----------------------
@@ -203,6 +218,10 @@ class Recorder(Protocol):
     def log_footsteps(self, steps_report: Any) -> None: ...
     def close(self) -> None: ...
 
+    # Why the file stopped being written (disk full, folder gone), else None.
+    @property
+    def error(self) -> str | None: ...
+
 
 RecorderFactory = Callable[[Path, dict[str, Any]], Recorder]
 
@@ -238,6 +257,24 @@ class LabConfig:
     fall_reset_s: float = 3.0  # auto reset this long after a fall
     max_errors: int = 3  # this many controller errors within `error_window_s` pause the lab
     error_window_s: float = 10.0
+    # Recordings retention (app/recordings.py): before each new recording the oldest lab
+    # files go until at most this many remain, holding at most this much. A typical episode
+    # is ~0.8 MB, so the defaults keep the last few hundred episodes.
+    max_recordings: int = 300
+    max_recordings_mb: float = 2000.0
+    # No recording is started, and the current one is closed (complete), below this much
+    # free disk space; the lab runs on and says so in /api/state and the UI.
+    min_free_disk_mb: float = 200.0
+    # Command rates (app/rate_limit.py), per second, each with a burst of one second's
+    # worth: pushes; episode restarts (reset, controller switch; each builds a new robot,
+    # ~0.1 s of the loop); everything else. Beyond them, and with `max_queued_commands`
+    # waiting, a command is refused (RateLimited, HTTP 429).
+    max_pushes_per_s: float = 20.0
+    max_resets_per_s: float = 2.0
+    max_commands_per_s: float = 50.0
+    max_queued_commands: int = 200
+    # /api/state lists this many pushes (the newest) and counts the rest.
+    pushes_listed: int = 20
 
 
 RING_COLUMNS = (
@@ -263,13 +300,30 @@ def settle_heap() -> float:
     only scan objects made since, instead of the ~10^5 objects of the app, viser and the
     session — a full pass over those took ~35 ms, a stall the loop turned into dropped sim
     time (`pushlab bench --lab`: real-time factor 0.965 -> 0.987 with a browser connected).
-    Unfreezing first lets the previous episode's garbage go. Called by `serve()` at start-up
-    and by the loop at each reset (the robot is standing then); returns its wall time [s]."""
+    Unfreezing first lets the previous episode's garbage go (measured: with recording off,
+    80 episodes of resets leave the RSS flat, so the freeze itself keeps nothing). Then the
+    C heap gives its free pages back (`trim_malloc`). Called by `serve()` at start-up and by
+    the loop at each reset (the robot is standing then); returns its wall time [s]."""
     t0 = time.perf_counter()
     gc.unfreeze()
     gc.collect()
     gc.freeze()
+    trim_malloc()
     return time.perf_counter() - t0
+
+
+def trim_malloc() -> None:
+    """Return glibc's free heap pages to the OS (malloc_trim(0)); a no-op elsewhere.
+
+    Why: each episode builds and frees a MuJoCo model, a pinocchio model and the rerun
+    stream's buffers; glibc keeps the freed pages, fragmented, so the RSS crept up ~0.17 MB
+    per episode (80 episodes: 290 -> 303 MB) while nothing was live. With the trim at each
+    reset it stays within ~2 MB (80 episodes: 280-283 MB)."""
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        libc.malloc_trim(0)
+    except (OSError, AttributeError):  # not glibc: nothing to trim
+        pass
 
 
 @dataclass(frozen=True)
@@ -353,6 +407,15 @@ class Lab:
         self.config = cfg = config or LabConfig()
         ConfigCommand(cfg.method, cfg.dsp_scaler, cfg.t_dsp_s).validate()
         SpeedCommand(cfg.speed).validate()
+        for name, value, lo in (
+            ("max_recordings", cfg.max_recordings, 1),
+            ("max_recordings_mb", cfg.max_recordings_mb, 0.0),
+            ("min_free_disk_mb", cfg.min_free_disk_mb, 0.0),
+            ("max_queued_commands", cfg.max_queued_commands, 1),
+            ("pushes_listed", cfg.pushes_listed, 1),
+        ):
+            if not value >= lo:
+                raise LabError(f"LabConfig.{name}={value!r} is outside the allowed range >= {lo}")
         self.recordings_dir = Path(cfg.recordings_dir).resolve()
         self._recorder_factory: RecorderFactory = recorder_factory or make_recorder
         self._commands: collections.deque[Ticket] = collections.deque()
@@ -376,14 +439,26 @@ class Lab:
         self.playing = True
         self._step_ticks = 0
         self._episode = 0
-        self._pushes: collections.deque[PushRecord] = collections.deque(maxlen=20)
-        self._push_seq = 0
+        self._pushes: collections.deque[PushRecord] = collections.deque(maxlen=cfg.pushes_listed)
+        self._push_seq = 0  # pushes since the lab started (also their ids)
+        self._pushes_in_episode = 0
+        self._buckets = {
+            kind: TokenBucket(rate, max(1.0, rate))
+            for kind, rate in (
+                ("push", cfg.max_pushes_per_s),
+                ("reset", cfg.max_resets_per_s),
+                ("command", cfg.max_commands_per_s),
+            )
+        }
         self._events: collections.deque[dict[str, Any]] = collections.deque(maxlen=30)
         self._errors: collections.deque[float] = collections.deque(maxlen=10)
         self.last_error: str | None = None
         self._fall_wall_s: float | None = None
         self._recorder: Recorder | None = None
         self.recording_path: Path | None = None
+        # Why the current episode is not being recorded (None while it is, or with record off).
+        self.recording_error: str | None = None
+        self._next_disk_check_s = 0.0
         self._stats = _Stats()
         self._seq = 0
         self._last_step_index = -1
@@ -393,10 +468,27 @@ class Lab:
 
     # -- public, any thread ------------------------------------------------------------------
     def submit(self, command: Command, source: str = "api") -> Ticket:
-        """Validate (raising PushError/LabError with the value and range) and queue."""
+        """Validate (raising PushError/LabError with the value and range) and queue; beyond
+        the command rates or with the queue full, RateLimited (with how long to wait)."""
         validate = getattr(command, "validate", None)
         if validate is not None:
             validate()
+        cfg = self.config
+        if len(self._commands) >= cfg.max_queued_commands:
+            raise RateLimited(
+                f"{len(self._commands)} commands are waiting for the simulation loop "
+                f"(at most {cfg.max_queued_commands}); try again shortly",
+                retry_after_s=0.5,
+            )
+        kind, rate = _rate_kind(command, cfg)
+        wait_s = self._buckets[kind].take()
+        if wait_s > 0.0:
+            raise RateLimited(
+                f"too many {kind} commands: at most {rate:g} per second "
+                f"(LabConfig.max_{kind}{'es' if kind == 'push' else 's'}_per_s); "
+                f"try again in {wait_s:.2f} s",
+                retry_after_s=wait_s,
+            )
         ticket = Ticket(command)
         ticket.result["source"] = source
         self._commands.append(ticket)
@@ -410,11 +502,19 @@ class Lab:
         self._thread.start()
 
     def stop(self, timeout_s: float = 5.0) -> None:
-        """Stop the loop and close the current recording (a complete file)."""
+        """Stop the loop and close the current recording (a complete file).
+
+        The loop thread closes the recording itself as it exits (it owns the recorder, and
+        may be mid-flush when the signal comes); this thread only closes it when no loop
+        ran. A loop that does not stop in `timeout_s` is left alone rather than raced."""
         self._stop.set()
         self._wake.set()
-        if self._thread is not None:
-            self._thread.join(timeout_s)
+        thread = self._thread
+        if thread is not None:
+            thread.join(timeout_s)
+            if thread.is_alive():
+                log.error("the lab loop did not stop within %g s; not closing under it", timeout_s)
+                return
             self._thread = None
         self._close_recording("shutdown")
 
@@ -439,14 +539,21 @@ class Lab:
         return out
 
     def recordings(self) -> list[dict[str, Any]]:
-        """Our .rrd files, newest first."""
-        if not self.recordings_dir.is_dir():
-            return []
+        """Our .rrd files, newest first (a file deleted by retention meanwhile is skipped)."""
         current = self.recording_path.name if self.recording_path is not None else None
         out: list[dict[str, Any]] = []
-        for p in self.recordings_dir.iterdir():
-            if p.is_file() and RECORDING_NAME.match(p.name):
-                st = p.stat()
+        try:
+            paths = list(self.recordings_dir.iterdir())
+        except OSError:  # no folder (yet), not a folder, or unreadable: nothing to list
+            return []
+        for p in paths:
+            if RECORDING_NAME.match(p.name):
+                try:
+                    st = p.stat()
+                except OSError:
+                    continue
+                if not stat.S_ISREG(st.st_mode):
+                    continue
                 out.append(
                     {
                         "name": p.name,
@@ -469,13 +576,20 @@ class Lab:
 
     # -- the loop ----------------------------------------------------------------------------
     def _run(self) -> None:
+        log.info("lab loop started (speed ×%g)", self.speed)
+        try:
+            self._loop()
+        finally:
+            self._close_recording("shutdown")  # the owner closes: it may be mid-flush
+            log.info("lab loop stopped")
+
+    def _loop(self) -> None:
         cfg = self.config
         dt = self.session.sim.dt_s
         snap_every = 1.0 / cfg.snapshot_hz
         budget = 0.0
         wall_prev = time.perf_counter()
         next_snap = wall_prev
-        log.info("lab loop started (speed ×%g)", self.speed)
         while not self._stop.is_set():
             try:
                 self._drain()
@@ -518,7 +632,6 @@ class Lab:
                 self._on_error(exc)
                 budget = 0.0
                 wall_prev = time.perf_counter()
-        log.info("lab loop stopped")
 
     def _tick(self) -> None:
         session = self.session
@@ -627,6 +740,7 @@ class Lab:
                 self._event("push", f"push {rec.id}: recovered, {rec.steps_taken} step(s) taken")
 
     def _housekeeping(self, now: float) -> None:
+        self._check_recording(now)
         if self._fall_wall_s is not None and now - self._fall_wall_s >= self.config.fall_reset_s:
             self._reset("auto reset after a fall")
 
@@ -698,8 +812,12 @@ class Lab:
         if cmd.timing == "ssp":
             start = self._ssp_time(t, cmd.remaining_fraction)
         push = Push(cmd.force_n, cmd.direction_deg, start, cmd.duration_s)
+        # A live episode can last hours: the sim only keeps the pushes still to act (it sums
+        # them every tick), the lab counts the rest.
+        session.sim.forget_finished_pushes()
         session.add_push(push)
         self._push_seq += 1
+        self._pushes_in_episode += 1
         if self._pushes and self._pushes[-1].outcome in ("scheduled", "acting", "settling"):
             self._pushes[-1].outcome = "superseded"
         rec = PushRecord(
@@ -782,6 +900,7 @@ class Lab:
             self._settings = {"method": "proposed", "dsp_scaler": False, "t_dsp_s": 0.3}
             session = Session(self._session_config())
         self._episode += 1
+        self._pushes_in_episode = 0
         self._fall_wall_s = None
         self._last_step_index = -1
         self._planned_landing = None
@@ -805,10 +924,20 @@ class Lab:
 
     def _open_recording(self) -> None:
         self.recording_path = None
-        if not self.config.record:
+        self.recording_error = None
+        cfg = self.config
+        if not cfg.record:
             return
         try:
             self.recordings_dir.mkdir(parents=True, exist_ok=True)
+            free_mb = free_disk_mb(self.recordings_dir)
+            if free_mb < cfg.min_free_disk_mb:
+                raise OSError(
+                    f"only {free_mb:.0f} MB free on the disk of {self.recordings_dir}, "
+                    f"below LabConfig.min_free_disk_mb={cfg.min_free_disk_mb:g}"
+                )
+            # Room for this one: at most max_recordings files once it exists.
+            prune_recordings(self.recordings_dir, cfg.max_recordings - 1, cfg.max_recordings_mb)
             stamp = time.strftime("%Y%m%d-%H%M%S")
             name = f"lab-{stamp}-ep{self._episode:03d}-{self._settings['method']}.rrd"
             path = self.recordings_dir / name
@@ -821,9 +950,8 @@ class Lab:
             self._recorder = self._recorder_factory(path, meta)
             self.recording_path = path
         except Exception as exc:  # noqa: BLE001 — no recording is better than no lab
-            log.exception("could not open a recording in %s", self.recordings_dir)
-            self._event("error", f"recording not started: {exc}")
             self._recorder = None
+            self._not_recording(f"recording not started: {exc}")
 
     def _close_recording(self, reason: str) -> None:
         rec, self._recorder = self._recorder, None
@@ -835,6 +963,51 @@ class Lab:
             rec.close()
         except Exception:  # noqa: BLE001
             log.exception("could not close the recording %s", self.recording_path)
+        if rec.error is not None:
+            self._recording_lost(rec.error)
+
+    def _check_recording(self, now: float) -> None:
+        """Stop recording, the lab running on, when the file can no longer be written
+        (rerun's writer died: disk full, folder gone) or the disk is nearly full (then the
+        file is closed while there is still room, so it stays complete)."""
+        rec = self._recorder
+        if rec is None:
+            return
+        if rec.error is not None:
+            self._recorder = None
+            rec.close()
+            self._recording_lost(rec.error)
+            return
+        if now < self._next_disk_check_s:
+            return
+        self._next_disk_check_s = now + DISK_CHECK_EVERY_S
+        try:
+            free_mb = free_disk_mb(self.recordings_dir)
+        except OSError as exc:
+            free_mb, why = 0.0, f"the recordings folder is gone ({exc})"
+        else:
+            why = (
+                f"only {free_mb:.0f} MB free on the disk, below "
+                f"LabConfig.min_free_disk_mb={self.config.min_free_disk_mb:g}"
+            )
+        if free_mb < self.config.min_free_disk_mb:
+            self._close_recording("disk nearly full")
+            if self.recording_error is None:  # closed complete: keep it, stop recording
+                self.recording_path = None
+                self._not_recording(f"recording stopped: {why}")
+
+    def _recording_lost(self, error: str) -> None:
+        kept = mark_incomplete(self.recording_path) if self.recording_path else None
+        self.recording_path = None
+        tail = f"; what was written is kept as {kept.name}" if kept is not None else ""
+        self._not_recording(f"recording failed: {error}{tail}")
+
+    def _not_recording(self, why: str) -> None:
+        """The lab runs on without a recording for this episode; /api/state and the UI say
+        why (`recording_error`), and the next episode tries again."""
+        self.recording_error = why
+        log.warning("episode %d: %s", self._episode, why)
+        self._event("error", why)
 
     def _event(self, kind: str, text: str) -> None:
         t = self.session.time_s if hasattr(self, "session") else 0.0
@@ -946,9 +1119,16 @@ class Lab:
             "push_active": active,
             "push_force_xyz": [float(v) for v in force],
             "last_push": last_push,
+            # The newest LabConfig.pushes_listed pushes, so the state stays the same size
+            # however many an episode holds; the counts cover the rest.
             "pushes": [r.to_dict() for r in self._pushes],
+            "pushes_total": self._push_seq,
+            "pushes_in_episode": self._pushes_in_episode,
+            "pushes_not_listed": self._push_seq - len(self._pushes),
             "n_pushes_in_sim": len(sim.pushes),
+            "sim_total_s": stats.sim_total_s,
             "recording": None if self.recording_path is None else self.recording_path.name,
+            "recording_error": self.recording_error,
             "last_error": self.last_error,
             "events": list(self._events)[-10:],
             "loop_alive": True,
@@ -977,6 +1157,17 @@ class Lab:
         info = dict(self.snapshot.info)
         info["loop_alive"] = self.alive
         return info
+
+
+def _rate_kind(command: Command, cfg: LabConfig) -> tuple[str, float]:
+    """Which rate limit a command counts against, and that rate [1/s]."""
+    if isinstance(command, PushCommand):
+        return "push", cfg.max_pushes_per_s
+    if isinstance(command, ResetCommand) or (
+        isinstance(command, ConfigCommand) and command.apply == "now"
+    ):
+        return "reset", cfg.max_resets_per_s
+    return "command", cfg.max_commands_per_s
 
 
 def replace_config(config: LabConfig, **changes: Any) -> LabConfig:

@@ -51,6 +51,11 @@ DEFAULT_FLUSH_EVERY_SAMPLES = 200  # 1 s of sim time at 200 Hz
 PUSH_ARROW_M_PER_N = 0.002  # 225 N → a 0.45 m arrow
 # TOCABI sole box (models/README.md): 0.30 × 0.13 m.
 SOLE_HALF_SIZE_M = (0.15, 0.065, 0.005)
+# rerun writes the file in its own thread and tells Python nothing when a write fails; a
+# blocking flush does raise then ("File-writer thread shut down prematurely"). One per
+# `flush()` (1 s of sim time) costs ~0.25 ms (p90 0.4 ms, max 4 ms measured here); waiting
+# longer than this on a slow disk is not worth a stall of the control loop.
+WRITE_CHECK_TIMEOUT_S = 0.2
 
 # Layout of one sample (a tuple of floats); `_sample` must produce exactly this order.
 _ROW = (
@@ -253,6 +258,16 @@ def release_streams() -> None:
         logger.warning("could not free closed rerun streams: %r", exc)
 
 
+def _has_footer(path: Path) -> bool:
+    """Did rerun finish the file (the footer it writes last)? False if it cannot be read."""
+    try:
+        from rerun_bindings import check_for_rrd_footer
+
+        return bool(check_for_rrd_footer(str(path)))
+    except Exception:  # noqa: BLE001 - unreadable or gone: not a complete recording
+        return False
+
+
 def send_blueprint(rec: rr.RecordingStream, blueprint: rrb.Blueprint) -> None:
     """`rec.send_blueprint(blueprint, make_active=True, make_default=True)`, minus its leak.
 
@@ -283,6 +298,8 @@ def send_blueprint(rec: rr.RecordingStream, blueprint: rrb.Blueprint) -> None:
         return
     try:
         storage = bindings.memory_recording(recording=stream.to_native())
+        if storage is None:
+            raise RuntimeError("rerun gave no memory sink for the blueprint stream")
         bindings.send_blueprint(storage, True, True, recording=rec.to_native())
     finally:
         stream.disconnect()
@@ -318,10 +335,13 @@ class EpisodeRecorder:
         self._countdown = 1  # sample the first tick
         self._samples: list[tuple[float, ...]] = []
         self._closed = False
+        self._closing = False
         self._push_shown_until_s: float | None = None
         self._mpc_failing = False
         self._stepping_failing = False
         self._errors = 0
+        # Why this recording stopped being written, if it did (the file is then incomplete).
+        self.error: str | None = None
         self._rec = rr.RecordingStream(
             APPLICATION_ID, recording_id=recording_id or f"pushlab-{uuid.uuid4().hex[:12]}"
         )
@@ -374,15 +394,33 @@ class EpisodeRecorder:
             self.flush()
 
     def flush(self) -> None:
-        """Send the buffered samples (one `send_columns` per series); never raises."""
+        """Send the buffered samples (one `send_columns` per series) and check that the file
+        is still being written (else `error` says why and the recorder closes); never raises."""
+        if self._send_samples() and not self._closing:
+            self._check_written()
+
+    def _send_samples(self) -> bool:
         samples, self._samples = self._samples, []
         if not samples or self._closed:
-            return
+            return False
         try:
             self._send_block(to_block(samples))
             self.samples_logged += len(samples)
         except Exception as exc:  # noqa: BLE001 - losing 1 s of plots beats a crash
             self._report(f"{len(samples)} samples dropped", exc)
+        return True
+
+    def _check_written(self) -> None:
+        """Has the file writer died (disk full, folder gone)? Then stop: `error` says why."""
+        try:
+            self._rec.flush(timeout_sec=WRITE_CHECK_TIMEOUT_S)
+        except Exception as exc:  # noqa: BLE001
+            if "shut down" not in str(exc):  # a timeout: a slow disk, not a dead writer
+                self._report("slow flush", exc)
+                return
+            self.error = f"writing {self.path.name} failed (disk full or folder unwritable?): {exc}"
+            logger.warning("recorder %s: %s", self.path, self.error)
+            self.close()
 
     def _send_block(self, block: Block) -> None:
         if len(block) == 0:
@@ -487,6 +525,7 @@ class EpisodeRecorder:
         """Flush the buffers and finish the file (footer). Idempotent; never raises."""
         if self._closed:
             return
+        self._closing = True  # close() checks the file itself (blocking flush, footer)
         self.flush()
         self._closed = True
         try:
@@ -497,6 +536,9 @@ class EpisodeRecorder:
         # Drop the last reference, then have rerun free the stream: see release_streams().
         del self._rec
         release_streams()
+        if self.error is None and not _has_footer(self.path):
+            self.error = f"{self.path.name} is incomplete (no rrd footer): a write failed"
+            logger.warning("recorder %s: %s", self.path, self.error)
 
     @property
     def closed(self) -> bool:

@@ -28,6 +28,8 @@ class ServeConfig:
     method: str = "proposed"
     dsp_scaler: bool = False
     t_dsp_s: float = 0.3
+    max_recordings: int = 300  # LabConfig's retention: the newest N lab recordings ...
+    max_recordings_mb: float = 2000.0  # ... holding at most this much
 
 
 def add_serve_parser(subparsers: Any) -> None:
@@ -47,6 +49,20 @@ def add_serve_parser(subparsers: Any) -> None:
         metavar="DIR",
         help="folder for the episodes' .rrd files (default ./recordings)",
     )
+    p.add_argument(
+        "--keep-recordings",
+        type=int,
+        default=300,
+        metavar="N",
+        help="retention: keep the newest N lab recordings, older ones are deleted (default 300)",
+    )
+    p.add_argument(
+        "--recordings-max-mb",
+        type=float,
+        default=2000.0,
+        metavar="MB",
+        help="retention: and at most this many MB of them (default 2000)",
+    )
     p.add_argument("--method", default="proposed", help="controller method at start")
     p.set_defaults(func=cmd_serve)
 
@@ -58,6 +74,8 @@ def cmd_serve(args: argparse.Namespace) -> int:
         viser_port=args.viser_port,
         recordings_dir=args.recordings,
         method=getattr(args, "method", "proposed"),
+        max_recordings=args.keep_recordings,
+        max_recordings_mb=args.recordings_max_mb,
     )
     return serve(config, announce=lambda text: print(text, flush=True))
 
@@ -76,6 +94,8 @@ def serve(config: ServeConfig, announce: Any = None) -> int:
             dsp_scaler=config.dsp_scaler,
             t_dsp_s=config.t_dsp_s,
             recordings_dir=config.recordings_dir,
+            max_recordings=config.max_recordings,
+            max_recordings_mb=config.max_recordings_mb,
         )
     )
     ui: LabUi | None = None

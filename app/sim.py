@@ -86,6 +86,19 @@ class Sim:
         """Schedule a validated push (a :class:`Push` validates itself on construction)."""
         self.pushes.append(push)
 
+    def forget_finished_pushes(self) -> int:
+        """Drop the pushes that ended before now (they can never act again); returns how
+        many. For a live episode that runs for hours: `step` scans the list every tick."""
+        t = float(self.data.time)
+        keep = [p for p in self.pushes if p.end_s > t]
+        dropped = len(self.pushes) - len(keep)
+        if dropped:
+            self.pushes = keep
+            # `_active_pushes` holds indices into the old list: make the next step recompute
+            # the force (the same sum: only pushes that no longer act were removed).
+            self._active_pushes = (-1,)
+        return dropped
+
     def push_force(self, t_s: float) -> np.ndarray:
         force = np.zeros(3)
         for push in self.pushes:

@@ -267,16 +267,25 @@ class LabUi:
 
     def _follow(self, snap: LabSnapshot) -> None:
         target = np.array([snap.pelvis[0], snap.pelvis[1], 0.7])
-        for client in self.server.get_clients().values():
-            cam = client.camera
-            look = np.asarray(cam.look_at)
-            shift = target - look
-            if float(np.linalg.norm(shift[:2])) < FOLLOW_DEADBAND_M:
-                continue
-            shift[2] = 0.0
-            with client.atomic():
-                cam.look_at = look + shift
-                cam.position = np.asarray(cam.position) + shift
+        for client in list(self.server.get_clients().values()):
+            try:
+                self._follow_client(client, target)
+            except Exception:  # noqa: BLE001
+                # A client that has not sent its camera yet (viser asserts on reading it) or
+                # left mid-frame: skip it, so the other clients and the status still update.
+                log.debug("camera follow skipped client %s", client.client_id, exc_info=True)
+
+    @staticmethod
+    def _follow_client(client: Any, target: np.ndarray) -> None:
+        cam = client.camera
+        look = np.asarray(cam.look_at)
+        shift = target - look
+        if float(np.linalg.norm(shift[:2])) < FOLLOW_DEADBAND_M:
+            return
+        shift[2] = 0.0
+        with client.atomic():
+            cam.look_at = look + shift
+            cam.position = np.asarray(cam.position) + shift
 
     # -- GUI ---------------------------------------------------------------------------------
     def _build_gui(self) -> None:
@@ -525,6 +534,8 @@ class LabUi:
             )
         if info["last_error"]:
             line += f"\n\nLast error: `{info['last_error']}`"
+        if info.get("recording_error"):
+            line += f"\n\n**Not recording** (the lab runs on): {info['recording_error']}"
         self._set_md(self.status, line)
         if self.fall_reset.visible != bool(info["fallen"]):
             self.fall_reset.visible = bool(info["fallen"])
@@ -600,7 +611,8 @@ class LabUi:
     def _update_recordings(self, info: dict[str, Any]) -> None:
         recs = self.lab.recordings()
         base = self.api_url.rstrip("/") if self.api_url else ""
-        lines = [f"Current episode: `{info['recording'] or 'not recording'}`", ""]
+        current = info["recording"] or f"not recording ({info.get('recording_error') or 'off'})"
+        lines = [f"Current episode: `{current}`", ""]
         earlier = [r for r in recs if not r["current"]][:15]
         if earlier:
             lines.append("Earlier episodes:")
