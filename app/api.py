@@ -5,12 +5,15 @@ thread applies them between ticks. Inputs are pydantic models with ranges, so a 
 422 naming the field before it gets anywhere near the simulation. Recordings are served by
 name from the lab's own folder only: anything that is not one of our .rrd files is a 404.
 Commands beyond the lab's rates (LabConfig: 20 pushes/s, 2 resets or controller switches/s,
-50 other commands/s, each with a one-second burst) are a 429 with Retry-After. OpenAPI docs at
-/docs.
+50 other commands/s, each with a one-second burst) are a 429 with Retry-After; refused pushes
+and resets are answered after 0.1 s, so a client that keeps hammering slows itself down
+instead of the simulation. OpenAPI docs at /docs.
 """
 
 from __future__ import annotations
 
+import asyncio
+import json
 import logging
 import math
 import os
@@ -46,6 +49,14 @@ log = logging.getLogger(__name__)
 
 STATIC_DIR = Path(__file__).resolve().parents[1] / "static"
 _LIM = StepLimits()
+# A command refused for its rate is answered after this long (an asyncio sleep: no CPU).
+# Why: a client that ignores Retry-After and sends again at once would otherwise get as many
+# refusals as this process can produce, and producing them takes the simulation's GIL time:
+# 4 connections flooding pushes got 2000 refusals/s and the lab's real-time factor fell to
+# 0.57-0.67; with 0.1 s, 40 connections get ~480 answers/s and it stays 0.99-1.00.
+REFUSAL_DELAY_S = 0.1
+# Routes refused early (before FastAPI) while their rate bucket is empty.
+EARLY_REFUSAL_ROUTES = {("POST", "/api/push"): "push", ("POST", "/api/reset"): "reset"}
 
 
 class PushRequest(BaseModel):
@@ -127,6 +138,50 @@ def _read_chunks(f: BinaryIO, size_b: int, chunk_b: int = 1 << 16) -> Iterator[b
                 break
             left -= len(chunk)
             yield chunk
+
+
+class RefuseOverRate:
+    """Answers POST /api/push and POST /api/reset with 429 (and Retry-After) while the lab's
+    bucket for them is empty, before FastAPI parses anything (pure ASGI middleware), after
+    REFUSAL_DELAY_S.
+
+    Why here and not only in `Lab.submit` (which stays the authority): in a flood every
+    request costs Python time in this process, and the simulation thread shares the GIL with
+    it — mj_step releases the GIL every tick, and whoever is busy then keeps it for up to the
+    switch interval. A refusal here is a few dict lookups and one asyncio sleep; through
+    FastAPI (routing, body parsing, validation, threadpool, exception handler) it costs
+    several times that (`pushlab bench --soak` prints the lab's real-time factor during its
+    floods)."""
+
+    def __init__(self, app: Any, lab: Lab) -> None:
+        self.app = app
+        self.lab = lab
+
+    async def __call__(self, scope: Any, receive: Any, send: Any) -> None:
+        kind = (
+            EARLY_REFUSAL_ROUTES.get((scope["method"], scope["path"]))
+            if scope["type"] == "http"
+            else None
+        )
+        if kind is not None and (wait_s := self.lab.rate_wait_s(kind)) > 0.0:
+            name = "max_pushes_per_s" if kind == "push" else "max_resets_per_s"
+            rate = getattr(self.lab.config, name)
+            body = json.dumps(
+                {
+                    "detail": f"too many {kind} commands: at most {rate:g} per second "
+                    f"(LabConfig.{name}); try again in {wait_s:.2f} s"
+                }
+            ).encode()
+            headers = [
+                (b"content-type", b"application/json"),
+                (b"content-length", str(len(body)).encode()),
+                (b"retry-after", str(max(1, math.ceil(wait_s))).encode()),
+            ]
+            await asyncio.sleep(REFUSAL_DELAY_S)
+            await send({"type": "http.response.start", "status": 429, "headers": headers})
+            await send({"type": "http.response.body", "body": body})
+            return
+        await self.app(scope, receive, send)
 
 
 def create_app(lab: Lab, viser_url: str | None = None, static_dir: Path = STATIC_DIR) -> FastAPI:
@@ -229,4 +284,5 @@ def create_app(lab: Lab, viser_url: str | None = None, static_dir: Path = STATIC
         app.mount("/", StaticFiles(directory=static_dir, html=True), name="static")
     else:
         log.warning("static folder %s is missing: no landing page", static_dir)
+    app.add_middleware(RefuseOverRate, lab=lab)
     return app

@@ -68,6 +68,11 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
+    if args.soak:
+        from app.soak_bench import run_soak_bench, soak_config_from
+
+        print(run_soak_bench(soak_config_from(args)))
+        return 0
     if args.lab:
         from app.lab_bench import run_lab_bench
 
@@ -148,6 +153,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="instead: batch trials per second from t = 0 vs forked from the pre-push "
         "history, on 1 and 2 workers (speedup and parallel efficiency)",
     )
+    from app.soak_bench import add_soak_args
+
+    add_soak_args(bench)
     bench.set_defaults(func=cmd_bench)
     return parser
 

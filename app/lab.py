@@ -495,6 +495,11 @@ class Lab:
         self._wake.set()
         return ticket
 
+    def rate_wait_s(self, kind: str) -> float:
+        """Seconds until a command of `kind` ('push', 'reset', 'command') would be accepted
+        by its rate limit (0.0: now); spends nothing (for refusing early and cheaply)."""
+        return self._buckets[kind].wait_s()
+
     def start(self) -> None:
         if self._thread is not None:
             return

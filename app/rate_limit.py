@@ -32,6 +32,14 @@ class TokenBucket:
         self._last_s = time.monotonic()
         self._lock = threading.Lock()
 
+    def wait_s(self) -> float:
+        """Seconds until a token is available (0.0: one is), spending nothing."""
+        with self._lock:
+            tokens = min(
+                self.burst, self._tokens + (time.monotonic() - self._last_s) * self.rate_per_s
+            )
+            return 0.0 if tokens >= 1.0 else (1.0 - tokens) / self.rate_per_s
+
     def take(self) -> float:
         with self._lock:
             now = time.monotonic()
