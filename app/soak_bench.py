@@ -51,9 +51,10 @@ RERUN_CLI = Path(sys.executable).with_name("rerun")
 class SoakConfig:
     """minutes: wall time of the scripted use; push_every_s: mean time between pushes;
     action_every_s: mean time between other actions; flood_every_s: time between floods;
-    sample_every_s: period of the RSS/fd/thread samples; warmup_s: samples before this are
-    left out of the slope fits; keep_recordings: the server's retention (--keep-recordings);
-    server_src: run `app` from this source tree instead (PYTHONPATH), for a before/after."""
+    sample_every_s: period of the RSS/fd/thread samples; warmup_s, warmup_episodes: samples
+    before both are left out of the slope fits; keep_recordings: the server's retention
+    (--keep-recordings); server_src: run `app` from this source tree instead (PYTHONPATH),
+    for a before/after."""
 
     minutes: float = 10.0
     push_every_s: float = 5.0
@@ -61,7 +62,10 @@ class SoakConfig:
     flood_every_s: float = 150.0
     flood_s: float = 1.0
     sample_every_s: float = 5.0
+    # The slope fits start after both: the first episodes' allocations are start-up, not
+    # growth (measured: +33 MB over the first 10 resets, then flat), as the issue counted.
     warmup_s: float = 60.0
+    warmup_episodes: int = 15
     keep_recordings: int = 60
     seed: int = 0
     server_src: str | None = None
@@ -268,7 +272,10 @@ def soak_report(r: SoakResult) -> str:
         return "\n".join([*lines, "no samples: the server did not run", r.server_log_tail])
     t = np.array([x.wall_s for x in s])
     rss = np.array([x.rss_mb for x in s])
-    late = t >= min(cfg.warmup_s, float(t[-1]) / 2)
+    ep_all = np.array([x.episode or 0 for x in s])
+    late = (t >= cfg.warmup_s) & (ep_all >= cfg.warmup_episodes)
+    if late.sum() < 3:  # a short run: fit the second half
+        late = t >= float(t[-1]) / 2
     slope_h = _fit_slope(t[late] / 3600.0, rss[late])
     eps = [(x.episode, x.rss_mb) for x, keep in zip(s, late, strict=True) if keep and x.episode]
     ep_arr = np.array([e for e, _ in eps], dtype=float)

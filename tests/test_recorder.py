@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from app.process_stats import process_sample
 from app.recorder import POINTS, SERIES, EpisodeRecorder, episode_metadata
 from app.session import Session, SessionConfig
 from controller.telemetry import Telemetry
@@ -216,3 +217,18 @@ def test_push_arrow_events_and_solver_failures_are_recorded(tmp_path: Path) -> N
     flat = [t for row in texts for t in row]
     assert any("[solver_failure] CP-MPC failed" in t for t in flat), flat
     assert any(t.startswith("[push_start]") for t in flat), flat
+
+
+def test_closed_recorders_leave_no_rerun_threads_behind(tmp_path: Path) -> None:
+    """rerun 0.41 keeps a closed stream (2 threads, its buffers) in a registry, and
+    `send_blueprint`'s temporary blueprint stream alive through its memory sink: +4 threads
+    per recording before app/recorder.py freed both (release_streams, send_blueprint)."""
+    EpisodeRecorder(tmp_path / "warm.rrd", {"scenario": "stand"}).close()  # rerun's own start
+    before = process_sample().threads
+    for i in range(5):
+        rec = EpisodeRecorder(tmp_path / f"{i}.rrd", {"scenario": "stand"}, decimation=1)
+        rec.log_tick(Telemetry.empty())
+        rec.close()
+        assert rec.error is None
+    assert process_sample().threads == before
+    _verify(tmp_path / "4.rrd")

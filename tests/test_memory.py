@@ -1,0 +1,73 @@
+"""A lab that runs for days: episodes leave nothing behind.
+
+What each episode left on main (e930416), measured with app/process_stats.py and tracemalloc
+between resets: two rerun RecordingStreams that were never freed (the episode's own, kept in
+rerun's registry after close, and the blueprint stream `send_blueprint` makes, kept alive by
+its memory sink) — 4 threads and ~1.6 MB of RSS per episode in `pushlab serve`, none of it
+visible to tracemalloc (Rust memory: 0.05 MB of Python heap over 15 episodes) or to
+gc.get_objects() (no type grew). The heap freeze at reset kept nothing (recording off: flat).
+"""
+
+from __future__ import annotations
+
+import gc
+import tracemalloc
+
+import pytest
+from conftest import wait_for
+
+from app.lab import Lab, LabConfig, PushCommand, ResetCommand
+from app.process_stats import process_sample
+
+WARMUP_EPISODES = 10
+EPISODES = 30
+# Measured here, 25 episodes after the first 5 (0.3 s of sim time and one push each):
+# with the fix +0.4 to +1.7 MB and 0 threads; without it (either stream leaked) +2 threads
+# per episode and ~+40 MB. The margin leaves room for allocator noise, not for a leak.
+RSS_MARGIN_MB = 15.0
+PYTHON_HEAP_MARGIN_MB = 5.0
+
+
+def _episode(lab: Lab, k: int) -> None:
+    t0 = lab.state()["time_s"]
+    push = lab.submit(PushCommand(60.0, (30.0 * k) % 360.0, 0.1), source="test")
+    assert push.wait(10.0) and push.error is None
+    wait_for(lambda: lab.state()["time_s"] > t0 + 0.3, timeout_s=60.0)
+    ticket = lab.submit(ResetCommand("memory test"))
+    assert ticket.wait(30.0) and ticket.error is None
+
+
+@pytest.mark.slow
+def test_thirty_episodes_leave_no_threads_and_no_memory_behind(tmp_path):
+    # Resets as fast as the loop allows: the test is about what they leave, not their rate.
+    lab = Lab(LabConfig(recordings_dir=str(tmp_path / "rec"), max_resets_per_s=100.0))
+    lab.start()
+    try:
+        for k in range(WARMUP_EPISODES):
+            _episode(lab, k)
+        gc.collect()
+        warm = process_sample()
+        tracemalloc.start()  # Python allocations from here on that are still alive at the end
+        for k in range(WARMUP_EPISODES, EPISODES):
+            _episode(lab, k)
+        gc.collect()
+        python_heap_mb = tracemalloc.get_traced_memory()[0] / 2**20
+        tracemalloc.stop()
+        last = process_sample()
+        episode = lab.state()["episode"]
+    finally:
+        tracemalloc.stop()
+        lab.stop()
+    growth = last.rss_mb - warm.rss_mb
+    print(
+        f"\n{EPISODES - WARMUP_EPISODES} episodes after {WARMUP_EPISODES}: RSS "
+        f"{warm.rss_mb:.1f} -> {last.rss_mb:.1f} MB ({growth:+.1f}), Python heap "
+        f"{python_heap_mb:+.2f} MB, threads {warm.threads} -> {last.threads}, fds {warm.fds} "
+        f"-> {last.fds}"
+    )
+    assert python_heap_mb < PYTHON_HEAP_MARGIN_MB
+    assert episode == EPISODES + 1
+    assert last.threads == warm.threads, "an episode left threads behind (a rerun stream?)"
+    assert last.fds <= warm.fds, "an episode left files open"
+    assert growth < RSS_MARGIN_MB
+    assert len(list((tmp_path / "rec").glob("*.rrd"))) == EPISODES + 1
