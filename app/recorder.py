@@ -56,6 +56,10 @@ SOLE_HALF_SIZE_M = (0.15, 0.065, 0.005)
 # `flush()` (1 s of sim time) costs ~0.25 ms (p90 0.4 ms, max 4 ms measured here); waiting
 # longer than this on a slow disk is not worth a stall of the control loop.
 WRITE_CHECK_TIMEOUT_S = 0.2
+CLOSE_FLUSH_TIMEOUT_S = 5.0  # a healthy close flush takes milliseconds
+# Streams whose file writer died in a way that makes every later flush hang (see
+# `park_stream`). Process-wide because rerun's own registry of streams is.
+_PARKED_STREAMS: list[rr.RecordingStream] = []
 
 # Layout of one sample (a tuple of floats); `_sample` must produce exactly this order.
 _ROW = (
@@ -239,6 +243,28 @@ def to_block(samples: Sequence[tuple[float, ...]]) -> Block:
     return block[np.isfinite(block[:, 0])]
 
 
+def park_stream(rec: rr.RecordingStream) -> None:
+    """Keep a hung stream alive, untouched, until the process ends.
+
+    Why: after its writer died (EFBIG, ENOSPC), rerun 0.41 sometimes leaves a stream whose
+    flush never completes; flushing it, disconnecting it, dropping it (Rust flushes on drop),
+    `flush_and_cleanup_orphaned_recordings` (it flushes every stream) and rerun's at-exit
+    shutdown then all block for ever — measured: a process in that state did not exit in
+    60 s, and exited in 2 s with this. So: one leaked reference to the native stream (never
+    dropped), rerun's at-exit flush unregistered (every recorder closes its own stream), and
+    `release_streams` does nothing from now on (closed streams are then freed only when the
+    process ends: a lab that hit a write failure should be restarted when convenient)."""
+    import ctypes
+
+    ctypes.pythonapi.Py_IncRef(ctypes.py_object(rec.to_native()))
+    _PARKED_STREAMS.append(rec)
+    rr.unregister_shutdown()
+    logger.error(
+        "a rerun stream hangs after a write failure: parked; closed recordings are no longer "
+        "freed until the lab restarts"
+    )
+
+
 def release_streams() -> None:
     """Free the native side of every RecordingStream nobody references any more.
 
@@ -250,12 +276,21 @@ def release_streams() -> None:
     flushes the streams still in use, which costs nothing when the caller has just closed its
     own (the lab closes one episode's recording before it opens the next). Never raises.
     """
+    if _PARKED_STREAMS:  # it would flush the parked stream too, and block for ever
+        return
     try:
         from rerun_bindings import flush_and_cleanup_orphaned_recordings
 
         flush_and_cleanup_orphaned_recordings()
     except Exception as exc:  # noqa: BLE001 - a leak is better than a crash on close
         logger.warning("could not free closed rerun streams: %r", exc)
+
+
+def _size_b(path: Path) -> int:
+    try:
+        return path.stat().st_size
+    except OSError:
+        return -1
 
 
 def _has_footer(path: Path) -> bool:
@@ -336,6 +371,7 @@ class EpisodeRecorder:
         self._samples: list[tuple[float, ...]] = []
         self._closed = False
         self._closing = False
+        self._size_at_check_b = -1  # file size at the last write check [bytes]
         self._push_shown_until_s: float | None = None
         self._mpc_failing = False
         self._stepping_failing = False
@@ -411,16 +447,40 @@ class EpisodeRecorder:
         return True
 
     def _check_written(self) -> None:
-        """Has the file writer died (disk full, folder gone)? Then stop: `error` says why."""
+        """Has the file writer died (disk full, folder gone)? Then stop: `error` says why.
+
+        rerun reports a dead writer either as "File-writer thread shut down prematurely" or,
+        depending on a race inside rerun, as a flush that times out — and then every later
+        flush or disconnect of that stream blocks for ever (measured). So a timed-out flush
+        with a file that has not grown since the last check (1 s of samples sent) counts as
+        dead too, and such a stream is parked, never touched again (`_park`)."""
         try:
             self._rec.flush(timeout_sec=WRITE_CHECK_TIMEOUT_S)
         except Exception as exc:  # noqa: BLE001
-            if "shut down" not in str(exc):  # a timeout: a slow disk, not a dead writer
-                self._report("slow flush", exc)
+            size_b = _size_b(self.path)
+            shut_down = "shut down" in str(exc)
+            if not shut_down and size_b != self._size_at_check_b:
+                self._size_at_check_b = size_b
+                self._report("slow flush (the file still grows)", exc)
                 return
-            self.error = f"writing {self.path.name} failed (disk full or folder unwritable?): {exc}"
-            logger.warning("recorder %s: %s", self.path, self.error)
-            self.close()
+            self._fail(f"writing {self.path.name} failed (disk full or folder unwritable?): {exc}")
+            if shut_down:
+                self.close()  # this kind of dead stream still closes (and frees) normally
+            else:
+                self._park()
+            return
+        self._size_at_check_b = _size_b(self.path)
+
+    def _fail(self, error: str) -> None:
+        self.error = error
+        logger.warning("recorder %s: %s", self.path, error)
+
+    def _park(self) -> None:
+        """Give up on a stream whose flushes hang: keep it alive and untouched for the rest of
+        the process (see `park_stream`), so nothing ever waits on it."""
+        self._closed = True
+        park_stream(self._rec)
+        del self._rec
 
     def _send_block(self, block: Block) -> None:
         if len(block) == 0:
@@ -529,10 +589,18 @@ class EpisodeRecorder:
         self.flush()
         self._closed = True
         try:
-            self._rec.flush(timeout_sec=10.0)
-            self._rec.disconnect()
+            self._rec.flush(timeout_sec=CLOSE_FLUSH_TIMEOUT_S)
         except Exception as exc:  # noqa: BLE001 - also called on error paths
+            if "shut down" not in str(exc):  # a hung stream: disconnect would block for ever
+                self._fail(f"closing {self.path.name} failed: {exc}")
+                park_stream(self._rec)
+                del self._rec
+                return
             self._report("closing the recording failed", exc)
+        try:
+            self._rec.disconnect()
+        except Exception as exc:  # noqa: BLE001
+            self._report("disconnecting the recording failed", exc)
         # Drop the last reference, then have rerun free the stream: see release_streams().
         del self._rec
         release_streams()

@@ -267,25 +267,16 @@ class LabUi:
 
     def _follow(self, snap: LabSnapshot) -> None:
         target = np.array([snap.pelvis[0], snap.pelvis[1], 0.7])
-        for client in list(self.server.get_clients().values()):
-            try:
-                self._follow_client(client, target)
-            except Exception:  # noqa: BLE001
-                # A client that has not sent its camera yet (viser asserts on reading it) or
-                # left mid-frame: skip it, so the other clients and the status still update.
-                log.debug("camera follow skipped client %s", client.client_id, exc_info=True)
-
-    @staticmethod
-    def _follow_client(client: Any, target: np.ndarray) -> None:
-        cam = client.camera
-        look = np.asarray(cam.look_at)
-        shift = target - look
-        if float(np.linalg.norm(shift[:2])) < FOLLOW_DEADBAND_M:
-            return
-        shift[2] = 0.0
-        with client.atomic():
-            cam.look_at = look + shift
-            cam.position = np.asarray(cam.position) + shift
+        for client in self.server.get_clients().values():
+            cam = client.camera
+            look = np.asarray(cam.look_at)
+            shift = target - look
+            if float(np.linalg.norm(shift[:2])) < FOLLOW_DEADBAND_M:
+                continue
+            shift[2] = 0.0
+            with client.atomic():
+                cam.look_at = look + shift
+                cam.position = np.asarray(cam.position) + shift
 
     # -- GUI ---------------------------------------------------------------------------------
     def _build_gui(self) -> None:
