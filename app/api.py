@@ -21,8 +21,10 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any, BinaryIO, Literal
 
-from fastapi import FastAPI, HTTPException
-from fastapi.responses import StreamingResponse
+from fastapi import FastAPI, HTTPException, Request
+from fastapi.encoders import jsonable_encoder
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse, StreamingResponse
 from fastapi.staticfiles import StaticFiles
 from pydantic import BaseModel, ConfigDict, Field, StrictBool, field_validator
 
@@ -40,6 +42,7 @@ from app.lab import (
     SpeedCommand,
     Ticket,
     WalkCommand,
+    rate_message,
 )
 from app.pushes import MAX_DURATION_S, MAX_FORCE_N, PushError
 from controller.footsteps import StepLimits
@@ -164,14 +167,7 @@ class RefuseOverRate:
             else None
         )
         if kind is not None and (wait_s := self.lab.rate_wait_s(kind)) > 0.0:
-            name = "max_pushes_per_s" if kind == "push" else "max_resets_per_s"
-            rate = getattr(self.lab.config, name)
-            body = json.dumps(
-                {
-                    "detail": f"too many {kind} commands: at most {rate:g} per second "
-                    f"(LabConfig.{name}); try again in {wait_s:.2f} s"
-                }
-            ).encode()
+            body = json.dumps({"detail": rate_message(kind, self.lab.config, wait_s)}).encode()
             headers = [
                 (b"content-type", b"application/json"),
                 (b"content-length", str(len(body)).encode()),
@@ -184,6 +180,27 @@ class RefuseOverRate:
         await self.app(scope, receive, send)
 
 
+def _json_safe(value: Any) -> Any:
+    """`value` with every non-finite float replaced by its text ('nan', 'inf'), which JSON
+    cannot carry."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return str(value)
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_json_safe(v) for v in value]
+    return value
+
+
+async def _validation_error(request: Request, exc: RequestValidationError) -> JSONResponse:
+    """FastAPI's 422, but one that can always be sent: its default echoes the rejected input,
+    and a body of `{"force_n": NaN}` (Python's JSON reads NaN) made that echo unencodable — a
+    500 found by `pushlab bench --soak`'s bad requests."""
+    return JSONResponse(
+        status_code=422, content={"detail": _json_safe(jsonable_encoder(exc.errors()))}
+    )
+
+
 def create_app(lab: Lab, viser_url: str | None = None, static_dir: Path = STATIC_DIR) -> FastAPI:
     """The FastAPI app for one running `lab`; `viser_url` is linked from the landing page."""
     app = FastAPI(
@@ -191,6 +208,7 @@ def create_app(lab: Lab, viser_url: str | None = None, static_dir: Path = STATIC
         description="TOCABI push recovery (Kim et al.): state, pushes, controller switches.",
         version="0.1.0",
     )
+    app.add_exception_handler(RequestValidationError, _validation_error)  # type: ignore[arg-type]
 
     @app.get("/api/state")
     def get_state() -> dict[str, Any]:

@@ -226,12 +226,20 @@ class Recorder(Protocol):
 RecorderFactory = Callable[[Path, dict[str, Any]], Recorder]
 
 
+# Samples per send_columns batch in the lab's recordings: 5 s of sim time at 200 Hz, not
+# the recorder's default 1 s. Why: rerun holds per-chunk bookkeeping for a file until it is
+# closed (measured in the live lab: the RSS grew 3.0 MB per minute of one episode with 1 s
+# batches, 1.2 MB with 5 s ones, and not at all with recording off); fewer, longer chunks
+# hold less. A crash loses at most these 5 s.
+LAB_FLUSH_EVERY_SAMPLES = 1000
+
+
 def make_recorder(path: Path, metadata: dict[str, Any]) -> Recorder:
     """One episode's .rrd: app/recorder.py's EpisodeRecorder (fed every tick, it samples at
     200 Hz and batches with send_columns)."""
     from app.recorder import EpisodeRecorder
 
-    return EpisodeRecorder(path, metadata)
+    return EpisodeRecorder(path, metadata, flush_every_samples=LAB_FLUSH_EVERY_SAMPLES)
 
 
 # --- configuration and published state -------------------------------------------------------
@@ -265,6 +273,10 @@ class LabConfig:
     # No recording is started, and the current one is closed (complete), below this much
     # free disk space; the lab runs on and says so in /api/state and the UI.
     min_free_disk_mb: float = 200.0
+    # An episode longer than this much sim time continues in a new file (`...-part2.rrd`):
+    # what rerun holds for an open file grows with it (~1.2 MB per minute, see
+    # LAB_FLUSH_EVERY_SAMPLES), so this bounds it for an episode that walks for hours.
+    max_recording_s: float = 300.0
     # Command rates (app/rate_limit.py), per second, each with a burst of one second's
     # worth: pushes; episode restarts (reset, controller switch; each builds a new robot,
     # ~0.1 s of the loop); everything else. Beyond them, and with `max_queued_commands`
@@ -411,6 +423,7 @@ class Lab:
             ("max_recordings", cfg.max_recordings, 1),
             ("max_recordings_mb", cfg.max_recordings_mb, 0.0),
             ("min_free_disk_mb", cfg.min_free_disk_mb, 0.0),
+            ("max_recording_s", cfg.max_recording_s, 1.0),
             ("max_queued_commands", cfg.max_queued_commands, 1),
             ("pushes_listed", cfg.pushes_listed, 1),
         ):
@@ -459,6 +472,8 @@ class Lab:
         # Why the current episode is not being recorded (None while it is, or with record off).
         self.recording_error: str | None = None
         self._next_disk_check_s = 0.0
+        self._recording_part = 1  # file number within the episode
+        self._recording_start_s = 0.0  # sim time the current file starts at
         self._stats = _Stats()
         self._seq = 0
         self._last_step_index = -1
@@ -480,15 +495,10 @@ class Lab:
                 f"(at most {cfg.max_queued_commands}); try again shortly",
                 retry_after_s=0.5,
             )
-        kind, rate = _rate_kind(command, cfg)
+        kind = _rate_kind(command)
         wait_s = self._buckets[kind].take()
         if wait_s > 0.0:
-            raise RateLimited(
-                f"too many {kind} commands: at most {rate:g} per second "
-                f"(LabConfig.max_{kind}{'es' if kind == 'push' else 's'}_per_s); "
-                f"try again in {wait_s:.2f} s",
-                retry_after_s=wait_s,
-            )
+            raise RateLimited(rate_message(kind, cfg, wait_s), retry_after_s=wait_s)
         ticket = Ticket(command)
         ticket.result["source"] = source
         self._commands.append(ticket)
@@ -927,9 +937,11 @@ class Lab:
         log.info("heap settled in %.0f ms", 1e3 * settle_heap())
         self.snapshot = self._make_snapshot()
 
-    def _open_recording(self) -> None:
+    def _open_recording(self, part: int = 1) -> None:
         self.recording_path = None
         self.recording_error = None
+        self._recording_part = part
+        self._recording_start_s = self.session.time_s if part > 1 else 0.0
         cfg = self.config
         if not cfg.record:
             return
@@ -944,13 +956,15 @@ class Lab:
             # Room for this one: at most max_recordings files once it exists.
             prune_recordings(self.recordings_dir, cfg.max_recordings - 1, cfg.max_recordings_mb)
             stamp = time.strftime("%Y%m%d-%H%M%S")
-            name = f"lab-{stamp}-ep{self._episode:03d}-{self._settings['method']}.rrd"
+            suffix = f"-part{part}" if part > 1 else ""
+            name = f"lab-{stamp}-ep{self._episode:03d}-{self._settings['method']}{suffix}.rrd"
             path = self.recordings_dir / name
             meta = {
                 "scenario": "walk (live lab)",
                 **self._settings,
                 "episode": self._episode,
                 "walking": self._walk.mode,
+                **({"part": part, "from_sim_time_s": self._recording_start_s} if part > 1 else {}),
             }
             self._recorder = self._recorder_factory(path, meta)
             self.recording_path = path
@@ -974,7 +988,8 @@ class Lab:
     def _check_recording(self, now: float) -> None:
         """Stop recording, the lab running on, when the file can no longer be written
         (rerun's writer died: disk full, folder gone) or the disk is nearly full (then the
-        file is closed while there is still room, so it stays complete)."""
+        file is closed while there is still room, so it stays complete); continue in a new
+        file after LabConfig.max_recording_s of sim time."""
         rec = self._recorder
         if rec is None:
             return
@@ -982,6 +997,11 @@ class Lab:
             self._recorder = None
             rec.close()
             self._recording_lost(rec.error)
+            return
+        if self.session.time_s - self._recording_start_s >= self.config.max_recording_s:
+            part = self._recording_part + 1
+            self._close_recording(f"continued in part {part}")
+            self._open_recording(part)
             return
         if now < self._next_disk_check_s:
             return
@@ -1164,15 +1184,33 @@ class Lab:
         return info
 
 
-def _rate_kind(command: Command, cfg: LabConfig) -> tuple[str, float]:
-    """Which rate limit a command counts against, and that rate [1/s]."""
+# Rate-limit kinds: what they cover (for messages) and the LabConfig field of their rate.
+RATE_KINDS = {
+    "push": ("pushes", "max_pushes_per_s"),
+    "reset": ("resets and controller switches", "max_resets_per_s"),
+    "command": ("other commands", "max_commands_per_s"),
+}
+
+
+def _rate_kind(command: Command) -> str:
+    """Which rate limit a command counts against (a key of RATE_KINDS)."""
     if isinstance(command, PushCommand):
-        return "push", cfg.max_pushes_per_s
+        return "push"
     if isinstance(command, ResetCommand) or (
         isinstance(command, ConfigCommand) and command.apply == "now"
     ):
-        return "reset", cfg.max_resets_per_s
-    return "command", cfg.max_commands_per_s
+        return "reset"
+    return "command"
+
+
+def rate_message(kind: str, cfg: LabConfig, wait_s: float) -> str:
+    """The refusal of a command over its rate: the rate, where it is set, when to retry."""
+    what, field_name = RATE_KINDS[kind]
+    rate = getattr(cfg, field_name)
+    return (
+        f"too many {what}: at most {rate:g} per second (LabConfig.{field_name}); "
+        f"try again in {wait_s:.2f} s"
+    )
 
 
 def replace_config(config: LabConfig, **changes: Any) -> LabConfig:

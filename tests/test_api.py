@@ -104,6 +104,10 @@ def test_push_arrives_in_state(server):
         ({"force_n": 100, "timing": "later"}, "timing"),
         ({"force_n": 100, "remaining_fraction": 2}, "remaining_fraction"),
         ({"force_n": 100, "bogus": 1}, "bogus"),
+        # JSON has no NaN / Infinity, but Python's reader takes the tokens: found by the soak
+        # bench as a 500 (the 422 echoed the NaN it could not encode).
+        ({"force_n": float("nan")}, "force_n"),
+        ({"force_n": 100, "duration_s": float("inf")}, "duration_s"),
     ],
 )
 def test_bad_push_is_422_naming_the_field(server, body, field):

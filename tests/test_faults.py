@@ -450,7 +450,7 @@ def test_push_flood_is_refused_with_429_beyond_the_rate_and_the_loop_runs_on(tmp
         assert answers["202"] <= 20.0 + 20.0 * (w1 - w0) + 1
         assert answers["429"] > answers["202"]
         assert retry_after == {"1"}
-        assert "at most 20 per second" in details[0]
+        assert "at most 20 per second (LabConfig.max_pushes_per_s)" in details[0]
         assert s1["pushes_total"] - s0["pushes_total"] == answers["202"]
         # The sim keeps only pushes still to act (0.05 s each, a few at a time; 4 seen here),
         # not every one accepted.

@@ -71,3 +71,29 @@ def test_thirty_episodes_leave_no_threads_and_no_memory_behind(tmp_path):
     assert last.fds <= warm.fds, "an episode left files open"
     assert growth < RSS_MARGIN_MB
     assert len(list((tmp_path / "rec").glob("*.rrd"))) == EPISODES + 1
+
+
+def test_a_long_episode_continues_in_new_files_each_complete(tmp_path):
+    """What rerun holds for an open file grows with it, so an episode that walks for hours
+    is recorded in parts of LabConfig.max_recording_s of sim time (1 s here), each closed
+    and complete, with the part and its start time in its metadata."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    lab = Lab(LabConfig(recordings_dir=str(tmp_path / "rec"), max_recording_s=1.0))
+    lab.start()
+    try:
+        wait_for(lambda: lab.state()["time_s"] > 3.2, timeout_s=60.0)
+        state = lab.state()
+    finally:
+        lab.stop()
+    assert state["episode"] == 1
+    files = sorted((tmp_path / "rec").glob("*.rrd"))
+    names = [f.name for f in files]
+    assert len(files) >= 4 and sum("-part" in n for n in names) == len(files) - 1, names
+    assert {f"-part{k}.rrd" for k in (2, 3, 4)} <= {n[n.index("-part") :] for n in names[1:]}
+    rerun = Path(sys.executable).with_name("rerun")
+    for path in files:
+        out = subprocess.run([str(rerun), "rrd", "verify", str(path)], capture_output=True)
+        assert out.returncode == 0, path.name
