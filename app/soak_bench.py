@@ -24,6 +24,8 @@ with this venv, to measure before and after a change with the same user.
 from __future__ import annotations
 
 import collections
+import dataclasses
+import json
 import os
 import random
 import signal
@@ -101,6 +103,7 @@ class SoakResult:
     recordings: list[tuple[str, int, bool, str]] = field(default_factory=list)
     incomplete: list[str] = field(default_factory=list)
     server_log_tail: str = ""
+    samples_path: Path | None = None
     load_avg: tuple[float, float] = (float("nan"), float("nan"))
 
 
@@ -248,6 +251,8 @@ def run_soak(cfg: SoakConfig) -> SoakResult:
         ok, last = _verify(path)
         result.recordings.append((path.name, path.stat().st_size, ok, last))
     result.incomplete = sorted(p.name for p in rec_dir.glob("*.incomplete"))
+    result.samples_path = tmp / "samples.json"
+    result.samples_path.write_text(json.dumps([dataclasses.asdict(x) for x in result.samples]))
     return result
 
 
@@ -280,6 +285,13 @@ def soak_report(r: SoakResult) -> str:
     eps = [(x.episode, x.rss_mb) for x, keep in zip(s, late, strict=True) if keep and x.episode]
     ep_arr = np.array([e for e, _ in eps], dtype=float)
     slope_ep = _fit_slope(ep_arr, np.array([m for _, m in eps]))
+    # The baseline: each minute's lowest RSS (an open recording and a flood add a few MB
+    # that the next reset gives back), fitted over the minutes after the warm-up.
+    minute = (t // 60.0).astype(int)
+    mins = [(m, float(rss[(minute == m) & late].min())) for m in np.unique(minute[late])]
+    base_h = _fit_slope(
+        np.array([(m + 0.5) / 60.0 for m, _ in mins]), np.array([v for _, v in mins])
+    )
     episodes = max((x.episode or 0) for x in s)
     first_late = int(np.argmax(late))
     lines += [
@@ -289,7 +301,14 @@ def soak_report(r: SoakResult) -> str:
         f"  first {rss[0]:.1f}, at {t[first_late]:.0f} s (end of warm-up) "
         f"{rss[first_late]:.1f}, last {rss[-1]:.1f}, min {rss.min():.1f}, max {rss.max():.1f}",
         f"  slope after warm-up: {slope_h:+.2f} MB/h, {slope_ep:+.3f} MB/episode "
-        f"(aim < {AIM_RSS_MB_PER_H:g} MB/h: ratio {slope_h / AIM_RSS_MB_PER_H:.2f})",
+        f"(aim < {AIM_RSS_MB_PER_H:g} MB/h: ratio {slope_h / AIM_RSS_MB_PER_H:.2f}); of each "
+        f"minute's lowest RSS: {base_h:+.2f} MB/h over {len(mins)} minutes",
+        "  by minute (RSS at the first sample of each, episode): "
+        + ", ".join(
+            f"{x.wall_s / 60:.0f}: {x.rss_mb:.0f} (ep {x.episode})"
+            for i, x in enumerate(s)
+            if i == 0 or int(x.wall_s // 60) != int(s[i - 1].wall_s // 60)
+        ),
         f"threads: first {s[0].threads}, last {s[-1].threads}, max {max(x.threads for x in s)}"
         f"; open fds: first {s[0].fds}, last {s[-1].fds}, max {max(x.fds for x in s)}",
     ]
@@ -358,6 +377,8 @@ def soak_report(r: SoakResult) -> str:
         f"{'yes' if meets[0] else 'NO'}; 5xx {n5xx} == 0: {'yes' if meets[1] else 'NO'}; "
         f"recordings verified {verified}/{len(r.recordings)}: {'yes' if meets[2] else 'NO'}",
     ]
+    if r.samples_path is not None:
+        lines.append(f"samples (JSON): {r.samples_path}")
     if r.exit_code != 0:
         lines += ["server log (tail):", r.server_log_tail]
     return "\n".join(lines)
