@@ -16,7 +16,10 @@ JSON-able info dict); a lock-guarded ring buffer keeps a few seconds of decimate
 for the plots. Readers (viser UI, FastAPI) only ever read those.
 
 Each episode (reset to reset) is recorded to its own .rrd by app/recorder.py's
-EpisodeRecorder, closed (complete file) when the episode ends and on `stop()`.
+EpisodeRecorder, closed (complete file) when the episode ends and on `stop()`; an episode
+longer than LabConfig.max_recording_s continues in a new file. The folder is kept to the
+newest LabConfig.max_recordings files (app/recordings.py); when it cannot be written or the
+disk is nearly full, the lab runs on without recording and says so (`recording_error`).
 """
 
 from __future__ import annotations

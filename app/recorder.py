@@ -53,8 +53,9 @@ PUSH_ARROW_M_PER_N = 0.002  # 225 N → a 0.45 m arrow
 SOLE_HALF_SIZE_M = (0.15, 0.065, 0.005)
 # rerun writes the file in its own thread and tells Python nothing when a write fails; a
 # blocking flush does raise then ("File-writer thread shut down prematurely"). One per
-# `flush()` (1 s of sim time) costs ~0.25 ms (p90 0.4 ms, max 4 ms measured here); waiting
-# longer than this on a slow disk is not worth a stall of the control loop.
+# `flush()` (every 1 s of sim time by default, 5 s in the live lab) costs ~0.25 ms (p90
+# 0.4 ms, max 4 ms measured here); waiting longer than this on a slow disk is not worth a
+# stall of the control loop.
 WRITE_CHECK_TIMEOUT_S = 0.2
 CLOSE_FLUSH_TIMEOUT_S = 5.0  # a healthy close flush takes milliseconds
 # Streams whose file writer died in a way that makes every later flush hang (see
@@ -452,8 +453,8 @@ class EpisodeRecorder:
         rerun reports a dead writer either as "File-writer thread shut down prematurely" or,
         depending on a race inside rerun, as a flush that times out — and then every later
         flush or disconnect of that stream blocks for ever (measured). So a timed-out flush
-        with a file that has not grown since the last check (1 s of samples sent) counts as
-        dead too, and such a stream is parked, never touched again (`_park`)."""
+        with a file that has not grown since the last check (a batch of samples sent since)
+        counts as dead too, and such a stream is parked, never touched again (`_park`)."""
         try:
             self._rec.flush(timeout_sec=WRITE_CHECK_TIMEOUT_S)
         except Exception as exc:  # noqa: BLE001
