@@ -4,17 +4,27 @@ Handlers, like viser callbacks, only validate and *submit* commands to the `Lab`
 thread applies them between ticks. Inputs are pydantic models with ranges, so a bad value is a
 422 naming the field before it gets anywhere near the simulation. Recordings are served by
 name from the lab's own folder only: anything that is not one of our .rrd files is a 404.
-OpenAPI docs at /docs.
+Commands beyond the lab's rates (LabConfig: 20 pushes/s, 2 resets or controller switches/s,
+50 other commands/s, each with a one-second burst) are a 429 with Retry-After; refused pushes
+and resets are answered after 0.1 s, so a client that keeps hammering slows itself down
+instead of the simulation. OpenAPI docs at /docs.
 """
 
 from __future__ import annotations
 
+import asyncio
+import json
 import logging
+import math
+import os
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, BinaryIO, Literal
 
-from fastapi import FastAPI, HTTPException
-from fastapi.responses import FileResponse
+from fastapi import FastAPI, HTTPException, Request
+from fastapi.encoders import jsonable_encoder
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse, StreamingResponse
 from fastapi.staticfiles import StaticFiles
 from pydantic import BaseModel, ConfigDict, Field, StrictBool, field_validator
 
@@ -27,10 +37,12 @@ from app.lab import (
     LabError,
     PlayCommand,
     PushCommand,
+    RateLimited,
     ResetCommand,
     SpeedCommand,
     Ticket,
     WalkCommand,
+    rate_message,
 )
 from app.pushes import MAX_DURATION_S, MAX_FORCE_N, PushError
 from controller.footsteps import StepLimits
@@ -40,6 +52,14 @@ log = logging.getLogger(__name__)
 
 STATIC_DIR = Path(__file__).resolve().parents[1] / "static"
 _LIM = StepLimits()
+# A command refused for its rate is answered after this long (an asyncio sleep: no CPU).
+# Why: a client that ignores Retry-After and sends again at once would otherwise get as many
+# refusals as this process can produce, and producing them takes the simulation's GIL time:
+# 4 connections flooding pushes got 2000 refusals/s and the lab's real-time factor fell to
+# 0.57-0.67; with 0.1 s, 40 connections get ~480 answers/s and it stays 0.99-1.00.
+REFUSAL_DELAY_S = 0.1
+# Routes refused early (before FastAPI) while their rate bucket is empty.
+EARLY_REFUSAL_ROUTES = {("POST", "/api/push"): "push", ("POST", "/api/reset"): "reset"}
 
 
 class PushRequest(BaseModel):
@@ -101,8 +121,84 @@ def _wait(ticket: Ticket, timeout_s: float = 3.0) -> dict[str, Any]:
 def _submit(lab: Lab, command: Any) -> Ticket:
     try:
         return lab.submit(command, source="api")
+    except RateLimited as exc:
+        # Politely: the documented rate in the message, when to come back in the header.
+        retry = str(max(1, math.ceil(exc.retry_after_s)))
+        raise HTTPException(
+            status_code=429, detail=str(exc), headers={"Retry-After": retry}
+        ) from exc
     except (PushError, LabError, ValueError) as exc:
         raise HTTPException(status_code=422, detail=str(exc)) from exc
+
+
+def _read_chunks(f: BinaryIO, size_b: int, chunk_b: int = 1 << 16) -> Iterator[bytes]:
+    """The first `size_b` bytes of an open file, in chunks; closes it."""
+    with f:
+        left = size_b
+        while left > 0:
+            chunk = f.read(min(chunk_b, left))
+            if not chunk:
+                break
+            left -= len(chunk)
+            yield chunk
+
+
+class RefuseOverRate:
+    """Answers POST /api/push and POST /api/reset with 429 (and Retry-After) while the lab's
+    bucket for them is empty, before FastAPI parses anything (pure ASGI middleware), after
+    REFUSAL_DELAY_S.
+
+    Why here and not only in `Lab.submit` (which stays the authority): in a flood every
+    request costs Python time in this process, and the simulation thread shares the GIL with
+    it — mj_step releases the GIL every tick, and whoever is busy then keeps it for up to the
+    switch interval. A refusal here is a few dict lookups and one asyncio sleep; through
+    FastAPI (routing, body parsing, validation, threadpool, exception handler) it costs
+    several times that (`pushlab bench --soak` prints the lab's real-time factor during its
+    floods)."""
+
+    def __init__(self, app: Any, lab: Lab) -> None:
+        self.app = app
+        self.lab = lab
+
+    async def __call__(self, scope: Any, receive: Any, send: Any) -> None:
+        kind = (
+            EARLY_REFUSAL_ROUTES.get((scope["method"], scope["path"]))
+            if scope["type"] == "http"
+            else None
+        )
+        if kind is not None and (wait_s := self.lab.rate_wait_s(kind)) > 0.0:
+            body = json.dumps({"detail": rate_message(kind, self.lab.config, wait_s)}).encode()
+            headers = [
+                (b"content-type", b"application/json"),
+                (b"content-length", str(len(body)).encode()),
+                (b"retry-after", str(max(1, math.ceil(wait_s))).encode()),
+            ]
+            await asyncio.sleep(REFUSAL_DELAY_S)
+            await send({"type": "http.response.start", "status": 429, "headers": headers})
+            await send({"type": "http.response.body", "body": body})
+            return
+        await self.app(scope, receive, send)
+
+
+def _json_safe(value: Any) -> Any:
+    """`value` with every non-finite float replaced by its text ('nan', 'inf'), which JSON
+    cannot carry."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return str(value)
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_json_safe(v) for v in value]
+    return value
+
+
+async def _validation_error(request: Request, exc: RequestValidationError) -> JSONResponse:
+    """FastAPI's 422, but one that can always be sent: its default echoes the rejected input,
+    and a body of `{"force_n": NaN}` (Python's JSON reads NaN) made that echo unencodable — a
+    500 found by `pushlab bench --soak`'s bad requests."""
+    return JSONResponse(
+        status_code=422, content={"detail": _json_safe(jsonable_encoder(exc.errors()))}
+    )
 
 
 def create_app(lab: Lab, viser_url: str | None = None, static_dir: Path = STATIC_DIR) -> FastAPI:
@@ -112,6 +208,7 @@ def create_app(lab: Lab, viser_url: str | None = None, static_dir: Path = STATIC
         description="TOCABI push recovery (Kim et al.): state, pushes, controller switches.",
         version="0.1.0",
     )
+    app.add_exception_handler(RequestValidationError, _validation_error)  # type: ignore[arg-type]
 
     @app.get("/api/state")
     def get_state() -> dict[str, Any]:
@@ -136,6 +233,15 @@ def create_app(lab: Lab, viser_url: str | None = None, static_dir: Path = STATIC
             "speed": info["speed"],
             "playing": info["playing"],
             "methods": method_names(),
+            "limits": {
+                "max_pushes_per_s": lab.config.max_pushes_per_s,
+                "max_resets_per_s": lab.config.max_resets_per_s,
+                "max_commands_per_s": lab.config.max_commands_per_s,
+                "max_queued_commands": lab.config.max_queued_commands,
+                "max_recordings": lab.config.max_recordings,
+                "max_recordings_mb": lab.config.max_recordings_mb,
+                "min_free_disk_mb": lab.config.min_free_disk_mb,
+            },
         }
 
     @app.put("/api/config")
@@ -166,11 +272,26 @@ def create_app(lab: Lab, viser_url: str | None = None, static_dir: Path = STATIC
         return lab.recordings()
 
     @app.get("/api/recordings/{name}")
-    def get_recording(name: str) -> FileResponse:
+    def get_recording(name: str) -> StreamingResponse:
+        """One recording's bytes. The file is opened here and sent from that open file, with
+        the size it had then: retention may delete it, or the loop append to it (the current
+        episode's), while it is being sent, and neither may break the answer."""
         path = lab.recording_file(name)
-        if path is None:
-            raise HTTPException(status_code=404, detail=f"no recording named {name!r}")
-        return FileResponse(path, media_type="application/octet-stream", filename=path.name)
+        try:
+            if path is None:
+                raise FileNotFoundError(name)
+            f = path.open("rb")
+        except OSError as exc:
+            raise HTTPException(status_code=404, detail=f"no recording named {name!r}") from exc
+        size = os.fstat(f.fileno()).st_size
+        return StreamingResponse(
+            _read_chunks(f, size),
+            media_type="application/octet-stream",
+            headers={
+                "Content-Length": str(size),
+                "Content-Disposition": f'attachment; filename="{path.name}"',
+            },
+        )
 
     @app.get("/api/links")
     def get_links() -> dict[str, Any]:
@@ -181,4 +302,5 @@ def create_app(lab: Lab, viser_url: str | None = None, static_dir: Path = STATIC
         app.mount("/", StaticFiles(directory=static_dir, html=True), name="static")
     else:
         log.warning("static folder %s is missing: no landing page", static_dir)
+    app.add_middleware(RefuseOverRate, lab=lab)
     return app

@@ -51,6 +51,16 @@ DEFAULT_FLUSH_EVERY_SAMPLES = 200  # 1 s of sim time at 200 Hz
 PUSH_ARROW_M_PER_N = 0.002  # 225 N → a 0.45 m arrow
 # TOCABI sole box (models/README.md): 0.30 × 0.13 m.
 SOLE_HALF_SIZE_M = (0.15, 0.065, 0.005)
+# rerun writes the file in its own thread and tells Python nothing when a write fails; a
+# blocking flush does raise then ("File-writer thread shut down prematurely"). One per
+# `flush()` (every 1 s of sim time by default, 5 s in the live lab) costs ~0.25 ms (p90
+# 0.4 ms, max 4 ms measured here); waiting longer than this on a slow disk is not worth a
+# stall of the control loop.
+WRITE_CHECK_TIMEOUT_S = 0.2
+CLOSE_FLUSH_TIMEOUT_S = 5.0  # a healthy close flush takes milliseconds
+# Streams whose file writer died in a way that makes every later flush hang (see
+# `park_stream`). Process-wide because rerun's own registry of streams is.
+_PARKED_STREAMS: list[rr.RecordingStream] = []
 
 # Layout of one sample (a tuple of floats); `_sample` must produce exactly this order.
 _ROW = (
@@ -235,6 +245,103 @@ def to_block(samples: Sequence[tuple[float, ...]]) -> Block:
     return block[np.isfinite(block[:, 0])]
 
 
+def park_stream(rec: rr.RecordingStream) -> None:
+    """Keep a hung stream alive, untouched, until the process ends.
+
+    Why: after its writer died (EFBIG, ENOSPC), rerun 0.41 sometimes leaves a stream whose
+    flush never completes; flushing it, disconnecting it, dropping it (Rust flushes on drop),
+    `flush_and_cleanup_orphaned_recordings` (it flushes every stream) and rerun's at-exit
+    shutdown then all block for ever — measured: a process in that state did not exit in
+    60 s, and exited in 2 s with this. So: one leaked reference to the native stream (never
+    dropped), rerun's at-exit flush unregistered (every recorder closes its own stream), and
+    `release_streams` does nothing from now on (closed streams are then freed only when the
+    process ends: a lab that hit a write failure should be restarted when convenient)."""
+    import ctypes
+
+    ctypes.pythonapi.Py_IncRef(ctypes.py_object(rec.to_native()))
+    _PARKED_STREAMS.append(rec)
+    rr.unregister_shutdown()
+    logger.error(
+        "a rerun stream hangs after a write failure: parked; closed recordings are no longer "
+        "freed until the lab restarts"
+    )
+
+
+def release_streams() -> None:
+    """Free the native side of every RecordingStream nobody references any more.
+
+    Why: rerun 0.41 keeps each stream in a process-wide registry after its last Python
+    reference is gone; `disconnect()` closes the file but the stream's two threads (batcher
+    and sink) and its buffers stay. Measured in the live lab: +2 threads and ~4 MB of RSS per
+    episode, none of it visible to tracemalloc (it is Rust memory). Only
+    `flush_and_cleanup_orphaned_recordings` (what `rr.init` calls) lets them go; it also
+    flushes the streams still in use, which costs nothing when the caller has just closed its
+    own (the lab closes one episode's recording before it opens the next). Never raises.
+    """
+    if _PARKED_STREAMS:  # it would flush the parked stream too, and block for ever
+        return
+    try:
+        from rerun_bindings import flush_and_cleanup_orphaned_recordings
+
+        flush_and_cleanup_orphaned_recordings()
+    except Exception as exc:  # noqa: BLE001 - a leak is better than a crash on close
+        logger.warning("could not free closed rerun streams: %r", exc)
+
+
+def _size_b(path: Path) -> int:
+    try:
+        return path.stat().st_size
+    except OSError:
+        return -1
+
+
+def _has_footer(path: Path) -> bool:
+    """Did rerun finish the file (the footer it writes last)? False if it cannot be read."""
+    try:
+        from rerun_bindings import check_for_rrd_footer
+
+        return bool(check_for_rrd_footer(str(path)))
+    except Exception:  # noqa: BLE001 - unreadable or gone: not a complete recording
+        return False
+
+
+def send_blueprint(rec: rr.RecordingStream, blueprint: rrb.Blueprint) -> None:
+    """`rec.send_blueprint(blueprint, make_active=True, make_default=True)`, minus its leak.
+
+    Why not the one-liner: rerun 0.41 builds the blueprint in a temporary blueprint stream
+    with a memory sink, and that sink's storage and the stream hold each other, so the
+    stream (two threads, its buffers) outlives everything: measured +2 threads and ~2 MB of
+    RSS per episode in the live lab. This does the same steps (rerun's
+    `create_in_memory_blueprint`) and then disconnects the temporary stream, which breaks
+    the cycle so `release_streams()` can free it. The same bytes reach the file (checked
+    with `rerun rrd print`). Falls back to the one-liner if rerun's internals moved.
+    """
+    try:
+        import rerun_bindings as bindings
+
+        stream = rr.RecordingStream._from_native(
+            bindings.new_blueprint(
+                application_id=APPLICATION_ID,
+                make_default=False,
+                make_thread_default=False,
+                default_enabled=True,
+            )
+        )
+        stream.set_time("blueprint", sequence=0)
+        blueprint.to_blueprint()._log_to_stream(stream)
+    except (AttributeError, ImportError, TypeError) as exc:
+        logger.warning("rerun internals changed (%r): sending the blueprint the leaky way", exc)
+        rec.send_blueprint(blueprint, make_active=True, make_default=True)
+        return
+    try:
+        storage = bindings.memory_recording(recording=stream.to_native())
+        if storage is None:
+            raise RuntimeError("rerun gave no memory sink for the blueprint stream")
+        bindings.send_blueprint(storage, True, True, recording=rec.to_native())
+    finally:
+        stream.disconnect()
+
+
 class EpisodeRecorder:
     """Writes one episode to one .rrd file. Owned by the loop's thread; not thread-safe.
 
@@ -265,10 +372,14 @@ class EpisodeRecorder:
         self._countdown = 1  # sample the first tick
         self._samples: list[tuple[float, ...]] = []
         self._closed = False
+        self._closing = False
+        self._size_at_check_b = -1  # file size at the last write check [bytes]
         self._push_shown_until_s: float | None = None
         self._mpc_failing = False
         self._stepping_failing = False
         self._errors = 0
+        # Why this recording stopped being written, if it did (the file is then incomplete).
+        self.error: str | None = None
         self._rec = rr.RecordingStream(
             APPLICATION_ID, recording_id=recording_id or f"pushlab-{uuid.uuid4().hex[:12]}"
         )
@@ -278,7 +389,7 @@ class EpisodeRecorder:
         self._rec.save(self.path)
         # Active, not only default: the viewer would otherwise reuse a layout it remembers
         # for the "pushlab" application id from an earlier session.
-        self._rec.send_blueprint(default_blueprint(), make_active=True, make_default=True)
+        send_blueprint(self._rec, default_blueprint())
         meta = dict(metadata or {})
         name = " / ".join(str(meta[k]) for k in ("scenario", "method") if k in meta)
         self._rec.send_recording_name(name or self.path.stem)
@@ -321,15 +432,57 @@ class EpisodeRecorder:
             self.flush()
 
     def flush(self) -> None:
-        """Send the buffered samples (one `send_columns` per series); never raises."""
+        """Send the buffered samples (one `send_columns` per series) and check that the file
+        is still being written (else `error` says why and the recorder closes); never raises."""
+        if self._send_samples() and not self._closing:
+            self._check_written()
+
+    def _send_samples(self) -> bool:
         samples, self._samples = self._samples, []
         if not samples or self._closed:
-            return
+            return False
         try:
             self._send_block(to_block(samples))
             self.samples_logged += len(samples)
         except Exception as exc:  # noqa: BLE001 - losing 1 s of plots beats a crash
             self._report(f"{len(samples)} samples dropped", exc)
+        return True
+
+    def _check_written(self) -> None:
+        """Has the file writer died (disk full, folder gone)? Then stop: `error` says why.
+
+        rerun reports a dead writer either as "File-writer thread shut down prematurely" or,
+        depending on a race inside rerun, as a flush that times out — and then every later
+        flush or disconnect of that stream blocks for ever (measured). So a timed-out flush
+        with a file that has not grown since the last check (a batch of samples sent since)
+        counts as dead too, and such a stream is parked, never touched again (`_park`)."""
+        try:
+            self._rec.flush(timeout_sec=WRITE_CHECK_TIMEOUT_S)
+        except Exception as exc:  # noqa: BLE001
+            size_b = _size_b(self.path)
+            shut_down = "shut down" in str(exc)
+            if not shut_down and size_b != self._size_at_check_b:
+                self._size_at_check_b = size_b
+                self._report("slow flush (the file still grows)", exc)
+                return
+            self._fail(f"writing {self.path.name} failed (disk full or folder unwritable?): {exc}")
+            if shut_down:
+                self.close()  # this kind of dead stream still closes (and frees) normally
+            else:
+                self._park()
+            return
+        self._size_at_check_b = _size_b(self.path)
+
+    def _fail(self, error: str) -> None:
+        self.error = error
+        logger.warning("recorder %s: %s", self.path, error)
+
+    def _park(self) -> None:
+        """Give up on a stream whose flushes hang: keep it alive and untouched for the rest of
+        the process (see `park_stream`), so nothing ever waits on it."""
+        self._closed = True
+        park_stream(self._rec)
+        del self._rec
 
     def _send_block(self, block: Block) -> None:
         if len(block) == 0:
@@ -436,13 +589,28 @@ class EpisodeRecorder:
         """Flush the buffers and finish the file (footer). Idempotent; never raises."""
         if self._closed:
             return
+        self._closing = True  # close() checks the file itself (blocking flush, footer)
         self.flush()
         self._closed = True
         try:
-            self._rec.flush(timeout_sec=10.0)
-            self._rec.disconnect()
+            self._rec.flush(timeout_sec=CLOSE_FLUSH_TIMEOUT_S)
         except Exception as exc:  # noqa: BLE001 - also called on error paths
+            if "shut down" not in str(exc):  # a hung stream: disconnect would block for ever
+                self._fail(f"closing {self.path.name} failed: {exc}")
+                park_stream(self._rec)
+                del self._rec
+                return
             self._report("closing the recording failed", exc)
+        try:
+            self._rec.disconnect()
+        except Exception as exc:  # noqa: BLE001
+            self._report("disconnecting the recording failed", exc)
+        # Drop the last reference, then have rerun free the stream: see release_streams().
+        del self._rec
+        release_streams()
+        if self.error is None and not _has_footer(self.path):
+            self.error = f"{self.path.name} is incomplete (no rrd footer): a write failed"
+            logger.warning("recorder %s: %s", self.path, self.error)
 
     @property
     def closed(self) -> bool:

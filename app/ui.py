@@ -529,6 +529,8 @@ class LabUi:
             )
         if info["last_error"]:
             line += f"\n\nLast error: `{info['last_error']}`"
+        if info.get("recording_error"):
+            line += f"\n\n**Not recording** (the lab runs on): {info['recording_error']}"
         self._set_md(self.status, line)
         if self.fall_reset.visible != bool(info["fallen"]):
             self.fall_reset.visible = bool(info["fallen"])
@@ -604,7 +606,8 @@ class LabUi:
     def _update_recordings(self, info: dict[str, Any]) -> None:
         recs = self.lab.recordings()
         base = self.api_url.rstrip("/") if self.api_url else ""
-        lines = [f"Current episode: `{info['recording'] or 'not recording'}`", ""]
+        current = info["recording"] or f"not recording ({info.get('recording_error') or 'off'})"
+        lines = [f"Current episode: `{current}`", ""]
         earlier = [r for r in recs if not r["current"]][:15]
         if earlier:
             lines.append("Earlier episodes:")
