@@ -28,8 +28,10 @@ Tuning (the paper's law, plan reference, whole-body layer at 500 Hz): K_x on the
 Fig. 4(a) case (225 N x 0.2 s toward −x at 30 % SSP left; nominals latched at the freeze),
 DSP after the pushed step, one run each: 1400 -> 0.176 s, 1600 -> 0.140 s, 1800 -> 0.094 s,
 2000 -> 0.06 s (the floor). Defaults: K_s = (1600, 640) (the authors' x:y ratio 2.5),
-D_s = 50. (With the 'fix' reference the tuning was K_x = 2700 -> 0.148 s.) Unpushed, every
-DSP stays within 2.3 % of nominal across the walking envelope (`pushlab envelope`).
+D_s = 50. (With the 'fix' reference the tuning was K_x = 2700 -> 0.148 s.) Unpushed, the
+proposed method's DSPs stay within 2.3 % of nominal walking straight from −0.1 to 0.2 m/s;
+with Khadiv's weights (the baselines) the same gains are ~3x too sensitive (README, "Walking
+envelope").
 """
 
 from __future__ import annotations
