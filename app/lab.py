@@ -25,8 +25,6 @@ disk is nearly full, the lab runs on without recording and says so (`recording_e
 from __future__ import annotations
 
 import collections
-import ctypes
-import ctypes.util
 import gc
 import logging
 import math
@@ -41,6 +39,7 @@ from typing import Any, Literal, Protocol
 
 import numpy as np
 
+from app import malloc
 from app.pushes import Push, PushError
 from app.rate_limit import TokenBucket
 from app.recordings import free_disk_mb, mark_incomplete, prune_recordings
@@ -317,28 +316,14 @@ def settle_heap() -> float:
     time (`pushlab bench --lab`: real-time factor 0.965 -> 0.987 with a browser connected).
     Unfreezing first lets the previous episode's garbage go (measured: with recording off,
     80 episodes of resets leave the RSS flat, so the freeze itself keeps nothing). Then the
-    C heap gives its free pages back (`trim_malloc`). Called by `serve()` at start-up and by
+    C heap gives its free pages back (app/malloc.py `trim`). Called by `serve()` at start-up and by
     the loop at each reset (the robot is standing then); returns its wall time [s]."""
     t0 = time.perf_counter()
     gc.unfreeze()
     gc.collect()
     gc.freeze()
-    trim_malloc()
+    malloc.trim()
     return time.perf_counter() - t0
-
-
-def trim_malloc() -> None:
-    """Return glibc's free heap pages to the OS (malloc_trim(0)); a no-op elsewhere.
-
-    Why: each episode builds and frees a MuJoCo model, a pinocchio model and the rerun
-    stream's buffers; glibc keeps the freed pages, fragmented, so the RSS crept up ~0.17 MB
-    per episode (80 episodes: 290 -> 303 MB) while nothing was live. With the trim at each
-    reset it stays within ~2 MB (80 episodes: 280-283 MB)."""
-    try:
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
-        libc.malloc_trim(0)
-    except (OSError, AttributeError):  # not glibc: nothing to trim
-        pass
 
 
 @dataclass(frozen=True)

@@ -84,6 +84,11 @@ def serve(config: ServeConfig, announce: Any = None) -> int:
     """Run the lab until SIGINT/SIGTERM; returns 0 after a clean shutdown."""
     import uvicorn
 
+    from app import malloc
+
+    # Before any thread starts: a server that runs for days, see app/malloc.py.
+    malloc.limit_arenas(2)
+
     from app.api import create_app
     from app.lab import Lab, LabConfig, settle_heap
     from app.ui import LabUi
