@@ -94,6 +94,14 @@ class Robot:
         """CoM velocity [m/s] in world (3,), after :meth:`update`."""
         return np.array(self.data.vcom[0])
 
+    def leg_angular_momentum_xy(self, side: str) -> tuple[float, float]:
+        """The part of the centroidal angular momentum about the CoM that one leg's joint
+        velocities make, world x and y [N m s], after :meth:`update` (~3 µs)."""
+        ag = pin.computeCentroidalMap(self.model, self.data, self.q)
+        lo = 6 if side == "l" else 12  # the leg's six joints in pinocchio's velocity vector
+        lx, ly = (ag[3:5, lo : lo + 6] @ self.v[lo : lo + 6]).tolist()
+        return lx, ly
+
     def frame_pose(self, name: str) -> pin.SE3:
         """Placement of a frame in world, after :meth:`update`."""
         return self.data.oMf[self.frame_ids[name]]

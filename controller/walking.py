@@ -123,6 +123,25 @@ class WalkingConfig:
     # feed-forward) every n-th tick; the joint servo runs every tick (see _servo_tick).
     wholebody_every_ticks: int = 1
     com_velocity_cutoff_hz: float = 3.0
+    # The stance legs' velocity feed-forward moves the pelvis at ċ_ref − ḋ, ḋ the rate of the
+    # CoM's offset from the pelvis (measured: ċ − pelvis velocity). A swinging leg carries
+    # the CoM ahead of the pelvis; moving the pelvis at ċ_ref alone put the CoM ahead of its
+    # reference early in each SSP and behind it late (±1 cm at 0.2 m/s, once per step).
+    pelvis_ff_internal_motion: bool = True
+    # The contact feed-forward puts the CoP where the LIPM wants its force line (the CMP,
+    # the MPC's desired ZMP) shifted by the swinging leg's angular momentum rate: CoP =
+    # p_des + (−L̇_y, L̇_x)/(m g). Its L̇ is what the LIPM leaves out: walking at 0.2 m/s it
+    # is ±8 cm of CoP in x over each SSP, measured as the residual of c̈/ω² − (c − p_CoP);
+    # asked for the bare p_des, the ankles fought the joint servo and the CoM lagged its
+    # reference by ±1 cm once per step (±2.5 cm of CP). Only the swing leg's joints count:
+    # the whole body's measured L̇ also holds a push's rotation, and feeding that back cut
+    # the push recovery (Fig. 3(a): max CP error 12 → 19 cm). 0 Hz: off.
+    angular_momentum_cutoff_hz: float = 10.0
+    # Which of the CoP shift's axes (in the support sole's frame) is applied: "sagittal" or
+    # "both". Laterally L̇ explains only half of the LIPM's residual (in place ±1.5 of ±3 cm,
+    # the rest is the CoM height the ω leaves out) and applying it made the lateral CP error
+    # worse (in place 0.81 → 1.05 cm RMS, no stepping).
+    angular_momentum_axes: str = "sagittal"
     # CoP shift from the ZMP reference the ankles may be asked for [m] (x back, x front, y).
     # (sole centre based: the sole reaches −0.15 … +0.15 m in x and ±0.065 m in y)
     ankle_shift_x_m: tuple[float, float] = (-0.12, 0.12)
@@ -132,6 +151,11 @@ class WalkingConfig:
         n = self.wholebody_every_ticks
         if not (isinstance(n, int) and 1 <= n <= 8):
             raise ValueError(f"wholebody_every_ticks={n!r} is outside the allowed range [1, 8]")
+        if self.angular_momentum_axes not in ("sagittal", "both"):
+            raise ValueError(
+                f"angular_momentum_axes={self.angular_momentum_axes!r} is not one of "
+                "'sagittal', 'both'"
+            )
         for name in ("mpc_every_ticks", "velocity_ff_every_ticks"):
             if getattr(self, name) % n != 0:
                 raise ValueError(
@@ -182,6 +206,12 @@ class WalkingController:
         self._com_height = com_height_m
         self.omega = 0.0
         self._v_com_f = (0.0, 0.0)
+        self._l_prev: tuple[float, float] | None = None  # angular momentum, last tick
+        self._ldot_f = (0.0, 0.0)  # its rate, low-passed [N m]
+        self._alpha_ldot = min(
+            1.0,
+            2 * math.pi * cfg.angular_momentum_cutoff_hz * cfg.dt_s * cfg.wholebody_every_ticks,
+        )
         self._qd_ref = np.zeros(robot.n_joints)
         self._ff_swing_side: str | None = None
         self._alpha_lpf = (
@@ -253,6 +283,20 @@ class WalkingController:
         fy += a * (vy - fy)
         self._v_com_f = (fx, fy)
         return cx, cy, cx + fx / self.omega, cy + fy / self.omega
+
+    def _filter_angular_momentum_rate(self, swing_side: str | None) -> None:
+        """The swing leg's L̇ about the CoM (x, y): finite difference over one whole-body
+        tick, low-passed (no swing leg: 0; it lifts off and lands at rest)."""
+        lx, ly = (
+            (0.0, 0.0) if swing_side is None else self.robot.leg_angular_momentum_xy(swing_side)
+        )
+        if self._l_prev is not None:
+            dt = self.config.dt_s * self.config.wholebody_every_ticks
+            px, py = self._l_prev
+            a = self._alpha_ldot
+            fx, fy = self._ldot_f
+            self._ldot_f = (fx + a * ((lx - px) / dt - fx), fy + a * ((ly - py) / dt - fy))
+        self._l_prev = (lx, ly)
 
     # -- feet --------------------------------------------------------------------------------
     # A foot is planned by its sole centre on the ground (the ZMP reference sits there).
@@ -510,6 +554,13 @@ class WalkingController:
             pelvis_meas_pos[1] + kc * (gy - cy) + kv * (vry - vfy),
             self._pelvis_z,
         )
+        pvx, pvy = vrx, vry  # the pelvis velocity the stance legs' feed-forward plans
+        if cfg.pelvis_ff_internal_motion:
+            vcx, vcy = self.robot.data.vcom[0][:2].tolist()
+            bvx, bvy, bvz = self.robot.v[:3].tolist()  # base frame
+            (r00, r01, r02), (r10, r11, r12), _ = pelvis_meas_rot
+            pvx -= vcx - (r00 * bvx + r01 * bvy + r02 * bvz)
+            pvy -= vcy - (r10 * bvx + r11 * bvy + r12 * bvz)
         q_ref = self.q_stand.copy()
         h = cfg.velocity_ff_step_s
         # The joint velocity feed-forward (a second IK h ahead) is refreshed every
@@ -559,7 +610,7 @@ class WalkingController:
                 ankle_p, ankle_r = ankle_pose_for_sole_floats(sx, sy, 0.0, syaw)
                 q_now = leg_ik_floats(side, pelvis_pos, pelvis_rot, ankle_p, ankle_r)
                 if refresh_ff:
-                    ahead = (pelvis_pos[0] + h * vrx, pelvis_pos[1] + h * vry, pelvis_pos[2])
+                    ahead = (pelvis_pos[0] + h * pvx, pelvis_pos[1] + h * pvy, pelvis_pos[2])
                     q_next = leg_ik_floats(side, ahead, pelvis_rot, ankle_p, ankle_r)
             q_ref[lo : lo + 6] = q_now
             # Joint velocity feed-forward along the planned motion: damping toward zero velocity
@@ -579,7 +630,16 @@ class WalkingController:
         foot_frame = (
             frame if len(loaded) == 1 else SupportFrame(pelvis_rot_yaw)
         )  # the sole's axes, for its CoP limits
-        tau_ff = self._contact_feedforward(loaded, cx, cy, pdx, pdy, foot_frame)
+        if self._alpha_ldot > 0.0:
+            self._filter_angular_momentum_rate(swing_side)
+        mg = self.robot.mass_kg * GRAVITY
+        ldx, ldy = self._ldot_f
+        sag, lat = foot_frame.to_local(-ldy / mg, ldx / mg)
+        if cfg.angular_momentum_axes == "sagittal":
+            lat = 0.0
+        tau_ff = self._contact_feedforward(
+            loaded, cx, cy, pdx, pdy, foot_frame, cop_shift=foot_frame.to_world(sag, lat)
+        )
         if t >= self._next_zmp_meas_s:  # telemetry only: 200 Hz is plenty
             self._next_zmp_meas_s = t + cfg.zmp_measure_period_s
             self._zmp_meas = self._measured_zmp(meas)
@@ -670,13 +730,18 @@ class WalkingController:
         px: float,
         py: float,
         foot_frame: SupportFrame,
+        cop_shift: tuple[float, float] = (0.0, 0.0),
     ) -> np.ndarray:
         """Foot wrenches that realise the desired ZMP p_des: the weight split between the
-        loaded feet by where p_des lies between them, each foot's CoP shifted (inside its sole,
-        whose axes are ``foot_frame``'s) by what the split leaves over, and the LIPM horizontal
-        force m ω² (c − p_des)."""
+        loaded feet by where the CoP (p_des + ``cop_shift``, the angular momentum's part)
+        lies between them, each foot's CoP shifted (inside its sole, whose axes are
+        ``foot_frame``'s) by what the split leaves over, and the LIPM horizontal force
+        m ω² (c − p_des)."""
         cfg = self.config
         mass = self.robot.mass_kg
+        w2 = mass * self.omega**2
+        fx, fy = w2 * (cx - px), w2 * (cy - py)
+        px, py = px + cop_shift[0], py + cop_shift[1]
         if len(loaded) == 2:
             lx, ly = self._feet_xy["l"].tolist()
             rx, ry = self._feet_xy["r"].tolist()
@@ -693,8 +758,6 @@ class WalkingController:
         res_x, res_y = foot_frame.to_world(
             min(hi_x, max(lo_x, sag)), min(cfg.ankle_shift_y_m, max(-cfg.ankle_shift_y_m, lat))
         )
-        w2 = mass * self.omega**2
-        fx, fy = w2 * (cx - px), w2 * (cy - py)
         fz = mass * GRAVITY
         frames, wrenches = [], []
         for side in loaded:
