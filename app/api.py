@@ -47,10 +47,10 @@ from app.lab import (
 from app.pushes import MAX_DURATION_S, MAX_FORCE_N, PushError
 from controller.footsteps import StepLimits
 from controller.methods import method_names
+from pushlab_assets import STATIC_DIR
 
 log = logging.getLogger(__name__)
 
-STATIC_DIR = Path(__file__).resolve().parents[1] / "static"
 _LIM = StepLimits()
 # A command refused for its rate is answered after this long (an asyncio sleep: no CPU).
 # Why: a client that ignores Retry-After and sends again at once would otherwise get as many

@@ -4,15 +4,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from pathlib import Path
 
 import mujoco
 import numpy as np
 
 from app.pushes import Push
 from controller.types import Measurement
-
-SCENE_PATH = Path(__file__).resolve().parents[1] / "models" / "scene.xml"
+from pushlab_assets import SCENE_XML
 
 # A fall: the pelvis origin below this height (it stands at ~0.93 m and walks at ~0.90 m),
 # or anything but a foot touching the floor.
@@ -22,7 +20,7 @@ CONTACT_LEFT, CONTACT_RIGHT, CONTACT_OTHER = 1, 2, 4
 
 @dataclass(frozen=True)
 class SimConfig:
-    scene_path: str = str(SCENE_PATH)
+    scene_path: str = str(SCENE_XML)
     keyframe: str = "stand"
     # noslip doubles the cost of a step and changed nothing in the walk (models/README.md).
     noslip_iterations: int = 0

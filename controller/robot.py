@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-MODEL_PATH = Path(__file__).resolve().parents[1] / "models" / "tocabi.xml"
+from pushlab_assets import ROBOT_XML
 
 LEG_JOINTS = ("hip_yaw", "hip_roll", "hip_pitch", "knee", "ankle_pitch", "ankle_roll")
 SIDES = ("l", "r")
@@ -39,7 +39,7 @@ class Robot:
     then read pinocchio's cached data (so the tick does forward kinematics once).
     """
 
-    def __init__(self, model_path: Path | str = MODEL_PATH) -> None:
+    def __init__(self, model_path: Path | str = ROBOT_XML) -> None:
         self.model = pin.buildModelFromMJCF(str(model_path))
         self.data = self.model.createData()
         self.mass_kg = float(sum(inertia.mass for inertia in self.model.inertias))
