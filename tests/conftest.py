@@ -1,21 +1,18 @@
-"""Shared fixtures: the compiled model, the facts, and the model generator module."""
+"""Shared fixtures: the compiled model, the facts, and the model generator module; and one
+temporary home for the whole run. Helpers that tests import are in tests/helpers.py."""
 
 from __future__ import annotations
 
+# Imports here stay light (stdlib, pytest, pushlab_assets): the temporary home below must be in
+# place before anything imports rerun or the app (the test modules, tests.helpers).
 import importlib.util
 import json
 import os
-import socket
-import sys
 import tempfile
-import time
-from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
+from pushlab_assets import FACTS_JSON, MODELS_DIR, SCENE_XML
 
 # rerun and friends write config under $HOME / XDG dirs on first use: the whole test run (and
 # the servers and CLIs it starts, which inherit the environment) gets one temporary home.
@@ -29,34 +26,15 @@ for _var, _sub in (
     os.environ[_var] = os.path.join(_home, _sub)
 
 
-def free_port() -> int:
-    """A TCP port on 127.0.0.1 that was free a moment ago."""
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def wait_for(pred, timeout_s: float = 20.0, period_s: float = 0.05):  # noqa: ANN001, ANN201
-    """Poll pred() until it returns something truthy (returned) or fail after timeout_s."""
-    t0 = time.perf_counter()
-    last = None
-    while time.perf_counter() - t0 < timeout_s:
-        last = pred()
-        if last:
-            return last
-        time.sleep(period_s)
-    raise AssertionError(f"condition not met in {timeout_s} s (last: {last!r})")
-
-
 @pytest.fixture(scope="session")
 def facts() -> dict:
-    return json.loads((ROOT / "models" / "tocabi_facts.json").read_text())
+    return json.loads(FACTS_JSON.read_text())
 
 
 @pytest.fixture(scope="session")
 def generator():
     spec = importlib.util.spec_from_file_location(
-        "generate_tocabi", ROOT / "models" / "generate_tocabi.py"
+        "generate_tocabi", MODELS_DIR / "generate_tocabi.py"
     )
     assert spec and spec.loader
     module = importlib.util.module_from_spec(spec)
@@ -68,4 +46,4 @@ def generator():
 def mj_model():
     import mujoco
 
-    return mujoco.MjModel.from_xml_path(str(ROOT / "models" / "scene.xml"))
+    return mujoco.MjModel.from_xml_path(str(SCENE_XML))

@@ -16,10 +16,10 @@ from typing import Any
 
 import pytest
 import uvicorn
-from conftest import free_port
 
 from app.api import create_app
 from app.lab import Lab, LabConfig
+from tests.helpers import ROOT, free_port
 
 
 @pytest.fixture(scope="module")
@@ -201,13 +201,12 @@ def test_docs_and_landing_page(server):
 
 
 def test_serve_process_exits_0_on_sigterm_with_a_complete_recording(tmp_path):
-    root = Path(__file__).resolve().parents[1]
     rec = tmp_path / "rec"
     port, viser_port = free_port(), free_port()
     proc = subprocess.Popen(
         [sys.executable, "-m", "app.serve", "--port", str(port), "--viser-port", str(viser_port)]
         + ["--recordings", str(rec)],
-        cwd=root,
+        cwd=ROOT,
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         text=True,

@@ -19,10 +19,10 @@ from typing import Any
 
 import pytest
 import uvicorn
-from conftest import free_port, wait_for
 
 from app.api import create_app
 from app.lab import Lab, LabConfig
+from tests.helpers import free_port, wait_for
 
 
 @pytest.fixture

@@ -13,9 +13,9 @@ import urllib.request
 from pathlib import Path
 
 import pytest
-from conftest import free_port, wait_for
 
 from app.browser import HOW_TO_INSTALL, find_chromium, launch_chromium
+from tests.helpers import free_port, wait_for
 
 SCREENSHOT_DIR = Path(os.environ.get("PUSHLAB_SCREENSHOT_DIR", "/tmp/pushlab-screenshots"))
 

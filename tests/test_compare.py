@@ -18,7 +18,6 @@ import multiprocessing
 import subprocess
 import sys
 from concurrent.futures import ProcessPoolExecutor
-from pathlib import Path
 
 import pytest
 
@@ -26,8 +25,8 @@ from app.cli import main
 from app.compare import PUSH_DURATION_S, CompareJob, format_table, run_job
 from app.session import SessionConfig
 from app.thresholds import Bisection, PushTrial, survives
+from tests.helpers import ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
 DIRECTION, REMAINING, CAP_N, RESOLUTION_N = 270.0, 0.7, 800.0, 40.0
 # (survived, failed) impulses [N s] measured at 2 N s resolution (see the module docstring).
 MEASURED_NS = {"fixed": (55.0, 56.2), "proposed": (81.2, 82.5)}

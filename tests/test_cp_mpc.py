@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from typing import NamedTuple
-
 import numpy as np
 import pytest
 import qpsolvers
@@ -17,63 +15,19 @@ from controller.cp_mpc import (
     selection_matrix,
     zmp_from_z,
 )
-from controller.lipm import cp_rollout, discrete_cp_coefficients
+from controller.lipm import cp_rollout
+from tests.helpers import Walk, solve_walk, walking_instance
 
 CFG = CpMpcConfig()
 N = CFG.n_samples
 TS = CFG.ts_s
-STEP_S, DSP_HALF_S, FOOT_Y_M = 0.9, 0.15, 0.1225
-
-
-class Walk(NamedTuple):
-    xi_ref: np.ndarray  # (N+1, 2)
-    zmp_ref: np.ndarray  # (N, 2)
-    lb: np.ndarray
-    ub: np.ndarray
-    s_f: np.ndarray
-    df_lb: np.ndarray
-    df_ub: np.ndarray
-
-
-def _zmp_reference(t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """In-place walking, 0.9 s steps (0.15 DSP | 0.6 SSP | 0.15 DSP), even steps left support."""
-    step = np.floor(t / STEP_S).astype(int)
-    tau = t - step * STEP_S
-    support_y = np.where(step % 2 == 0, FOOT_Y_M, -FOOT_Y_M)
-    y = support_y.copy()
-    y = np.where(tau < DSP_HALF_S, support_y * tau / DSP_HALF_S, y)  # from the mid-point
-    late = tau > STEP_S - DSP_HALF_S
-    y = np.where(late, support_y * (STEP_S - tau) / DSP_HALF_S, y)  # back to the mid-point
-    in_ssp = (tau >= DSP_HALF_S) & (tau < STEP_S - DSP_HALF_S)
-    return np.stack([np.zeros_like(t), y], axis=1), step, in_ssp
-
-
-def walking_instance(t0_s: float) -> Walk:
-    """References of an undisturbed in-place walk seen from time t0_s (step k starts at 0.9 k)."""
-    extra = 200  # the CP reference is the stable backward solution of eq. 4 over a long tail
-    t = t0_s + TS * np.arange(N + extra)
-    zmp, step, in_ssp = _zmp_reference(t)
-    a, b = discrete_cp_coefficients(CFG.omega_per_s, TS)
-    xi = np.empty((N + extra + 1, 2))
-    xi[-1] = zmp[-1]
-    for k in range(N + extra - 1, -1, -1):
-        xi[k] = (xi[k + 1] - b * zmp[k]) / a
-    half = np.array([0.10, 0.07])
-    s_f = selection_matrix(step[:N], in_ssp[:N], int(step[0]), 1, 12)
-    df_b = np.array([[0.15, 0.08], [0.15, 0.08]])
-    return Walk(xi[: N + 1], zmp[:N], zmp[:N] - half, zmp[:N] + half, s_f, -df_b, df_b)
-
-
-def _solve(mpc: CpMpc, w: Walk, xi0: np.ndarray, zmp_prev: np.ndarray | None = None):
-    prev = w.zmp_ref[0] if zmp_prev is None else zmp_prev
-    return mpc.solve(xi0, w.xi_ref, w.lb, w.ub, w.s_f, prev, w.df_lb, w.df_ub)
 
 
 def test_undisturbed_walk_keeps_footsteps_during_ssp_and_tracks_the_cp_reference() -> None:
     mpc = CpMpc(CFG)
     for t0 in np.arange(3.75, 4.35, 0.04):  # the SSP of step 4 (3.75 ... 4.35 s)
         w = walking_instance(t0)
-        sol = _solve(mpc, w, w.xi_ref[0])
+        sol = solve_walk(mpc, w, w.xi_ref[0])
         assert sol.found, sol.status
         assert np.max(np.abs(sol.df_xy)) < 1e-3  # < 1 mm
         # The ZMP-rate weight (10) smooths the 0.15 s ZMP ramps of the reference: the paper's
@@ -87,7 +41,7 @@ def test_large_backward_cp_error_saturates_zmp_and_moves_next_step_backward() ->
     w = walking_instance(4.3)  # step 4 SSP, left support, 0.45 s of SSP left
     assert w.s_f[0].sum() == 0 and w.s_f[:, 0].sum() > 0  # current SSP, next step ahead
     xi0 = w.xi_ref[0] + np.array([-0.25, 0.0])
-    sol = _solve(CpMpc(CFG), w, xi0)
+    sol = solve_walk(CpMpc(CFG), w, xi0)
     assert sol.found, sol.status
     assert sol.zmp_xy[0, 0] == pytest.approx(w.lb[0, 0], abs=1e-4)  # at its lower bound
     assert sol.df_xy[0, 0] < -0.05  # the next step lands at least 5 cm further back
@@ -99,7 +53,7 @@ def test_large_backward_cp_error_saturates_zmp_and_moves_next_step_backward() ->
 
 def test_forward_cp_error_moves_next_step_forward() -> None:
     w = walking_instance(4.3)
-    sol = _solve(CpMpc(CFG), w, w.xi_ref[0] + np.array([0.20, 0.0]))
+    sol = solve_walk(CpMpc(CFG), w, w.xi_ref[0] + np.array([0.20, 0.0]))
     assert sol.found and sol.df_xy[0, 0] > 0.03
     assert sol.zmp_xy[0, 0] == pytest.approx(w.ub[0, 0], abs=1e-4)
 
@@ -107,7 +61,7 @@ def test_forward_cp_error_moves_next_step_forward() -> None:
 def test_predicted_cp_is_the_rollout_of_the_returned_zmp() -> None:
     w = walking_instance(4.3)
     xi0 = w.xi_ref[0] + np.array([-0.1, 0.03])
-    sol = _solve(CpMpc(CFG), w, xi0)
+    sol = solve_walk(CpMpc(CFG), w, xi0)
     np.testing.assert_allclose(sol.cp_pred_xy[0], xi0)
     expected = cp_rollout(xi0, sol.zmp_xy, CFG.omega_per_s, TS)
     np.testing.assert_allclose(sol.cp_pred_xy, expected, atol=1e-10)
@@ -170,7 +124,7 @@ def test_change_of_variable_gives_the_optimum_of_the_general_row_formulation() -
         w = walking_instance(rng.uniform(3.0, 8.0))
         xi0 = w.xi_ref[0] + rng.normal(0.0, [0.12, 0.05])
         prev = w.zmp_ref[0] + rng.normal(0.0, 0.01, 2)
-        sol = _solve(mpc, w, xi0, prev)
+        sol = solve_walk(mpc, w, xi0, prev)
         assert sol.found, sol.status
         for axis in range(2):
             p_ref, df_ref = _reference_general_rows(CFG, w, xi0, prev, axis)
@@ -193,8 +147,8 @@ def test_cached_hessian_gives_the_same_result_as_a_fresh_solver() -> None:
     for t0 in (4.30, 4.32, 4.32, 4.30, 4.9):  # S_f changes, repeats, changes back
         w = walking_instance(t0)
         xi0 = w.xi_ref[0] + np.array([-0.15, 0.02])
-        a = _solve(reused, w, xi0)
-        b = _solve(CpMpc(CFG), w, xi0)
+        a = solve_walk(reused, w, xi0)
+        b = solve_walk(CpMpc(CFG), w, xi0)
         np.testing.assert_allclose(a.zmp_xy, b.zmp_xy, rtol=0, atol=1e-6)  # solver tolerance
         np.testing.assert_allclose(a.df_xy, b.df_xy, rtol=0, atol=1e-6)
 
@@ -203,7 +157,7 @@ def test_without_footstep_variables_df_is_exactly_zero_and_zmp_stays_in_bounds()
     cfg = CpMpcConfig(use_footstep_variables=False)
     assert cfg.n_vars == N
     w = walking_instance(4.3)
-    sol = _solve(CpMpc(cfg), w, w.xi_ref[0] + np.array([-0.25, 0.0]))
+    sol = solve_walk(CpMpc(cfg), w, w.xi_ref[0] + np.array([-0.25, 0.0]))
     assert sol.found, sol.status
     assert np.all(sol.df_xy == 0.0)
     assert np.all(sol.zmp_xy >= w.lb - 1e-7) and np.all(sol.zmp_xy <= w.ub + 1e-7)
@@ -212,7 +166,7 @@ def test_without_footstep_variables_df_is_exactly_zero_and_zmp_stays_in_bounds()
 def test_infeasible_bounds_return_not_found_with_a_finite_fallback() -> None:
     mpc = CpMpc(CFG)
     w = walking_instance(4.3)
-    good = _solve(mpc, w, w.xi_ref[0])
+    good = solve_walk(mpc, w, w.xi_ref[0])
     lb = w.lb.copy()
     lb[10, 0] = w.ub[10, 0] + 0.05  # empty box on one sample
     sol = mpc.solve(w.xi_ref[0], w.xi_ref, lb, w.ub, w.s_f, w.zmp_ref[0], w.df_lb, w.df_ub)
@@ -226,7 +180,7 @@ def test_infeasible_bounds_return_not_found_with_a_finite_fallback() -> None:
     np.testing.assert_allclose(sol.zmp_xy[:10], good.zmp_xy[1:11], atol=1e-12)
     assert sol.zmp_xy[10, 0] == w.ub[10, 0]
     # and the solver recovers on the next good instance
-    assert _solve(mpc, w, w.xi_ref[0]).found
+    assert solve_walk(mpc, w, w.xi_ref[0]).found
 
 
 def test_zero_width_box_on_an_inactive_footstep_variable_still_solves() -> None:
@@ -246,7 +200,7 @@ def test_zero_width_box_on_an_inactive_footstep_variable_still_solves() -> None:
 def test_nan_measurement_returns_not_found_without_nan() -> None:
     mpc = CpMpc(CFG)
     w = walking_instance(4.3)
-    sol = _solve(mpc, w, np.array([np.nan, 0.0]))
+    sol = solve_walk(mpc, w, np.array([np.nan, 0.0]))
     assert not sol.found and sol.status == "non-finite input"
     assert np.all(np.isfinite(sol.cp_pred_xy)) and np.all(np.isfinite(sol.zmp_xy))
     assert np.all(sol.zmp_xy >= w.lb - 1e-12) and np.all(sol.zmp_xy <= w.ub + 1e-12)

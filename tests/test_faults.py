@@ -27,15 +27,14 @@ from typing import Any
 
 import pytest
 import uvicorn
-from conftest import free_port, wait_for
 
 from app.api import create_app
 from app.browser import CHROMIUM, launch_chromium
 from app.lab import Lab, LabConfig, PlayCommand, PushCommand, ResetCommand
 from app.recordings import prune_recordings
 from controller.walking import WalkingController
+from tests.helpers import free_port, wait_for
 
-ROOT = Path(__file__).resolve().parents[1]
 RERUN = Path(sys.executable).with_name("rerun")
 
 
@@ -94,7 +93,7 @@ def start_serve(tmp_path: Path, preexec: Any = None) -> tuple[subprocess.Popen[b
     proc = subprocess.Popen(
         cmd,
         cwd=tmp_path,
-        env={**os.environ, "PYTHONUNBUFFERED": "1", "PYTHONPATH": str(ROOT)},
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
         stdin=subprocess.DEVNULL,
         stdout=(tmp_path / "serve.out").open("wb"),
         stderr=(tmp_path / "serve.err").open("wb"),

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from oracles import pendulum_cp
 
 from controller.instant_cp import InstantCp, InstantCpConfig, instant_cp_gain, instant_cp_zmp
 from controller.lipm import cp_end_of_step, natural_frequency
+from tests.oracles import pendulum_cp
 
 OMEGA = natural_frequency(0.73)
 WIDE = (np.full(2, -np.inf), np.full(2, np.inf))  # no clipping

@@ -12,8 +12,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import wait_for
-from labtools import unlimited
 
 from app.lab import (
     ConfigCommand,
@@ -28,6 +26,7 @@ from app.lab import (
 )
 from app.pushes import PushError
 from app.session import Session
+from tests.helpers import unlimited, wait_for
 
 # The rerun CLI of the Python running the tests (whatever venv or prefix that is).
 RERUN_CLI = shutil.which("rerun", path=str(Path(sys.executable).parent)) or "rerun"

@@ -17,8 +17,6 @@ from typing import Any
 
 import numpy as np
 import pytest
-from conftest import wait_for
-from labtools import unlimited
 
 from app.lab import (
     CP_RECOVERED_M,
@@ -34,6 +32,7 @@ from app.lab import (
     WalkCommand,
 )
 from app.session import Session
+from tests.helpers import unlimited, wait_for
 
 DT_S = 0.0005
 

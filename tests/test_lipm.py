@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from oracles import pendulum, pendulum_cp
 
 from controller.lipm import (
     cp_end_of_step,
@@ -18,6 +17,7 @@ from controller.lipm import (
     discrete_cp_coefficients,
     natural_frequency,
 )
+from tests.oracles import pendulum, pendulum_cp
 
 OMEGA = natural_frequency(0.73)
 

@@ -14,10 +14,10 @@ import gc
 import tracemalloc
 
 import pytest
-from conftest import wait_for
 
 from app.lab import Lab, LabConfig, PushCommand, ResetCommand
 from app.process_stats import process_sample
+from tests.helpers import wait_for
 
 WARMUP_EPISODES = 10
 EPISODES = 30

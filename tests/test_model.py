@@ -5,7 +5,8 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 import pytest
-from conftest import ROOT
+
+from tests.helpers import ROOT
 
 
 def test_generator_reproduces_committed_model(facts, generator):

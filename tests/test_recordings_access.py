@@ -19,10 +19,10 @@ from pathlib import Path
 
 import pytest
 import uvicorn
-from conftest import free_port
 
 from app.api import create_app
 from app.lab import Lab, LabConfig
+from tests.helpers import free_port
 
 SECRET = b"not a recording: outside the folder"
 

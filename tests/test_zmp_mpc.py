@@ -4,9 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from test_cp_mpc import N, _solve, walking_instance
 
-from controller.cp_mpc import CpMpc
+from controller.cp_mpc import CpMpc, CpMpcConfig
 from controller.lipm import cp_rollout
 from controller.zmp_mpc import (
     ZmpMpc,
@@ -16,8 +15,10 @@ from controller.zmp_mpc import (
     zmp_mpc_terms,
     zmp_reference_from_cp,
 )
+from tests.helpers import solve_walk, walking_instance
 
 CFG = ZmpMpcConfig()
+N = CpMpcConfig().n_samples  # the horizon of tests.helpers.walking_instance
 
 
 def test_zmp_reference_from_cp_inverts_the_rollout() -> None:
@@ -31,7 +32,7 @@ def test_undisturbed_walk_tracks_the_zmp_reference_without_moving_steps() -> Non
     mpc = ZmpMpc(CFG)
     for t0 in np.arange(3.75, 4.35, 0.06):
         w = walking_instance(t0)
-        sol = _solve(mpc, w, w.xi_ref[0])
+        sol = solve_walk(mpc, w, w.xi_ref[0])
         assert sol.found, sol.status
         assert np.max(np.abs(sol.df_xy)) < 1e-3
         assert np.max(np.abs(sol.zmp_xy - w.zmp_ref)) < 5e-3
@@ -40,7 +41,7 @@ def test_undisturbed_walk_tracks_the_zmp_reference_without_moving_steps() -> Non
 
 def test_large_backward_cp_error_saturates_zmp_and_moves_the_next_step_back() -> None:
     w = walking_instance(4.3)
-    sol = _solve(ZmpMpc(CFG), w, w.xi_ref[0] + np.array([-0.25, 0.0]))
+    sol = solve_walk(ZmpMpc(CFG), w, w.xi_ref[0] + np.array([-0.25, 0.0]))
     assert sol.found, sol.status
     assert sol.zmp_xy[0, 0] == pytest.approx(w.lb[0, 0], abs=1e-4)
     assert sol.df_xy[0, 0] < -0.05
@@ -49,15 +50,15 @@ def test_large_backward_cp_error_saturates_zmp_and_moves_the_next_step_back() ->
 def test_moderate_error_moves_the_step_in_proportion() -> None:
     w = walking_instance(4.3)
     mpc = ZmpMpc(CFG)
-    df = [_solve(mpc, w, w.xi_ref[0] + np.array([e, 0.0])).df_xy[0, 0] for e in (-0.04, -0.08)]
+    df = [solve_walk(mpc, w, w.xi_ref[0] + np.array([e, 0.0])).df_xy[0, 0] for e in (-0.04, -0.08)]
     assert df[1] < df[0] < 0.0
 
 
 def test_swaps_with_the_cp_mpc_on_identical_arguments() -> None:
     w = walking_instance(4.3)
     xi0 = w.xi_ref[0] + np.array([-0.1, 0.02])
-    a = _solve(CpMpc(), w, xi0)
-    b = _solve(ZmpMpc(CFG), w, xi0)
+    a = solve_walk(CpMpc(), w, xi0)
+    b = solve_walk(ZmpMpc(CFG), w, xi0)
     assert type(a) is type(b) and a._fields == b._fields
     for field in ("zmp_xy", "df_xy", "cp_pred_xy"):
         assert getattr(a, field).shape == getattr(b, field).shape
@@ -95,7 +96,7 @@ def test_built_cost_equals_the_documented_objective_up_to_a_constant() -> None:
 
 def test_without_footstep_variables_df_is_zero() -> None:
     w = walking_instance(4.3)
-    sol = _solve(ZmpMpc(ZmpMpcConfig(use_footstep_variables=False)), w, w.xi_ref[0] - [0.2, 0])
+    sol = solve_walk(ZmpMpc(ZmpMpcConfig(use_footstep_variables=False)), w, w.xi_ref[0] - [0.2, 0])
     assert sol.found and np.all(sol.df_xy == 0.0)
     assert np.all(sol.zmp_xy >= w.lb - 1e-7)
 
