@@ -430,7 +430,7 @@ def _browser_problem() -> str | None:
     try:
         import playwright.sync_api  # noqa: F401
     except ImportError:
-        return "Playwright is not installed (pip install -e '.[test]')"
+        return "Playwright is not installed (pip install -e '.[bench]')"
     return None
 
 
