@@ -17,6 +17,9 @@ import pytest
 from app.browser import HOW_TO_INSTALL, find_chromium, launch_chromium
 from tests.helpers import free_port, wait_for
 
+# Chromium and the live lab for ~25 s: out of the fast loop (pytest -m "not slow").
+pytestmark = pytest.mark.slow
+
 SCREENSHOT_DIR = Path(os.environ.get("PUSHLAB_SCREENSHOT_DIR", "/tmp/pushlab-screenshots"))
 
 

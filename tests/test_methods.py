@@ -16,6 +16,7 @@ from controller.methods import method_names, method_spec
 BASELINES = ["krause", "instant-cp", "zmp-mpc", "fixed", "proposed-code"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("method", BASELINES)
 def test_method_walks_14_steps_in_place(method):
     result = run_episode(EpisodeConfig(SessionConfig(scenario="walk-in-place", method=method)))
@@ -26,6 +27,7 @@ def test_method_walks_14_steps_in_place(method):
     assert max(errors) < 0.04, errors
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("method", ["proposed", *BASELINES])
 def test_method_survives_a_small_push_from_behind(method):
     assert survives(PushTrial(SessionConfig(method=method), 90.0, 0.5, 60.0))
@@ -48,12 +50,14 @@ def fig4a_on_off():
     return out
 
 
+@pytest.mark.slow
 def test_dsp_scaler_off_keeps_every_double_support_nominal(fig4a_on_off):
     off = fig4a_on_off[False]
     assert off.survived
     assert all(s["t_dsp_s"] == pytest.approx(0.3, abs=1e-12) for s in off.steps)
 
 
+@pytest.mark.slow
 def test_dsp_scaler_shortens_the_double_support_after_the_pushed_step(fig4a_on_off):
     on = fig4a_on_off[True]
     assert on.survived

@@ -78,6 +78,7 @@ def test_overrides_reach_the_controller_pieces() -> None:
     assert tel.zmp_ub_xy[0] - tel.zmp_lb_xy[0] == pytest.approx(0.10)  # ±0.05 m now
 
 
+@pytest.mark.slow
 def test_an_override_changes_what_runs_and_is_reported() -> None:
     """The same short push with a halved sagittal ZMP box: a different walk, said in the
     report."""

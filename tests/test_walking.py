@@ -31,6 +31,7 @@ def fig3a() -> EpisodeResult:
     )
 
 
+@pytest.mark.slow
 def test_in_place_walk_takes_all_14_steps_on_plan(in_place):
     assert in_place.survived
     assert len(in_place.steps) == 14
@@ -44,6 +45,7 @@ def test_in_place_walk_takes_all_14_steps_on_plan(in_place):
     assert in_place.mpc_failures == 0 and in_place.stepping_failures == 0
 
 
+@pytest.mark.slow
 def test_paper_fig3a_push_is_survived_by_stepping_back(fig3a):
     assert fig3a.survived
     assert fig3a.push is not None
@@ -58,12 +60,14 @@ def test_paper_fig3a_push_is_survived_by_stepping_back(fig3a):
     assert abs(pushed["t_ssp_s"] - 0.6) > 0.002
 
 
+@pytest.mark.slow
 def test_lateral_push_at_half_ssp_is_survived():
     base = SessionConfig(method="proposed")
     trial = PushTrial(base, direction_deg=0.0, remaining_fraction=0.5, force_n=100.0)
     assert survives(trial)
 
 
+@pytest.mark.slow
 def test_stepping_matters_the_fixed_controller_falls_where_the_proposed_one_recovers():
     """Bisection (10 N, 70 % left, toward −x) measured: without stepping the robot survives
     270 N and falls at 280 N (56 N s), with the whole-body layer at 500 Hz and at 2 kHz alike;
@@ -74,6 +78,7 @@ def test_stepping_matters_the_fixed_controller_falls_where_the_proposed_one_reco
     assert survives(proposed)
 
 
+@pytest.mark.slow
 def test_walks_forward_on_a_velocity_command():
     cfg = SessionConfig(scenario="walk", method="proposed", vx_mps=0.2)
     result = run_episode(EpisodeConfig(cfg, duration_s=10.0))
@@ -94,6 +99,7 @@ def test_push_timing_follows_the_paper():
     assert Push(225, 270, 5.93).impulse_ns == pytest.approx(45.0)
 
 
+@pytest.mark.slow
 def test_whole_body_rate_500_hz_reproduces_the_2_khz_controller(fig3a):
     """The default runs the whole-body layer at 500 Hz (joint servo at 2 kHz). The paper's
     2 kHz everywhere gives the same Fig. 3(a) steps: the same timing to 5 ms and the same
