@@ -28,6 +28,7 @@ from fastapi.responses import JSONResponse, StreamingResponse
 from fastapi.staticfiles import StaticFiles
 from pydantic import BaseModel, ConfigDict, Field, StrictBool, field_validator
 
+from app.assets import STATIC_DIR
 from app.lab import (
     SPEED_MAX,
     SPEED_MIN,
@@ -47,7 +48,6 @@ from app.lab import (
 from app.pushes import MAX_DURATION_S, MAX_FORCE_N, PushError
 from controller.footsteps import StepLimits
 from controller.methods import method_names
-from pushlab_assets import STATIC_DIR
 
 log = logging.getLogger(__name__)
 

@@ -9,8 +9,8 @@ import mujoco
 import numpy as np
 
 from app.pushes import Push
+from controller.assets import SCENE_XML
 from controller.types import Measurement
-from pushlab_assets import SCENE_XML
 
 # A fall: the pelvis origin below this height (it stands at ~0.93 m and walks at ~0.90 m),
 # or anything but a foot touching the floor.

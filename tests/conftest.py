@@ -3,7 +3,7 @@ temporary home for the whole run. Helpers that tests import are in tests/helpers
 
 from __future__ import annotations
 
-# Imports here stay light (stdlib, pytest, pushlab_assets): the temporary home below must be in
+# Imports here stay light (stdlib, pytest, controller.assets): the temporary home below must be in
 # place before anything imports rerun or the app (the test modules, tests.helpers).
 import importlib.util
 import json
@@ -12,7 +12,7 @@ import tempfile
 
 import pytest
 
-from pushlab_assets import FACTS_JSON, MODELS_DIR, SCENE_XML
+from controller.assets import FACTS_JSON, MODELS_DIR, SCENE_XML
 
 # rerun and friends write config under $HOME / XDG dirs on first use: the whole test run (and
 # the servers and CLIs it starts, which inherit the environment) gets one temporary home.

@@ -31,8 +31,8 @@ import pytest
 
 from tests.helpers import ROOT, free_port, wait_for
 
-PRODUCT = ("app", "controller", "pushlab_assets")
-ASSETS = {"models": "pushlab_assets/models", "static": "pushlab_assets/static"}
+PRODUCT = ("app", "controller")
+ASSETS = {"models": "controller/models", "static": "app/static"}
 # What a build must not see of the checkout (its .gitignore, and git itself).
 _NOT_SOURCES = shutil.ignore_patterns(
     ".git", ".venv", "__pycache__", "*.egg-info", ".*_cache", "build", "out", "recordings", "*.rrd"
@@ -213,7 +213,7 @@ def test_the_wheel_carries_models_static_and_every_module(installed: Installed) 
     expected = [f"{ASSETS[d]}/{p.as_posix()}" for d in ASSETS for p in _files(ROOT / d)]
     expected += [f"{pkg}/{p.as_posix()}" for pkg in PRODUCT for p in _files(ROOT / pkg)]
     missing = [name for name in expected if name not in names]
-    assert "pushlab_assets/models/scene.xml" in expected  # the scan saw the model
+    assert "controller/models/scene.xml" in expected  # the scan saw the model
     assert not missing, f"{installed.wheel.name} lacks {missing}"
 
 
@@ -230,8 +230,8 @@ def test_the_installed_wheel_runs_an_episode_outside_the_checkout(installed: Ins
     where = installed.run(
         installed.python,
         "-c",
-        "import app, controller, pushlab_assets as a;"
-        "print(app.__file__, controller.__file__, a.SCENE_XML, a.ROBOT_XML, a.STATIC_DIR)",
+        "import app, controller, app.assets as a, controller.assets as c;"
+        "print(app.__file__, controller.__file__, c.SCENE_XML, c.ROBOT_XML, a.STATIC_DIR)",
     )
     assert where.returncode == 0, where.stderr
     paths = [Path(p) for p in where.stdout.split()]

@@ -1,0 +1,34 @@
+"""Where the robot's data files are: the MuJoCo model (``models/``). Everything that opens
+one of them takes its path from here (the landing page's folder: app/assets.py).
+
+In the repository ``models/`` is a top-level folder (beside this package, which is how an
+editable install and ``PYTHONPATH=checkout`` see it). A wheel (``pip install .`` without
+``-e``) carries it inside this package as ``controller/models``: ``pyproject.toml`` maps the
+folder onto that subpackage and ships every file in it. The paths are real files either way
+(MuJoCo and pinocchio open them by name), so a zipped install is not supported.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+_HERE = Path(__file__).resolve().parent
+
+
+def data_folder(package_dir: Path, name: str) -> Path:
+    """The installed copy (``package_dir/NAME``), else the checkout's top-level ``NAME/``;
+    when neither exists, the installed path, so that the error names what is missing."""
+    installed = package_dir / name
+    if installed.is_dir():
+        return installed
+    checkout = package_dir.parent / name
+    return checkout if checkout.is_dir() else installed
+
+
+MODELS_DIR = data_folder(_HERE, "models")
+
+# MuJoCo simulates the scene (floor, light, sky) that includes the robot; pinocchio is built
+# from the robot file itself (models/README.md says why).
+SCENE_XML = MODELS_DIR / "scene.xml"
+ROBOT_XML = MODELS_DIR / "tocabi.xml"
+FACTS_JSON = MODELS_DIR / "tocabi_facts.json"
