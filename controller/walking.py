@@ -222,6 +222,7 @@ class WalkingController:
         self._v_ref = (0.0, 0.0)  # the reference CoM velocity of the last whole-body tick
         self._v_dev_f = (0.0, 0.0)  # the CoM velocity's deviation from it, low-passed
         self._l_prev: tuple[float, float] | None = None  # angular momentum, last tick
+        self._l_side: str | None = None  # the leg it was of
         self._ldot_f = (0.0, 0.0)  # its rate, low-passed [N m]
         self._alpha_ldot = min(
             1.0,
@@ -309,17 +310,22 @@ class WalkingController:
 
     def _filter_angular_momentum_rate(self, swing_side: str | None) -> None:
         """The swing leg's L̇ about the CoM (x, y): finite difference over one whole-body
-        tick, low-passed (no swing leg: 0; it lifts off and lands at rest)."""
-        lx, ly = (
-            (0.0, 0.0) if swing_side is None else self.robot.leg_angular_momentum_xy(swing_side)
-        )
-        if self._l_prev is not None:
+        tick, low-passed; 0 in (and no difference across the switches to and from) double
+        support, where no leg swings. (Differenced across a switch, the leg's momentum
+        appearing or vanishing at once read as 35 cm of CoP shift for one tick.)"""
+        a = self._alpha_ldot
+        fx, fy = self._ldot_f
+        if swing_side is None:
+            self._l_prev = None
+            self._ldot_f = (fx - a * fx, fy - a * fy)
+            return
+        lx, ly = self.robot.leg_angular_momentum_xy(swing_side)
+        if self._l_prev is not None and self._l_side == swing_side:
             dt = self.config.dt_s * self.config.wholebody_every_ticks
             px, py = self._l_prev
-            a = self._alpha_ldot
-            fx, fy = self._ldot_f
             self._ldot_f = (fx + a * ((lx - px) / dt - fx), fy + a * ((ly - py) / dt - fy))
         self._l_prev = (lx, ly)
+        self._l_side = swing_side
 
     # -- feet --------------------------------------------------------------------------------
     # A foot is planned by its sole centre on the ground (the ZMP reference sits there).
