@@ -27,11 +27,13 @@ at the freeze predicts (WalkingController._expected_drift): 1.8 mm in place, <= 
 Tuning (the paper's law, plan reference, whole-body layer at 500 Hz): K_x on the simulated
 Fig. 4(a) case (225 N x 0.2 s toward −x at 30 % SSP left; nominals latched at the freeze),
 DSP after the pushed step, one run each, with the walking controller of 2026-12-17 (swing-leg
-L̇ in the contact feed-forward, CP from the deviation of the CoM velocity): 1600 -> 0.154 s,
-1675 -> 0.140 s, 1700 -> 0.135 s, 1800 -> 0.115 s. Defaults: K_s = (1675, 670) (the authors'
-x:y ratio 2.5), D_s = 50. (Before that controller: 1600 -> 0.140 s; with the 'fix' reference
-K_x = 2700 -> 0.148 s.) Unpushed, every stepping method's DSPs stay within 5 % of nominal
-across the walking envelope (README, "Walking envelope").
+L̇ in the contact feed-forward): 1600 -> 0.160 s, 1675 -> 0.147 s, 1710 -> 0.141 s,
+1750 -> 0.133 s. Defaults: K_s = (1710, 684) (the authors' x:y ratio 2.5), D_s = 50.
+(Before that controller: 1600 -> 0.140 s; with the 'fix' reference K_x = 2700 -> 0.148 s.)
+Unpushed, the proposed method's DSPs stay within 5 % of nominal across the walking
+envelope; with Khadiv's weights (the baselines: cheap steps, so F^opt follows every
+centimetre of CP error) some combined commands at the limits shorten them by 5-10 %
+(README, "Walking envelope").
 """
 
 from __future__ import annotations
@@ -64,7 +66,7 @@ class DspScalerConfig:
     shorter than it): 0.06 s holds the two 0.03 s weight transfers of the authors' DSP.
     """
 
-    k_s: tuple[float, float] = (1675.0, 670.0)
+    k_s: tuple[float, float] = (1710.0, 684.0)
     d_s: tuple[float, float] = (50.0, 50.0)
     s_max: float = 0.95
     enabled: bool = True

@@ -123,15 +123,6 @@ class WalkingConfig:
     # feed-forward) every n-th tick; the joint servo runs every tick (see _servo_tick).
     wholebody_every_ticks: int = 1
     com_velocity_cutoff_hz: float = 3.0
-    # The CoM velocity in the CP estimate ξ = c + v/ω: "deviation" low-passes (at the cutoff
-    # above) only the deviation from the reference velocity ċ_ref and adds ċ_ref back;
-    # "lowpass" low-passes the velocity itself, as the authors' code does. The planned CoM
-    # velocity swings once per step (±0.1 m/s walking at 0.2 m/s, the lateral sway in place)
-    # and the 3 Hz filter's lag on it showed as CP error the robot did not have (walking
-    # krause at 0.2 m/s: estimated x error 0.79 cm RMS against 0.44 cm from the raw
-    # velocity; the DSP scaler shortened unpushed DSPs by up to 11 %). The pelvis servo's
-    # velocity term keeps the plain low-passed velocity (its gains were set with it).
-    cp_velocity: str = "deviation"
     # The stance legs' velocity feed-forward moves the pelvis at ċ_ref − ḋ, ḋ the rate of the
     # CoM's offset from the pelvis (measured: ċ − pelvis velocity). A swinging leg carries
     # the CoM ahead of the pelvis; moving the pelvis at ċ_ref alone put the CoM ahead of its
@@ -160,10 +151,6 @@ class WalkingConfig:
         n = self.wholebody_every_ticks
         if not (isinstance(n, int) and 1 <= n <= 8):
             raise ValueError(f"wholebody_every_ticks={n!r} is outside the allowed range [1, 8]")
-        if self.cp_velocity not in ("deviation", "lowpass"):
-            raise ValueError(
-                f"cp_velocity={self.cp_velocity!r} is not one of 'deviation', 'lowpass'"
-            )
         if self.angular_momentum_axes not in ("sagittal", "both"):
             raise ValueError(
                 f"angular_momentum_axes={self.angular_momentum_axes!r} is not one of "
@@ -219,8 +206,6 @@ class WalkingController:
         self._com_height = com_height_m
         self.omega = 0.0
         self._v_com_f = (0.0, 0.0)
-        self._v_ref = (0.0, 0.0)  # the reference CoM velocity of the last whole-body tick
-        self._v_dev_f = (0.0, 0.0)  # the CoM velocity's deviation from it, low-passed
         self._l_prev: tuple[float, float] | None = None  # angular momentum, last tick
         self._l_side: str | None = None  # the leg it was of
         self._ldot_f = (0.0, 0.0)  # its rate, low-passed [N m]
@@ -290,8 +275,7 @@ class WalkingController:
         self._started = True
 
     def _estimate(self) -> tuple[float, float, float, float]:
-        """CoM xy and CP = c + v_f / ω (floats), v_f the CoM velocity low-passed at 3 Hz (or
-        the reference velocity plus the low-passed deviation from it: `cp_velocity`)."""
+        """CoM xy and CP = c + v_f / ω (floats), v_f the CoM velocity low-passed at 3 Hz."""
         cx, cy = self.robot.data.com[0][:2].tolist()
         vx, vy = self.robot.data.vcom[0][:2].tolist()
         a = self._alpha_lpf
@@ -299,13 +283,6 @@ class WalkingController:
         fx += a * (vx - fx)
         fy += a * (vy - fy)
         self._v_com_f = (fx, fy)
-        if self.config.cp_velocity == "deviation":
-            rx, ry = self._v_ref
-            dx, dy = self._v_dev_f
-            dx += a * (vx - rx - dx)
-            dy += a * (vy - ry - dy)
-            self._v_dev_f = (dx, dy)
-            fx, fy = rx + dx, ry + dy
         return cx, cy, cx + fx / self.omega, cy + fy / self.omega
 
     def _filter_angular_momentum_rate(self, swing_side: str | None) -> None:
@@ -576,7 +553,6 @@ class WalkingController:
         pelvis_rot_yaw = mean_yaw(self._feet_yaw["l"], self._feet_yaw["r"])
         pelvis_rot = rot_z_rows(pelvis_rot_yaw)
         vrx, vry = w * (crx - gx), w * (cry - gy)  # reference CoM velocity
-        self._v_ref = (vrx, vry)
         vfx, vfy = self._v_com_f
         kc, kv = cfg.com_feedback_gain, cfg.com_velocity_gain_s
         pelvis_pos = (

@@ -155,12 +155,12 @@ def test_authors_gains_give_a_tiny_scale_with_the_papers_law() -> None:
 def test_default_gains_against_the_constant_error_design_rule() -> None:
     # The design rule for a constant 2 cm error over the whole window gives K = 1838; the
     # simulated Fig. 4(a) error (against the plan's expected drift) grows from 0 to ~3 cm,
-    # so the tuned K_x (1675, module docstring) is a little smaller. The simulated case itself
+    # so the tuned K_x (1710, module docstring) is a little smaller. The simulated case itself
     # is pinned in test_methods.
     k = gain_for_target_scale(1.0 - 0.14 / 0.3, 0.02, 0.1, 50.0)
     assert k == pytest.approx(1838.1, abs=0.1)
     cfg = DspScalerConfig()
-    assert cfg.k_s == (1675.0, 670.0) and cfg.d_s == (50.0, 50.0)
+    assert cfg.k_s == (1710.0, 684.0) and cfg.d_s == (50.0, 50.0)
     assert cfg.law == "paper" and cfg.error_reference == "plan" and not cfg.outward_only
 
 

@@ -12,6 +12,7 @@ from app.envelope import envelope_commands, run_envelope
 from app.episode import EpisodeConfig, run_episode
 from app.session import Session, SessionConfig
 from controller.footsteps import StepLimits
+from controller.methods import method_names, method_spec
 
 pytestmark = pytest.mark.slow
 
@@ -108,24 +109,37 @@ def test_mpc_bounds_are_consistent_on_every_solve(vx, vy, wz, push) -> None:  # 
     assert s.walker is not None and s.walker.mpc_failure_counts == {}
 
 
-@pytest.mark.parametrize("vx", [0.0, StepLimits().max_vx_mps, StepLimits().min_vx_mps])
-def test_dsp_scaler_is_idle_when_nothing_happened(vx: float) -> None:
-    cfg = SessionConfig(scenario="walk", method="proposed", dsp_scaler=True, vx_mps=vx)
+@pytest.mark.parametrize(
+    "method, vx",
+    [
+        ("proposed", 0.0),
+        ("proposed", StepLimits().max_vx_mps),
+        ("proposed", StepLimits().min_vx_mps),
+        # Khadiv's weights (cheap steps) make F^opt the most sensitive to CP error
+        ("krause", StepLimits().max_vx_mps),
+    ],
+)
+def test_dsp_scaler_is_idle_when_nothing_happened(method: str, vx: float) -> None:
+    cfg = SessionConfig(scenario="walk", method=method, dsp_scaler=True, vx_mps=vx)
     r = run_episode(EpisodeConfig(cfg, duration_s=14.0))
     assert r.survived
     dsps = [st["t_dsp_s"] for st in r.steps[:-1]]
     assert len(dsps) >= 12
-    # no double support changed by more than 5 % (measured: at most 2.3 % at 0.2 m/s)
+    # no double support changed by more than 5 % (measured 2026-12-17, 30 s: at most 1 %
+    # for proposed, 2.7 % for krause at 0.2 m/s; krause was 11 % before the swing-leg L̇
+    # feed-forward and the CP estimate from the velocity's deviation)
     assert max(abs(d - 0.3) for d in dsps) <= 0.05 * 0.3, dsps
 
 
 def test_coarse_envelope_grid_walks_with_every_row_ok() -> None:
-    """The coarse grid (each axis at its limit, one combination) for the methods and setting
-    the full envelope proves (README, "Walking envelope"); the baselines with Khadiv's QP
-    and the scaler on are not in it yet (they fall or shorten unpushed DSPs walking)."""
-    methods = ["proposed", "zmp-mpc", "fixed"]
-    rows, _ = run_envelope(methods, [False], "coarse", seconds=20.0, workers=2)
-    assert len(rows) == len(methods) * len(envelope_commands(grid="coarse"))
+    """The coarse grid (each axis at its limit, one combination) for every method: the
+    stepping ones with the DSP scaler on (their stepping QP runs either way; the scaler adds
+    its DSP to check), `fixed` without (it has no stepping QP). The full grid, both scaler
+    settings and 60 s a row: `pushlab envelope` (README, "Walking envelope")."""
+    stepping = [m for m in method_names() if method_spec(m).stepping is not None]
+    rows, _ = run_envelope(stepping, [True], "coarse", seconds=20.0, workers=2)
+    rows += run_envelope(["fixed"], [False], "coarse", seconds=20.0, workers=2)[0]
+    assert len(rows) == (len(stepping) + 1) * len(envelope_commands(grid="coarse"))
     bad = [(r.method, r.vx_mps, r.vy_mps, r.yaw_rate_radps) for r in rows if not r.ok()]
     assert not bad, bad
     assert all(r.mpc_failures == 0 and r.heading_turned_deg is not None for r in rows)
