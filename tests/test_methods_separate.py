@@ -3,12 +3,12 @@ steps out of it.
 
 The push is the paper's Fig. 3(a) case made harder: 340 N for 0.2 s (68 N s) toward −x
 (θ = 270°) at 70 % of step 4's SSP left, walking in place. The force comes from a measurement,
-`pushlab compare --direction 270 --remaining 0.7 --resolution-ns 2` (2026-12-17, main 6153892):
-`fixed` endures 55.0 N s and falls at 56.2; the stepping methods endure 73.8 (proposed),
-76.2 (proposed-code), 77.5 (zmp-mpc) and 80.0 N s (krause, instant-cp). 68 N s sits 21 %
-above the first and 8 % below the lowest of the others, so neither side rests on a
-bisection step. (2026-12-15, before the swing-leg L̇ feed-forward and the CP estimate from
-the velocity's deviation: 81.2, 86.2, 86.2, 91.2 N s.)
+`pushlab compare --direction 270 --remaining 0.7 --resolution-ns 2` (2026-12-17, main 46995d2):
+`fixed` endures 55.0 N s and falls at 56.2; the stepping methods endure 76.2 (proposed),
+80.0 (proposed-code, zmp-mpc) and 85.0 N s (krause, instant-cp). 68 N s sits 21 % above
+the first and 11 % below the lowest of the others, so neither side rests on a bisection
+step. (2026-12-15, before the swing leg's L̇ in the contact feed-forward: 81.2, 86.2, 86.2,
+91.2 N s.)
 (tests/test_methods.py's 60 N push from behind is survived by `fixed` too.)
 """
 
