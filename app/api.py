@@ -45,6 +45,7 @@ from app.lab import (
     WalkCommand,
     rate_message,
 )
+from app.overrides import SECTIONS, settable_fields
 from app.pushes import MAX_DURATION_S, MAX_FORCE_N, PushError
 from controller.footsteps import StepLimits
 from controller.methods import method_names
@@ -97,6 +98,11 @@ class ConfigRequest(BaseModel):
     dsp_scaler: StrictBool | None = None
     t_dsp_s: float | None = Field(None, ge=T_DSP_RANGE_S[0], le=T_DSP_RANGE_S[1])
     apply: Literal["now", "reset"] = "now"
+    overrides: list[str] | None = Field(
+        None,
+        description='controller settings as `--set` takes them, e.g. ["cp_mpc.w_f=0.001"]; '
+        "they replace the current ones as a whole ([] clears them); see GET /api/config",
+    )
     walking: WalkingRequest | None = None
     speed: float | None = Field(None, ge=SPEED_MIN, le=SPEED_MAX)
     playing: StrictBool | None = None
@@ -233,6 +239,8 @@ def create_app(lab: Lab, viser_url: str | None = None, static_dir: Path = STATIC
             "speed": info["speed"],
             "playing": info["playing"],
             "methods": method_names(),
+            # what PUT /api/config's overrides may set: section -> fields
+            "override_fields": {sec: settable_fields(sec) for sec in SECTIONS},
             "limits": {
                 "max_pushes_per_s": lab.config.max_pushes_per_s,
                 "max_resets_per_s": lab.config.max_resets_per_s,
@@ -256,8 +264,14 @@ def create_app(lab: Lab, viser_url: str | None = None, static_dir: Path = STATIC
             out["speed"] = _wait(_submit(lab, SpeedCommand(req.speed)))
         if req.playing is not None:
             out["playing"] = _wait(_submit(lab, PlayCommand(req.playing)))
-        if req.method is not None or req.dsp_scaler is not None or req.t_dsp_s is not None:
-            cmd = ConfigCommand(req.method, req.dsp_scaler, req.t_dsp_s, req.apply)
+        if (
+            req.method is not None
+            or req.dsp_scaler is not None
+            or req.t_dsp_s is not None
+            or req.overrides is not None
+        ):
+            overrides = None if req.overrides is None else tuple(req.overrides)
+            cmd = ConfigCommand(req.method, req.dsp_scaler, req.t_dsp_s, req.apply, overrides)
             out["controller"] = _wait(_submit(lab, cmd))
         return out
 

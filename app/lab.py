@@ -40,6 +40,7 @@ from typing import Any, Literal, Protocol
 import numpy as np
 
 from app import malloc
+from app.overrides import parse_overrides
 from app.pushes import Push, PushError
 from app.rate_limit import TokenBucket
 from app.recordings import free_disk_mb, mark_incomplete, prune_recordings
@@ -98,14 +99,26 @@ class PushCommand:
 
 @dataclass(frozen=True)
 class ConfigCommand:
-    """Change method / DSP scaler / nominal DSP time. They define an episode, so they take
-    effect with a new Session: `apply='now'` restarts with a fresh robot standing (then it
-    walks again), `apply='reset'` waits for the next reset (button, API or after a fall)."""
+    """Change method / DSP scaler / nominal DSP time / controller overrides. They define an
+    episode, so they take effect with a new Session: `apply='now'` restarts with a fresh robot
+    standing (then it walks again), `apply='reset'` waits for the next reset (button, API or
+    after a fall). `overrides`: "section.field=value" texts, as `--set` takes them
+    (app/overrides.py); they replace the lab's overrides as a whole ([] clears them)."""
 
     method: str | None = None
     dsp_scaler: bool | None = None
     t_dsp_s: float | None = None
     apply: Literal["now", "reset"] = "now"
+    overrides: tuple[str, ...] | None = None
+
+    def parsed_overrides(self) -> tuple[tuple[str, Any], ...]:
+        """The overrides as typed (key, value) pairs; LabError naming a bad one."""
+        try:
+            parsed = parse_overrides(self.overrides or ())
+            SessionConfig(overrides=parsed)  # an override that cannot apply is refused here
+        except ValueError as e:
+            raise LabError(str(e)) from None
+        return parsed
 
     def validate(self) -> None:
         if self.method is not None and self.method not in method_names():
@@ -119,6 +132,7 @@ class ConfigCommand:
                 raise LabError(f"t_dsp_s={t} is outside the allowed range [{lo}, {hi}] s")
         if self.apply not in ("now", "reset"):
             raise LabError(f"apply={self.apply!r} is unknown; allowed: 'now', 'reset'")
+        self.parsed_overrides()
 
 
 @dataclass(frozen=True)
@@ -395,6 +409,14 @@ class _Stats:
     rtf: float = 0.0
 
 
+def _settings_json(settings: dict[str, Any]) -> dict[str, Any]:
+    """Episode settings for JSON: the overrides as {key: value}, as the reports write them."""
+    out = dict(settings)
+    if "overrides" in out:
+        out["overrides"] = dict(out["overrides"])
+    return out
+
+
 # --- the lab --------------------------------------------------------------------------------
 class Lab:
     """One live simulation. `start()` the loop thread, `submit()` commands, read `snapshot`."""
@@ -429,6 +451,7 @@ class Lab:
             "method": cfg.method,
             "dsp_scaler": cfg.dsp_scaler,
             "t_dsp_s": cfg.t_dsp_s,
+            "overrides": (),
         }
         self._pending: dict[str, Any] = {}
         self._walk = WalkCommand()
@@ -780,6 +803,7 @@ class Lab:
                     ("method", cmd.method),
                     ("dsp_scaler", cmd.dsp_scaler),
                     ("t_dsp_s", cmd.t_dsp_s),
+                    ("overrides", None if cmd.overrides is None else cmd.parsed_overrides()),
                 )
                 if v is not None
             }
@@ -788,7 +812,7 @@ class Lab:
                 self._reset(f"config change {changes}")
                 return {"applied": "now", "episode": self._episode}
             self._event("config", f"pending until the next reset: {self._pending}")
-            return {"applied": "at next reset", "pending": dict(self._pending)}
+            return {"applied": "at next reset", "pending": _settings_json(self._pending)}
         if isinstance(cmd, WalkCommand):
             return self._apply_walk(cmd)
         if isinstance(cmd, ResetCommand):
@@ -884,6 +908,7 @@ class Lab:
             method=str(self._settings["method"]),
             dsp_scaler=bool(self._settings["dsp_scaler"]),
             t_dsp_s=float(self._settings["t_dsp_s"]),
+            overrides=tuple(self._settings["overrides"]),
             vx_mps=walk.vx_mps if moving else 0.0,
             vy_mps=walk.vy_mps if moving else 0.0,
             yaw_rate_radps=walk.yaw_rate_radps if moving else 0.0,
@@ -898,7 +923,12 @@ class Lab:
             session = Session(self._session_config())
         except Exception:  # noqa: BLE001 — fall back to the defaults rather than die
             log.exception("could not build a session with %s; using defaults", self._settings)
-            self._settings = {"method": "proposed", "dsp_scaler": False, "t_dsp_s": 0.3}
+            self._settings = {
+                "method": "proposed",
+                "dsp_scaler": False,
+                "t_dsp_s": 0.3,
+                "overrides": (),
+            }
             session = Session(self._session_config())
         self._episode += 1
         self._pushes_in_episode = 0
@@ -947,7 +977,7 @@ class Lab:
             path = self.recordings_dir / name
             meta = {
                 "scenario": "walk (live lab)",
-                **self._settings,
+                **_settings_json(self._settings),
                 "episode": self._episode,
                 "walking": self._walk.mode,
                 **({"part": part, "from_sim_time_s": self._recording_start_s} if part > 1 else {}),
@@ -1102,8 +1132,8 @@ class Lab:
             "lag_ms_p99": float(np.percentile(lag, 99) * 1e3),
             "tick_us_p50": float(np.percentile(ticks, 50) * 1e6),
             "dropped_sim_s": stats.dropped_sim_s,
-            "settings": dict(self._settings),
-            "pending": dict(self._pending),
+            "settings": _settings_json(self._settings),
+            "pending": _settings_json(self._pending),
             "walking": {
                 "mode": self._walk.mode,
                 "vx_mps": self._walk.vx_mps,

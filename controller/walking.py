@@ -151,6 +151,12 @@ class WalkingConfig:
         n = self.wholebody_every_ticks
         if not (isinstance(n, int) and 1 <= n <= 8):
             raise ValueError(f"wholebody_every_ticks={n!r} is outside the allowed range [1, 8]")
+        # The freeze must fall inside the shortest SSP the stepping QP may choose.
+        if not (math.isfinite(self.fix_margin_s) and 0.0 <= self.fix_margin_s < self.t_ssp_min_s):
+            raise ValueError(
+                f"fix_margin_s={self.fix_margin_s!r} is outside the allowed range "
+                f"[0, t_ssp_min_s={self.t_ssp_min_s}) s"
+            )
         if self.angular_momentum_axes not in ("sagittal", "both"):
             raise ValueError(
                 f"angular_momentum_axes={self.angular_momentum_axes!r} is not one of "

@@ -239,3 +239,39 @@ def test_serve_process_exits_0_on_sigterm_with_a_complete_recording(tmp_path):
         timeout=60,
     )
     assert verify.returncode == 0, verify.stdout + verify.stderr
+
+
+def test_config_overrides_reach_the_session_the_state_and_the_recording(server):
+    """PUT /api/config's overrides (as `--set` takes them) start an episode with them: the
+    session's controller uses them, /api/state and the .rrd metadata say so; a bad one is
+    refused with its key or value named and changes nothing; [] clears them."""
+    base, lab = server
+    status, cfg = call(base, "GET", "/api/config")
+    assert "w_f" in cfg["override_fields"]["cp_mpc"] and cfg["overrides"] == {}
+    status, out = call(base, "PUT", "/api/config", {"overrides": ["cp_mpc.w_nope=1"]})
+    assert status in (409, 422), (status, out)
+    assert "w_nope" in json.dumps(out) and "w_f" in json.dumps(out)  # names the valid fields
+    status, out = call(base, "PUT", "/api/config", {"overrides": ["walking.fix_margin_s=-1"]})
+    assert status in (409, 422) and "fix_margin_s" in json.dumps(out), (status, out)
+    status, out = call(base, "PUT", "/api/config", {"overrides": ["dsp.d_s=0,50"]})
+    assert status in (409, 422) and "d_s" in json.dumps(out), (status, out)
+    assert lab.session.config.overrides == ()
+    body = {"overrides": ["cp_mpc.w_f=0.001", "stepping.step_half_width_xy_m=0.2,0.08"]}
+    status, out = call(base, "PUT", "/api/config", body)
+    assert status == 200 and out["controller"]["applied"] == "now", out
+    assert dict(lab.session.config.overrides) == {
+        "cp_mpc.w_f": 0.001,
+        "stepping.step_half_width_xy_m": (0.2, 0.08),
+    }
+    walker = lab.session.walker
+    assert walker is not None and walker.config.cp_mpc.w_f == 0.001
+    _, state = call(base, "GET", "/api/state")
+    assert state["settings"]["overrides"] == {
+        "cp_mpc.w_f": 0.001,
+        "stepping.step_half_width_xy_m": [0.2, 0.08],
+    }
+    still_walking(base, lab)
+    assert lab.recording_path is not None
+    status, out = call(base, "PUT", "/api/config", {"overrides": []})
+    assert status == 200 and lab.session.config.overrides == ()
+    still_walking(base, lab)

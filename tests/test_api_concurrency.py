@@ -165,5 +165,10 @@ def test_concurrent_changes_for_the_next_reset_are_all_kept(server):
     status, out = call(base, "POST", "/api/reset")
     assert status == 200 and out["episode"] == s0["episode"] + 1
     state = call(base, "GET", "/api/state")[1]
-    assert state["settings"] == {"method": "krause", "dsp_scaler": True, "t_dsp_s": 0.2}
+    assert state["settings"] == {
+        "method": "krause",
+        "dsp_scaler": True,
+        "t_dsp_s": 0.2,
+        "overrides": {},
+    }
     assert state["pending"] == {}

@@ -181,7 +181,12 @@ def test_method_switch_now_restarts_with_the_new_method(lab):
     ticket = lab.submit(ConfigCommand(method="krause", dsp_scaler=True, apply="now"))
     assert ticket.wait(5.0) and ticket.error is None
     info = lab.state()
-    assert info["settings"] == {"method": "krause", "dsp_scaler": True, "t_dsp_s": 0.3}
+    assert info["settings"] == {
+        "method": "krause",
+        "dsp_scaler": True,
+        "t_dsp_s": 0.3,
+        "overrides": {},
+    }
     assert lab.session.config.method == "krause" and lab.session.config.dsp_scaler
     ticket = lab.submit(ConfigCommand(method="fixed", apply="reset"))
     assert ticket.wait(5.0)

@@ -384,6 +384,11 @@ def test_a_config_change_for_the_next_reset_waits_for_it(paused):
     assert p.lab.session.config.method == "proposed"
     p.submit(ResetCommand("test"))
     info = p.lab.state()
-    assert info["settings"] == {"method": "krause", "dsp_scaler": False, "t_dsp_s": 0.2}
+    assert info["settings"] == {
+        "method": "krause",
+        "dsp_scaler": False,
+        "t_dsp_s": 0.2,
+        "overrides": {},
+    }
     assert info["pending"] == {}
     assert p.lab.session.config.method == "krause" and p.lab.session.config.t_dsp_s == 0.2
