@@ -456,9 +456,20 @@ def test_push_flood_is_refused_with_429_beyond_the_rate_and_the_loop_runs_on(tmp
         assert s1["n_pushes_in_sim"] < 20 < answers["202"]
         assert len(s1["pushes"]) == 20
         advancing(base)
-        # Resets have their own, lower rate (each builds a new robot): 2/s, burst 2.
-        codes = [call(base, "POST", "/api/reset")[0] for _ in range(5)]
-        assert codes.count(429) >= 2 and codes[0] == 200
+        # Resets have their own, lower rate (each builds a new robot): 2/s, burst 2. Sent at
+        # once: one after the other, each waits for its new robot, and on a loaded machine
+        # that took over 0.5 s a reset, so the bucket refilled between them (all 200).
+        codes: list[int] = []
+        resets = [
+            threading.Thread(target=lambda: codes.append(call(base, "POST", "/api/reset")[0]))
+            for _ in range(5)
+        ]
+        for t in resets:
+            t.start()
+        for t in resets:
+            t.join()
+        assert codes.count(429) >= 2, codes
+        assert 1 <= codes.count(200) <= 3 and set(codes) <= {200, 429}, codes
         advancing(base)
     finally:
         assert stop_serve(proc) == 0
