@@ -133,7 +133,7 @@ def test_dsp_scaler_is_idle_when_nothing_happened(method: str, vx: float) -> Non
 
 # Rows outside the 5 % DSP promise, measured (20 s and 60 s runs, 2026-12-17): Khadiv's weights
 # with the scaler on at the fastest combined command. The robot's own stance foot slips 2-5°
-# in yaw on its right-support steps there (every method, README "Walking envelope"), the CP
+# in yaw on its right-support steps there (measured with fixed; README "Walking envelope"), the CP
 # drifts, and Khadiv's cheap steps pass the drift on to F^opt in the fix window; the proposed
 # weights do not. They must still walk, with no MPC failure and within 10 %; once fixed they
 # fail this test, so the list shrinks.
