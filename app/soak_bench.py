@@ -9,11 +9,13 @@ descriptors from /proc, and the lab's episode, real-time factor and dropped sim 
 /api/state. At the end: SIGTERM (exit code and time checked), then `rerun rrd verify` on
 every recording left in the folder.
 
-Figures: RSS first/last/max and its slope per hour and per episode, fitted (least squares)
-to the samples after `warmup_s` (start-up allocations are not growth); threads and fds first,
-last and max; the lab's RTF at x1 while playing (median and 5th percentile of its 2 s
-windows) and the sim time it dropped; every API answer by route and status; the floods; the
-recordings verified. The issue's aims (RSS slope < 5 MB/h at a push every 5 s, no 5xx, every
+Figures: RSS first/last/max and its slope per hour and per episode with standard errors and
+95 % intervals (app/soak_stats.py: all samples with a Newey-West error, each minute's lowest
+RSS, the second half), fitted to the samples after `warmup_s` and `warmup_episodes`
+(start-up allocations are not growth), the aim judged against the interval, not the bare
+slope; threads and fds first, last and max; the lab's RTF at x1 while playing (median and
+5th percentile of its 2 s windows) and the sim time it dropped; every API answer by route
+and status; the floods; the recordings verified. The issue's aims (RSS slope < 5 MB/h at a push every 5 s, no 5xx, every
 recording verifies) are printed beside the figures with their ratios. A benchmark, not a
 test: the machine is shared, so nothing here fails; the report says what it saw.
 
@@ -41,6 +43,7 @@ from typing import Any
 import numpy as np
 
 from app.process_stats import process_sample
+from app.soak_stats import slope_report
 from app.soak_user import ApiClient, SoakUser, UserLog
 
 AIM_RSS_MB_PER_H = 5.0
@@ -256,13 +259,6 @@ def run_soak(cfg: SoakConfig) -> SoakResult:
     return result
 
 
-def _fit_slope(x: np.ndarray, y: np.ndarray) -> float:
-    """Least-squares slope dy/dx (nan with fewer than 3 points or no spread in x)."""
-    if len(x) < 3 or float(np.ptp(x)) == 0.0:
-        return float("nan")
-    return float(np.polyfit(x, y, 1)[0])
-
-
 def soak_report(r: SoakResult) -> str:
     """The figures of one soak run, and the issue's aims beside them."""
     cfg = r.config
@@ -281,28 +277,28 @@ def soak_report(r: SoakResult) -> str:
     late = (t >= cfg.warmup_s) & (ep_all >= cfg.warmup_episodes)
     if late.sum() < 3:  # a short run: fit the second half
         late = t >= float(t[-1]) / 2
-    slope_h = _fit_slope(t[late] / 3600.0, rss[late])
-    eps = [(x.episode, x.rss_mb) for x, keep in zip(s, late, strict=True) if keep and x.episode]
-    ep_arr = np.array([e for e, _ in eps], dtype=float)
-    slope_ep = _fit_slope(ep_arr, np.array([m for _, m in eps]))
-    # The baseline: each minute's lowest RSS (an open recording and a flood add a few MB
-    # that the next reset gives back), fitted over the minutes after the warm-up.
-    minute = (t // 60.0).astype(int)
-    mins = [(m, float(rss[(minute == m) & late].min())) for m in np.unique(minute[late])]
-    base_h = _fit_slope(
-        np.array([(m + 0.5) / 60.0 for m, _ in mins]), np.array([v for _, v in mins])
-    )
+    warm_s = float(t[int(np.argmax(late))])
+    fits = slope_report(t, rss, ep_all, late, cfg.sample_every_s, AIM_RSS_MB_PER_H)
+    slope_h = fits.all_samples.slope
     episodes = max((x.episode or 0) for x in s)
     first_late = int(np.argmax(late))
+    eps_h = (ep_all[late].max() - ep_all[late].min()) / max(1e-9, np.ptp(t[late]) / 3600.0)
     lines += [
         "",
         f"memory (resident set, MB of 2^20 bytes), {len(s)} samples every "
         f"{cfg.sample_every_s:g} s over {t[-1] / 60:.1f} min, {episodes} episodes:",
         f"  first {rss[0]:.1f}, at {t[first_late]:.0f} s (end of warm-up) "
         f"{rss[first_late]:.1f}, last {rss[-1]:.1f}, min {rss.min():.1f}, max {rss.max():.1f}",
-        f"  slope after warm-up: {slope_h:+.2f} MB/h, {slope_ep:+.3f} MB/episode "
-        f"(aim < {AIM_RSS_MB_PER_H:g} MB/h: ratio {slope_h / AIM_RSS_MB_PER_H:.2f}); of each "
-        f"minute's lowest RSS: {base_h:+.2f} MB/h over {len(mins)} minutes",
+        f"  warm-up left out of the fits: the first {warm_s:.0f} s (>= {cfg.warmup_s:g} s and "
+        f"episode >= {cfg.warmup_episodes}: start-up allocations are not growth); "
+        f"{late.sum()} samples fitted, {eps_h:.0f} episodes per hour after it",
+        f"  slope, all samples (Newey-West SE over 120 s): "
+        f"{fits.all_samples.text('MB/h')} (plain SE {fits.all_samples.se_ols:.2f})",
+        f"  slope of each complete minute's lowest RSS: {fits.minima.text('MB/h')}",
+        f"  slope of the second half only: {fits.second_half.text('MB/h')}",
+        f"  per episode: {fits.per_episode.text('MB/episode', 3)}",
+        f"  aim < {AIM_RSS_MB_PER_H:g} MB/h: {fits.verdict.upper()} ({fits.why}; ratio of the "
+        f"fit to the aim {slope_h / AIM_RSS_MB_PER_H:.2f})",
         "  by minute (RSS at the first sample of each, episode): "
         + ", ".join(
             f"{x.wall_s / 60:.0f}: {x.rss_mb:.0f} (ep {x.episode})"
@@ -367,15 +363,14 @@ def soak_report(r: SoakResult) -> str:
     lines += [f"  FAILED {n}: {last}" for n, _, ok, last in r.recordings if not ok][:10]
     lines.append(f"shutdown: SIGTERM -> exit code {r.exit_code} in {r.shutdown_s:.1f} s")
     meets = (
-        slope_h < AIM_RSS_MB_PER_H,
         n5xx == 0,
         verified == len(r.recordings) and len(r.recordings) > 0,
     )
     lines += [
         "",
-        f"aims: RSS slope {slope_h:+.2f} MB/h < {AIM_RSS_MB_PER_H:g}: "
-        f"{'yes' if meets[0] else 'NO'}; 5xx {n5xx} == 0: {'yes' if meets[1] else 'NO'}; "
-        f"recordings verified {verified}/{len(r.recordings)}: {'yes' if meets[2] else 'NO'}",
+        f"aims: RSS slope {slope_h:+.2f} MB/h < {AIM_RSS_MB_PER_H:g} (95 % interval): "
+        f"{fits.verdict}; 5xx {n5xx} == 0: {'yes' if meets[0] else 'NO'}; "
+        f"recordings verified {verified}/{len(r.recordings)}: {'yes' if meets[1] else 'NO'}",
     ]
     if r.samples_path is not None:
         lines.append(f"samples (JSON): {r.samples_path}")
@@ -411,6 +406,14 @@ def add_soak_args(bench: Any) -> None:
     )
     bench.add_argument("--seed", type=int, default=d.seed, help="--soak: the user's seed")
     bench.add_argument(
+        "--warmup-minutes",
+        type=float,
+        default=d.warmup_s / 60.0,
+        metavar="M",
+        help=f"--soak: minutes left out of the slope fits (default {d.warmup_s / 60:g}; "
+        f"and the first {d.warmup_episodes} episodes)",
+    )
+    bench.add_argument(
         "--server-src",
         default=None,
         metavar="DIR",
@@ -424,5 +427,6 @@ def soak_config_from(args: Any) -> SoakConfig:
         minutes=args.minutes,
         push_every_s=args.push_every,
         seed=args.seed,
+        warmup_s=60.0 * args.warmup_minutes,
         server_src=args.server_src,
     )
