@@ -1,0 +1,295 @@
+"""What each lab episode leaves behind, measured in-process with the real lab (issue 13).
+
+Usage: .venv/bin/python docs/soak/episode_memory.py [--episodes 40] [--warmup 10]
+       [--sim-s 3] [--no-record] [--arenas 2] [--frames 25] [--top 15] [--json out.json]
+
+A paused `Lab` (the real loop thread, commands as the API sends them) is driven episode by
+episode the way `pushlab bench --soak`'s user drives the server: a random method (sometimes
+switched "now", which is a reset), a random push, sometimes a walking velocity, `--sim-s` of
+sim time stepped with StepCommand, then a reset. After each reset, with the loop idle
+(paused) and a full `gc.collect()`, it reads:
+
+- the resident set (RSS) and, from glibc's mallinfo2, the bytes malloc holds in use and free
+  (summed over all arenas) — free bytes held are fragmentation, not live memory;
+- tracemalloc's traced Python heap (started after the warm-up, `--frames` deep);
+- gc.get_objects() counts by type.
+
+At the end: the growth per episode of each (least-squares over the episodes after the
+warm-up, with its standard error), the object types whose count grew, and tracemalloc's
+`compare_to` between the first and last post-warm-up snapshots, by traceback, for the
+allocation sites that grew. RSS minus what malloc and Python hold is native memory outside
+glibc's malloc: rerun's Rust allocator (mimalloc), MuJoCo's mmaps, thread stacks.
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import ctypes
+import gc
+import json
+import random
+import sys
+import time
+import tracemalloc
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT))
+
+import numpy as np  # noqa: E402
+
+from app import malloc  # noqa: E402
+from app.process_stats import process_sample  # noqa: E402
+
+METHODS = ("proposed", "proposed-code", "krause", "instant-cp", "zmp-mpc", "fixed")
+DT_S = 0.0005
+
+
+class _Mallinfo2(ctypes.Structure):
+    _fields_ = [
+        (name, ctypes.c_size_t)
+        for name in (
+            "arena",
+            "ordblks",
+            "smblks",
+            "hblks",
+            "hblkhd",
+            "usmblks",
+            "fsmblks",
+            "uordblks",
+            "fordblks",
+            "keepcost",
+        )
+    ]
+
+
+def mallinfo() -> dict[str, float]:
+    """glibc's heap, all arenas [MB]: in_use (allocated, incl. mmapped chunks), free (held by
+    malloc, not returned to the OS), mmapped (large chunks, given back when freed)."""
+    libc = ctypes.CDLL("libc.so.6")
+    libc.mallinfo2.restype = _Mallinfo2
+    m = libc.mallinfo2()
+    mb = 1.0 / 2**20
+    return {
+        "in_use": (m.uordblks + m.hblkhd) * mb,
+        "free": m.fordblks * mb,
+        "mmapped": m.hblkhd * mb,
+        "heap": m.arena * mb,
+    }
+
+
+def smaps_anon_mb() -> dict[str, float]:
+    """Resident anonymous memory [MB] by kind of mapping: [heap] (the main arena's brk),
+    [stack], and other anonymous mappings (other arenas, mimalloc, mmapped chunks, stacks
+    of threads), from /proc/self/smaps."""
+    out: collections.Counter[str] = collections.Counter()
+    kind = ""
+    with open("/proc/self/smaps") as f:
+        for line in f:
+            head = line.split(maxsplit=6)
+            if not head:
+                continue
+            if "-" in head[0] and len(head) >= 5 and not head[0].endswith(":"):
+                name = head[5].strip() if len(head) > 5 else ""
+                kind = name if name.startswith("[") else ("anon" if not name else "file")
+            elif head[0] == "Rss:":
+                out[kind + ":rss"] += int(head[1]) / 1024.0
+            elif head[0] == "Anonymous:":
+                out[kind] += int(head[1]) / 1024.0
+    return dict(out)
+
+
+def type_counts() -> collections.Counter[str]:
+    """Objects the cyclic GC tracks, by type. The lab freezes its heap at every reset
+    (gc.freeze, app/lab.py settle_heap) and gc.get_objects() skips frozen objects, so this
+    unfreezes, counts and freezes again, as the reset does (the lab is paused and idle)."""
+    gc.unfreeze()
+    gc.collect()
+    counts: collections.Counter[str] = collections.Counter()
+    for obj in gc.get_objects():
+        t = type(obj)
+        counts[f"{t.__module__}.{t.__qualname__}"] += 1
+    gc.freeze()
+    return counts
+
+
+def fit(y: list[float]) -> tuple[float, float]:
+    """Least-squares slope of y against its index, and its standard error."""
+    x = np.arange(len(y), dtype=float)
+    yy = np.asarray(y, dtype=float)
+    if len(y) < 3:
+        return float("nan"), float("nan")
+    a, b = np.polyfit(x, yy, 1)
+    resid = yy - (a * x + b)
+    se = float(np.sqrt(resid @ resid / (len(y) - 2) / ((x - x.mean()) @ (x - x.mean()))))
+    return float(a), se
+
+
+class Driver:
+    """A started, paused lab and the soak user's episode, command by command."""
+
+    def __init__(self, tmp: Path, record: bool, seed: int) -> None:
+        from app.lab import Lab, LabConfig, PlayCommand
+
+        cfg = LabConfig(
+            recordings_dir=str(tmp / "rec"),
+            record=record,
+            max_recordings=20,  # retention runs, as in the soak
+            max_commands_per_s=1e6,
+            max_pushes_per_s=1e6,
+            max_resets_per_s=1e6,
+        )
+        self.lab = Lab(cfg)
+        self.lab.submit(PlayCommand(False))
+        self.lab.start()
+        self.rng = random.Random(seed)
+
+    def submit(self, command: Any) -> dict[str, Any]:
+        ticket = self.lab.submit(command, source="probe")
+        if not ticket.wait(60.0):
+            raise RuntimeError(f"{command} not applied in 60 s")
+        return ticket.result if ticket.error is None else {"error": ticket.error}
+
+    def run(self, seconds: float) -> None:
+        from app.lab import StepCommand
+
+        n = round(seconds / DT_S)
+        session = self.lab.session
+        target = session.ticks + n
+        while n > 0:
+            chunk = min(n, 20000)
+            self.submit(StepCommand(chunk))
+            n -= chunk
+        t0 = time.perf_counter()
+        while session.ticks < target and self.lab.session is session:
+            if time.perf_counter() - t0 > 300:
+                raise RuntimeError("the lab did not step")
+            time.sleep(0.002)
+
+    def episode(self, sim_s: float) -> None:
+        from app.lab import ConfigCommand, PushCommand, ResetCommand, WalkCommand
+
+        r = self.rng
+        if r.random() < 0.5:
+            self.submit(ConfigCommand(method=r.choice(METHODS), dsp_scaler=r.random() < 0.5))
+        if r.random() < 0.4:
+            self.submit(WalkCommand("velocity", vx_mps=r.uniform(-0.1, 0.2)))
+        self.run(0.5 * sim_s)
+        self.submit(
+            PushCommand(
+                r.uniform(50.0, 400.0),
+                r.uniform(0.0, 360.0),
+                r.uniform(0.1, 0.3),
+                timing=r.choice(("now", "ssp")),
+                remaining_fraction=r.uniform(0.2, 0.9),
+            )
+        )
+        self.run(0.5 * sim_s)
+        self.submit(ResetCommand("probe"))
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--episodes", type=int, default=40)
+    p.add_argument("--warmup", type=int, default=10)
+    p.add_argument("--sim-s", type=float, default=3.0)
+    p.add_argument("--no-record", action="store_true")
+    p.add_argument("--arenas", type=int, default=2, help="0: glibc's default")
+    p.add_argument("--frames", type=int, default=25)
+    p.add_argument("--top", type=int, default=15)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--json", default=None)
+    p.add_argument(
+        "--no-trace",
+        action="store_true",
+        help="no tracemalloc (its own bookkeeping is malloc'd: it adds to RSS as traces grow)",
+    )
+    args = p.parse_args(argv)
+    if args.arenas:
+        malloc.limit_arenas(args.arenas)
+    import tempfile
+
+    tmp = Path(tempfile.mkdtemp(prefix="pushlab-episode-memory-"))
+    drv = Driver(tmp, record=not args.no_record, seed=args.seed)
+    rows: list[dict[str, Any]] = []
+    snaps: list[tracemalloc.Snapshot] = []
+    counts0: collections.Counter[str] | None = None
+    counts1: collections.Counter[str] | None = None
+    t_start = time.perf_counter()
+    try:
+        for k in range(args.episodes):
+            if k == args.warmup and not args.no_trace:
+                tracemalloc.start(args.frames)
+            drv.episode(args.sim_s)
+            gc.collect()
+            row: dict[str, Any] = {"episode": drv.lab.state()["episode"]}
+            proc = process_sample()
+            row.update(rss=proc.rss_mb, threads=proc.threads, fds=proc.fds)
+            row.update({f"malloc_{k2}": v for k2, v in mallinfo().items()})
+            anon = smaps_anon_mb()
+            row["anon_other"] = anon.get("anon", 0.0)
+            row["anon_heap"] = anon.get("[heap]", 0.0)
+            row["traced"] = tracemalloc.get_traced_memory()[0] / 2**20 if k >= args.warmup else 0
+            rows.append(row)
+            if k == args.warmup or k == args.episodes - 1:
+                if tracemalloc.is_tracing():
+                    snaps.append(tracemalloc.take_snapshot())
+                if k == args.warmup:
+                    counts0 = type_counts()
+                else:
+                    counts1 = type_counts()
+            print(
+                f"ep {row['episode']:3d}: RSS {row['rss']:7.1f}  malloc in use "
+                f"{row['malloc_in_use']:6.1f} free {row['malloc_free']:6.1f}  anon "
+                f"{row['anon_other']:6.1f} [heap] {row['anon_heap']:6.1f}  traced "
+                f"{row['traced']:6.2f}  threads {row['threads']} fds {row['fds']}",
+                flush=True,
+            )
+    finally:
+        drv.lab.stop()
+    wall = time.perf_counter() - t_start
+    late = rows[args.warmup :]
+    n = len(late)
+    print(
+        f"\n{n} episodes after {args.warmup} of warm-up ({args.sim_s:g} s sim each, record "
+        f"{'off' if args.no_record else 'on'}, arenas {args.arenas or 'default'}), {wall:.0f} s"
+    )
+    print("growth per episode, least squares over the episodes after the warm-up (± SE):")
+    for key in ("rss", "malloc_in_use", "malloc_free", "anon_other", "anon_heap", "traced"):
+        a, se = fit([r[key] for r in late])
+        d = late[-1][key] - late[0][key]
+        print(f"  {key:14s} {1e3 * a:+8.1f} ± {1e3 * se:5.1f} kB/episode   ({d:+.2f} MB in total)")
+    print(f"  threads {late[0]['threads']} -> {late[-1]['threads']}, fds {late[0]['fds']} -> "
+          f"{late[-1]['fds']}")  # fmt: skip
+    if counts0 is not None and counts1 is not None:
+        grew = [(t, counts1[t] - counts0[t]) for t in counts1 if counts1[t] > counts0[t]]
+        grew.sort(key=lambda x: -x[1])
+        print(f"gc objects: {sum(counts0.values())} -> {sum(counts1.values())}; types that grew:")
+        for t, d in grew[: args.top]:
+            print(f"  {d:+6d} {t} ({counts1[t]})")
+    if len(snaps) == 2:
+        filt = [
+            tracemalloc.Filter(False, tracemalloc.__file__),
+            tracemalloc.Filter(False, "<frozen importlib._bootstrap*"),
+            tracemalloc.Filter(False, __file__),  # this probe's own rows and counts
+        ]
+        a_s, b_s = (s.filter_traces(filt) for s in snaps)
+        stats = b_s.compare_to(a_s, "traceback")
+        total = sum(s.size_diff for s in stats)
+        print(f"\ntracemalloc, episode {late[0]['episode']} -> {late[-1]['episode']}: "
+              f"{total / 1024:+.1f} kB net; sites that grew most (by traceback):")  # fmt: skip
+        for s in sorted(stats, key=lambda s: -s.size_diff)[: args.top]:
+            if s.size_diff <= 0:
+                break
+            print(f"  {s.size_diff / 1024:+8.1f} kB {s.count_diff:+6d} blocks")
+            for line in s.traceback.format(limit=6, most_recent_first=True)[:12]:
+                print("      " + line.strip())
+    if args.json:
+        Path(args.json).write_text(json.dumps({"args": vars(args), "rows": rows}, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
