@@ -15,9 +15,10 @@ RSS, the second half), fitted to the samples after `warmup_s` and `warmup_episod
 (start-up allocations are not growth), the aim judged against the interval, not the bare
 slope; threads and fds first, last and max; the lab's RTF at x1 while playing (median and
 5th percentile of its 2 s windows) and the sim time it dropped; every API answer by route
-and status; the floods; the recordings verified. The issue's aims (RSS slope < 5 MB/h at a push every 5 s, no 5xx, every
-recording verifies) are printed beside the figures with their ratios. A benchmark, not a
-test: the machine is shared, so nothing here fails; the report says what it saw.
+and status; the floods; the recordings verified. The issue's aims (RSS slope < 5 MB/h at a
+push every 5 s, no 5xx, every recording verifies) are printed beside the figures. A
+benchmark, not a test: the machine is shared, so nothing here fails; the report says what
+it saw.
 
 `server_src` runs the server from another source tree (e.g. `git archive` of an older commit)
 with this venv, to measure before and after a change with the same user.
