@@ -27,6 +27,7 @@ Usage in a loop (see `app/episode.py`)::
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 import uuid
@@ -152,8 +153,18 @@ _EVENT_LEVELS = {
 }
 
 
+@functools.cache
 def default_blueprint() -> rrb.Blueprint:
-    """The paper's plots on top (CP/ZMP per axis, step location and timing), world + log below."""
+    """The paper's plots on top (CP/ZMP per axis, step location and timing), world + log below.
+
+    Built once per process, so every recording gets the same one. Why: each view and
+    container draws a fresh uuid4 when it is built, and the blueprint is logged under entity
+    paths made of those ids (`view/<id>/...`); rerun interns entity path parts in a global
+    table it never frees (re_string_interner: "the interned strings are never freed"), so a
+    new blueprint per episode left ~20 kB per episode behind in the live lab for good
+    (measured: 80 recordings with a fresh blueprint +22 kB each, with this one +6 kB; 100
+    fresh entity paths per recording +27 kB, the same 100 paths +4 kB). Logging a blueprint
+    does not change it, so sharing it is safe."""
     plots = rrb.Grid(
         rrb.TimeSeriesView(origin="plots/cp/x", name="CP x"),
         rrb.TimeSeriesView(origin="plots/zmp/x", name="ZMP x with bounds"),

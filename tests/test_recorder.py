@@ -245,3 +245,26 @@ def test_closed_recorders_leave_no_rerun_threads_behind(tmp_path: Path) -> None:
         assert rec.error is None
     assert process_sample().threads == before
     _verify(tmp_path / "4.rrd")
+
+
+def _blueprint_paths(path: Path) -> set[str]:
+    from rerun.chunk import RrdReader
+
+    reader = RrdReader(path)
+    (store,) = reader.blueprints()
+    return {chunk.entity_path for chunk in reader.stream(store=store)}
+
+
+def test_every_recording_logs_the_same_blueprint_entity_paths(tmp_path: Path) -> None:
+    """Read back from two files: the blueprint's views and containers are logged under the
+    same ids (`/view/<uuid>`) in every recording of a process. rerun interns entity path
+    parts for good, so fresh ids per episode cost the live lab ~20 kB per episode that never
+    came back (docs/soak/README.md)."""
+    paths = []
+    for i in range(2):
+        rec = EpisodeRecorder(tmp_path / f"{i}.rrd", {"scenario": "stand", "episode": i})
+        rec.close()
+        paths.append(_blueprint_paths(tmp_path / f"{i}.rrd"))
+    views = {p for p in paths[0] if p.startswith(("/view/", "/container/"))}
+    assert len(views) >= 10, paths[0]  # the blueprint is there
+    assert paths[0] == paths[1]

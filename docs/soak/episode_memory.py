@@ -101,6 +101,53 @@ def smaps_anon_mb() -> dict[str, float]:
     return dict(out)
 
 
+def mappings() -> dict[str, tuple[int, float, str]]:
+    """Every mapping of this process: start address -> (size [kB], resident [kB], name)."""
+    out: dict[str, tuple[int, float, str]] = {}
+    key, size, name = "", 0, ""
+    with open("/proc/self/smaps") as f:
+        for line in f:
+            head = line.split(maxsplit=6)
+            if not head:
+                continue
+            if "-" in head[0] and len(head) >= 5 and not head[0].endswith(":"):
+                lo, hi = (int(v, 16) for v in head[0].split("-"))
+                key, size = head[0].split("-")[0], (hi - lo) // 1024
+                name = head[5].strip() if len(head) > 5 else ""
+            elif head[0] == "Rss:":
+                out[key] = (size, float(head[1]), name)
+    return out
+
+
+def kind_of(size_kb: int, name: str) -> str:
+    """A guess at what an anonymous mapping is, from its size (glibc arena heaps are 64 MiB
+    reservations, mimalloc's arena 1 GiB, thread stacks 8 MiB or Rust's 2 MiB + a guard)."""
+    if name:
+        return name
+    mib = size_kb / 1024
+    if 900 <= mib <= 1100:
+        return "anon ~1 GiB (mimalloc arena: rerun)"
+    if 60 <= mib <= 64:
+        return "anon <=64 MiB (a glibc arena heap)"
+    if mib in (8.0, 2.0) or 1.9 < mib < 2.1 or 7.9 < mib < 8.1:
+        return f"anon {mib:.0f} MiB (a thread stack?)"
+    return f"anon {mib:.1f} MiB"
+
+
+def mapping_growth(a: dict[str, tuple[int, float, str]], b: dict[str, tuple[int, float, str]]):
+    """(kind, resident growth [MB], mappings) by kind, from two `mappings()`."""
+    by: dict[str, list[float]] = collections.defaultdict(lambda: [0.0, 0])
+    for key in set(a) | set(b):
+        size, rss_b, name = b.get(key, a.get(key, (0, 0.0, "")))
+        rss_a = a.get(key, (0, 0.0, ""))[1]
+        rss_b = b.get(key, (0, 0.0, ""))[1]
+        if rss_a != rss_b:
+            kind = kind_of(size, name)
+            by[kind][0] += (rss_b - rss_a) / 1024.0
+            by[kind][1] += 1
+    return sorted(((k, v[0], int(v[1])) for k, v in by.items()), key=lambda x: -abs(x[1]))
+
+
 def type_counts() -> collections.Counter[str]:
     """Objects the cyclic GC tracks, by type. The lab freezes its heap at every reset
     (gc.freeze, app/lab.py settle_heap) and gc.get_objects() skips frozen objects, so this
@@ -217,6 +264,8 @@ def main(argv: list[str] | None = None) -> int:
     snaps: list[tracemalloc.Snapshot] = []
     counts0: collections.Counter[str] | None = None
     counts1: collections.Counter[str] | None = None
+    maps0: dict[str, tuple[int, float, str]] = {}
+    maps1: dict[str, tuple[int, float, str]] = {}
     t_start = time.perf_counter()
     try:
         for k in range(args.episodes):
@@ -238,8 +287,10 @@ def main(argv: list[str] | None = None) -> int:
                     snaps.append(tracemalloc.take_snapshot())
                 if k == args.warmup:
                     counts0 = type_counts()
+                    maps0 = mappings()
                 else:
                     counts1 = type_counts()
+                    maps1 = mappings()
             print(
                 f"ep {row['episode']:3d}: RSS {row['rss']:7.1f}  malloc in use "
                 f"{row['malloc_in_use']:6.1f} free {row['malloc_free']:6.1f}  anon "
@@ -263,6 +314,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  {key:14s} {1e3 * a:+8.1f} ± {1e3 * se:5.1f} kB/episode   ({d:+.2f} MB in total)")
     print(f"  threads {late[0]['threads']} -> {late[-1]['threads']}, fds {late[0]['fds']} -> "
           f"{late[-1]['fds']}")  # fmt: skip
+    if maps0 and maps1:
+        print("resident growth by mapping (from /proc/self/smaps), largest first:")
+        for kind, mb, nmaps in mapping_growth(maps0, maps1)[: args.top]:
+            print(f"  {mb:+7.2f} MB in {nmaps:3d} mapping(s): {kind}")
     if counts0 is not None and counts1 is not None:
         grew = [(t, counts1[t] - counts0[t]) for t in counts1 if counts1[t] > counts0[t]]
         grew.sort(key=lambda x: -x[1])
