@@ -43,8 +43,8 @@ from typing import Any
 
 import numpy as np
 
-from app.process_stats import process_sample
-from app.soak_stats import slope_report
+from app.process_stats import MEMORY_KINDS, process_sample, resident_by_kind
+from app.soak_stats import fit_slope_hac, slope_report
 from app.soak_user import ApiClient, SoakUser, UserLog
 
 AIM_RSS_MB_PER_H = 5.0
@@ -93,6 +93,8 @@ class Sample:
     rtf: float | None
     dropped_sim_s: float | None
     playing_at_x1: bool
+    # Resident MB by kind of mapping (app/process_stats.MEMORY_KINDS): which allocator grew.
+    by_kind: dict[str, float] = field(default_factory=dict)
 
 
 @dataclass
@@ -180,6 +182,7 @@ class _Sampler(threading.Thread):
         while not self.stop_event.is_set():
             try:
                 proc = process_sample(self.pid)
+                by_kind = resident_by_kind(self.pid)
             except OSError:
                 return  # the server is gone
             status, state = self.client.json("GET", "/api/state")
@@ -194,6 +197,7 @@ class _Sampler(threading.Thread):
                     rtf=state.get("realtime_factor"),
                     dropped_sim_s=state.get("dropped_sim_s"),
                     playing_at_x1=bool(state.get("playing")) and state.get("speed") == 1.0,
+                    by_kind=by_kind,
                 )
             )
             self.stop_event.wait(self.period_s)
@@ -260,6 +264,12 @@ def run_soak(cfg: SoakConfig) -> SoakResult:
     return result
 
 
+def _kind_slope(t: np.ndarray, s: list[Sample], keep: np.ndarray, kind: str, every_s: float) -> str:
+    y = np.array([x.by_kind.get(kind, 0.0) for x in s])
+    f = fit_slope_hac(t[keep] / 3600.0, y[keep], max(1, round(120.0 / every_s)))
+    return f"{f.slope:+7.1f} ± {f.se:5.1f} MB/h"
+
+
 def soak_report(r: SoakResult) -> str:
     """The figures of one soak run, and the issue's aims beside them."""
     cfg = r.config
@@ -300,6 +310,14 @@ def soak_report(r: SoakResult) -> str:
         f"  per episode: {fits.per_episode.text('MB/episode', 3)}",
         f"  aim < {AIM_RSS_MB_PER_H:g} MB/h: {fits.verdict.upper()} ({fits.why}; ratio of the "
         f"fit to the aim {slope_h / AIM_RSS_MB_PER_H:.2f})",
+        "  by kind of mapping (/proc/PID/smaps), end of warm-up -> last sample, and slope:",
+        *(
+            f"    {s[first_late].by_kind.get(kind, 0.0):7.1f} -> "
+            f"{s[-1].by_kind.get(kind, 0.0):7.1f} MB, "
+            f"{_kind_slope(t, s, late, kind, cfg.sample_every_s)}: {kind}"
+            for kind in MEMORY_KINDS
+            if s[-1].by_kind
+        ),
         "  by minute (RSS at the first sample of each, episode): "
         + ", ".join(
             f"{x.wall_s / 60:.0f}: {x.rss_mb:.0f} (ep {x.episode})"

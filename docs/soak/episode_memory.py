@@ -41,7 +41,7 @@ sys.path.insert(0, str(ROOT))
 import numpy as np  # noqa: E402
 
 from app import malloc  # noqa: E402
-from app.process_stats import process_sample  # noqa: E402
+from app.process_stats import MEMORY_KINDS, process_sample, resident_by_kind  # noqa: E402
 
 METHODS = ("proposed", "proposed-code", "krause", "instant-cp", "zmp-mpc", "fixed")
 DT_S = 0.0005
@@ -80,74 +80,6 @@ def mallinfo() -> dict[str, float]:
     }
 
 
-def smaps_anon_mb() -> dict[str, float]:
-    """Resident anonymous memory [MB] by kind of mapping: [heap] (the main arena's brk),
-    [stack], and other anonymous mappings (other arenas, mimalloc, mmapped chunks, stacks
-    of threads), from /proc/self/smaps."""
-    out: collections.Counter[str] = collections.Counter()
-    kind = ""
-    with open("/proc/self/smaps") as f:
-        for line in f:
-            head = line.split(maxsplit=6)
-            if not head:
-                continue
-            if "-" in head[0] and len(head) >= 5 and not head[0].endswith(":"):
-                name = head[5].strip() if len(head) > 5 else ""
-                kind = name if name.startswith("[") else ("anon" if not name else "file")
-            elif head[0] == "Rss:":
-                out[kind + ":rss"] += int(head[1]) / 1024.0
-            elif head[0] == "Anonymous:":
-                out[kind] += int(head[1]) / 1024.0
-    return dict(out)
-
-
-def mappings() -> dict[str, tuple[int, float, str]]:
-    """Every mapping of this process: start address -> (size [kB], resident [kB], name)."""
-    out: dict[str, tuple[int, float, str]] = {}
-    key, size, name = "", 0, ""
-    with open("/proc/self/smaps") as f:
-        for line in f:
-            head = line.split(maxsplit=6)
-            if not head:
-                continue
-            if "-" in head[0] and len(head) >= 5 and not head[0].endswith(":"):
-                lo, hi = (int(v, 16) for v in head[0].split("-"))
-                key, size = head[0].split("-")[0], (hi - lo) // 1024
-                name = head[5].strip() if len(head) > 5 else ""
-            elif head[0] == "Rss:":
-                out[key] = (size, float(head[1]), name)
-    return out
-
-
-def kind_of(size_kb: int, name: str) -> str:
-    """A guess at what an anonymous mapping is, from its size (glibc arena heaps are 64 MiB
-    reservations, mimalloc's arena 1 GiB, thread stacks 8 MiB or Rust's 2 MiB + a guard)."""
-    if name:
-        return name
-    mib = size_kb / 1024
-    if 900 <= mib <= 1100:
-        return "anon ~1 GiB (mimalloc arena: rerun)"
-    if 60 <= mib <= 64:
-        return "anon <=64 MiB (a glibc arena heap)"
-    if mib in (8.0, 2.0) or 1.9 < mib < 2.1 or 7.9 < mib < 8.1:
-        return f"anon {mib:.0f} MiB (a thread stack?)"
-    return f"anon {mib:.1f} MiB"
-
-
-def mapping_growth(a: dict[str, tuple[int, float, str]], b: dict[str, tuple[int, float, str]]):
-    """(kind, resident growth [MB], mappings) by kind, from two `mappings()`."""
-    by: dict[str, list[float]] = collections.defaultdict(lambda: [0.0, 0])
-    for key in set(a) | set(b):
-        size, rss_b, name = b.get(key, a.get(key, (0, 0.0, "")))
-        rss_a = a.get(key, (0, 0.0, ""))[1]
-        rss_b = b.get(key, (0, 0.0, ""))[1]
-        if rss_a != rss_b:
-            kind = kind_of(size, name)
-            by[kind][0] += (rss_b - rss_a) / 1024.0
-            by[kind][1] += 1
-    return sorted(((k, v[0], int(v[1])) for k, v in by.items()), key=lambda x: -abs(x[1]))
-
-
 def type_counts() -> collections.Counter[str]:
     """Objects the cyclic GC tracks, by type. The lab freezes its heap at every reset
     (gc.freeze, app/lab.py settle_heap) and gc.get_objects() skips frozen objects, so this
@@ -158,8 +90,28 @@ def type_counts() -> collections.Counter[str]:
     for obj in gc.get_objects():
         t = type(obj)
         counts[f"{t.__module__}.{t.__qualname__}"] += 1
+        if isinstance(obj, dict):  # dicts also by their first keys, to tell them apart
+            keys = sorted(map(str, list(obj)[:200]))[:4]
+            counts[f"  dict with keys {keys}{'...' if len(obj) > 4 else ''}"] += 1
     gc.freeze()
     return counts
+
+
+def largest_containers(n: int) -> list[tuple[int, str]]:
+    """The n largest dicts / lists / sets / tuples the GC tracks (frozen ones too), each
+    with a hint of what refers to it."""
+    gc.unfreeze()
+    objs = [o for o in gc.get_objects() if isinstance(o, dict | list | set | tuple)]
+    big = sorted(objs, key=sys.getsizeof, reverse=True)[:n]
+    out = []
+    for o in big:
+        owners = [type(r).__qualname__ for r in gc.get_referrers(o) if r is not objs][:3]
+        head = repr(next(iter(o)))[:60] if len(o) else ""
+        out.append((sys.getsizeof(o), f"{type(o).__name__} of {len(o)} (first {head}; "
+                    f"referred to by {', '.join(owners)})"))  # fmt: skip
+    del objs, big
+    gc.freeze()
+    return out
 
 
 def fit(y: list[float]) -> tuple[float, float]:
@@ -215,7 +167,7 @@ class Driver:
                 raise RuntimeError("the lab did not step")
             time.sleep(0.002)
 
-    def episode(self, sim_s: float) -> None:
+    def episode(self, sim_s: float) -> dict[str, Any]:
         from app.lab import ConfigCommand, PushCommand, ResetCommand, WalkCommand
 
         r = self.rng
@@ -234,7 +186,13 @@ class Driver:
             )
         )
         self.run(0.5 * sim_s)
+        state = self.lab.state()
         self.submit(ResetCommand("probe"))
+        return {
+            "method": state["settings"]["method"],
+            "fallen": state["fallen"],
+            "mpc_failures": state["mpc_failures"],
+        }
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -249,6 +207,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", default=None)
     p.add_argument(
+        "--release-arrow",
+        action="store_true",
+        help="after each reset, pyarrow.default_memory_pool().release_unused() (an experiment)",
+    )
+    p.add_argument(
         "--no-trace",
         action="store_true",
         help="no tracemalloc (its own bookkeeping is malloc'd: it adds to RSS as traces grow)",
@@ -260,26 +223,31 @@ def main(argv: list[str] | None = None) -> int:
 
     tmp = Path(tempfile.mkdtemp(prefix="pushlab-episode-memory-"))
     drv = Driver(tmp, record=not args.no_record, seed=args.seed)
+    try:
+        import pyarrow
+
+        arrow_pool: Any = pyarrow.default_memory_pool()
+    except ImportError:
+        arrow_pool = None
     rows: list[dict[str, Any]] = []
     snaps: list[tracemalloc.Snapshot] = []
     counts0: collections.Counter[str] | None = None
     counts1: collections.Counter[str] | None = None
-    maps0: dict[str, tuple[int, float, str]] = {}
-    maps1: dict[str, tuple[int, float, str]] = {}
     t_start = time.perf_counter()
     try:
         for k in range(args.episodes):
             if k == args.warmup and not args.no_trace:
                 tracemalloc.start(args.frames)
-            drv.episode(args.sim_s)
+            what = drv.episode(args.sim_s)
+            if args.release_arrow and arrow_pool is not None:
+                arrow_pool.release_unused()
             gc.collect()
-            row: dict[str, Any] = {"episode": drv.lab.state()["episode"]}
+            row: dict[str, Any] = {"episode": drv.lab.state()["episode"], **what}
             proc = process_sample()
             row.update(rss=proc.rss_mb, threads=proc.threads, fds=proc.fds)
             row.update({f"malloc_{k2}": v for k2, v in mallinfo().items()})
-            anon = smaps_anon_mb()
-            row["anon_other"] = anon.get("anon", 0.0)
-            row["anon_heap"] = anon.get("[heap]", 0.0)
+            row.update(resident_by_kind())
+            row["arrow"] = arrow_pool.bytes_allocated() / 2**20 if arrow_pool else 0.0
             row["traced"] = tracemalloc.get_traced_memory()[0] / 2**20 if k >= args.warmup else 0
             rows.append(row)
             if k == args.warmup or k == args.episodes - 1:
@@ -287,15 +255,13 @@ def main(argv: list[str] | None = None) -> int:
                     snaps.append(tracemalloc.take_snapshot())
                 if k == args.warmup:
                     counts0 = type_counts()
-                    maps0 = mappings()
                 else:
                     counts1 = type_counts()
-                    maps1 = mappings()
             print(
                 f"ep {row['episode']:3d}: RSS {row['rss']:7.1f}  malloc in use "
-                f"{row['malloc_in_use']:6.1f} free {row['malloc_free']:6.1f}  anon "
-                f"{row['anon_other']:6.1f} [heap] {row['anon_heap']:6.1f}  traced "
-                f"{row['traced']:6.2f}  threads {row['threads']} fds {row['fds']}",
+                f"{row['malloc_in_use']:6.1f}  arrow pool {row['arrow']:5.2f}  traced "
+                f"{row['traced']:6.2f}  threads {row['threads']} fds {row['fds']}  resident by "
+                "kind " + " ".join(f"{row[kind]:.1f}" for kind in MEMORY_KINDS) + f"  ({what})",
                 flush=True,
             )
     finally:
@@ -308,16 +274,12 @@ def main(argv: list[str] | None = None) -> int:
         f"{'off' if args.no_record else 'on'}, arenas {args.arenas or 'default'}), {wall:.0f} s"
     )
     print("growth per episode, least squares over the episodes after the warm-up (± SE):")
-    for key in ("rss", "malloc_in_use", "malloc_free", "anon_other", "anon_heap", "traced"):
+    for key in ("rss", "malloc_in_use", "malloc_free", "arrow", "traced", *MEMORY_KINDS):
         a, se = fit([r[key] for r in late])
         d = late[-1][key] - late[0][key]
-        print(f"  {key:14s} {1e3 * a:+8.1f} ± {1e3 * se:5.1f} kB/episode   ({d:+.2f} MB in total)")
+        print(f"  {1e3 * a:+8.1f} ± {1e3 * se:5.1f} kB/episode ({d:+6.2f} MB in all): {key}")
     print(f"  threads {late[0]['threads']} -> {late[-1]['threads']}, fds {late[0]['fds']} -> "
           f"{late[-1]['fds']}")  # fmt: skip
-    if maps0 and maps1:
-        print("resident growth by mapping (from /proc/self/smaps), largest first:")
-        for kind, mb, nmaps in mapping_growth(maps0, maps1)[: args.top]:
-            print(f"  {mb:+7.2f} MB in {nmaps:3d} mapping(s): {kind}")
     if counts0 is not None and counts1 is not None:
         grew = [(t, counts1[t] - counts0[t]) for t in counts1 if counts1[t] > counts0[t]]
         grew.sort(key=lambda x: -x[1])
@@ -341,6 +303,9 @@ def main(argv: list[str] | None = None) -> int:
             print(f"  {s.size_diff / 1024:+8.1f} kB {s.count_diff:+6d} blocks")
             for line in s.traceback.format(limit=6, most_recent_first=True)[:12]:
                 print("      " + line.strip())
+    print("largest containers alive at the end (sys.getsizeof, GC-tracked objects):")
+    for size, desc in largest_containers(5):
+        print(f"  {size / 1024:8.1f} kB {desc}")
     if args.json:
         Path(args.json).write_text(json.dumps({"args": vars(args), "rows": rows}, indent=1))
     return 0
