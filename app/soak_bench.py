@@ -286,8 +286,13 @@ def soak_report(r: SoakResult) -> str:
     rss = np.array([x.rss_mb for x in s])
     ep_all = np.array([x.episode or 0 for x in s])
     late = (t >= cfg.warmup_s) & (ep_all >= cfg.warmup_episodes)
+    warm_why = (
+        f">= {cfg.warmup_s:g} s and episode >= {cfg.warmup_episodes}: start-up allocations are "
+        "not growth"
+    )
     if late.sum() < 3:  # a short run: fit the second half
         late = t >= float(t[-1]) / 2
+        warm_why = "a run too short for the warm-up: its first half"
     warm_s = float(t[int(np.argmax(late))])
     fits = slope_report(t, rss, ep_all, late, cfg.sample_every_s, AIM_RSS_MB_PER_H)
     slope_h = fits.all_samples.slope
@@ -300,8 +305,7 @@ def soak_report(r: SoakResult) -> str:
         f"{cfg.sample_every_s:g} s over {t[-1] / 60:.1f} min, {episodes} episodes:",
         f"  first {rss[0]:.1f}, at {t[first_late]:.0f} s (end of warm-up) "
         f"{rss[first_late]:.1f}, last {rss[-1]:.1f}, min {rss.min():.1f}, max {rss.max():.1f}",
-        f"  warm-up left out of the fits: the first {warm_s:.0f} s (>= {cfg.warmup_s:g} s and "
-        f"episode >= {cfg.warmup_episodes}: start-up allocations are not growth); "
+        f"  warm-up left out of the fits: the first {warm_s:.0f} s ({warm_why}); "
         f"{late.sum()} samples fitted, {eps_h:.0f} episodes per hour after it",
         f"  slope, all samples (Newey-West SE over 120 s): "
         f"{fits.all_samples.text('MB/h')} (plain SE {fits.all_samples.se_ols:.2f})",
