@@ -6,6 +6,9 @@ rerun's registry after close, and the blueprint stream `send_blueprint` makes, k
 its memory sink) — 4 threads and ~1.6 MB of RSS per episode in `pushlab serve`, none of it
 visible to tracemalloc (Rust memory: 0.05 MB of Python heap over 15 episodes) or to
 gc.get_objects() (no type grew). The heap freeze at reset kept nothing (recording off: flat).
+Then a fresh blueprint per episode: its new view ids are entity paths rerun interns for good
+(~20 kB per episode; app/recorder.py `default_blueprint`). What is left is measured in
+docs/soak/README.md (docs/soak/episode_memory.py).
 """
 
 from __future__ import annotations
@@ -18,14 +21,22 @@ from conftest import wait_for
 
 from app.lab import Lab, LabConfig, PushCommand, ResetCommand
 from app.process_stats import process_sample
+from app.soak_stats import fit_slope
 
 WARMUP_EPISODES = 10
 EPISODES = 30
-# Measured here, 25 episodes after the first 5 (0.3 s of sim time and one push each):
-# with the fix +0.4 to +1.7 MB and 0 threads; without it (either stream leaked) +2 threads
-# per episode and ~+40 MB. The margin leaves room for allocator noise, not for a leak.
-RSS_MARGIN_MB = 15.0
-PYTHON_HEAP_MARGIN_MB = 5.0
+# Measured with this test on the shared 2 cores, 20 episodes after the first 10 (0.3 s of
+# sim time and one push each), 3 runs: RSS +2.4, -0.4, +1.6 MB (fit +65 ± 25, -124 ± 87,
+# +73 ± 28 kB/episode), 0 threads, Python heap +0.29 MB each time (the current episode's
+# Session and the loop's full timing deques, allocated after tracing began: an offset, not
+# growth). Leaks injected on purpose at the top of Lab._reset, each failing: the old Session
+# kept (RSS +177 MB, Python heap +6.1 MB), 300 kB malloc'd and touched but never freed (RSS
+# +9.4 MB, Python heap +0.31: only the RSS bound sees it), 300 kB of Python bytes kept (RSS
+# +7.0 MB, Python heap +6.1 MB). The RSS margin is twice the largest growth seen without a
+# leak (allocators grow in steps of ~2 MB when a heap or arena grows), and below what a leak
+# of 0.3 MB per episode gave (~130 MB/h at the soak's 430 episodes per hour).
+RSS_MARGIN_MB = 5.0
+PYTHON_HEAP_MARGIN_MB = 1.5
 
 
 def _episode(lab: Lab, k: int) -> None:
@@ -42,6 +53,7 @@ def test_thirty_episodes_leave_no_threads_and_no_memory_behind(tmp_path):
     # Resets as fast as the loop allows: the test is about what they leave, not their rate.
     lab = Lab(LabConfig(recordings_dir=str(tmp_path / "rec"), max_resets_per_s=100.0))
     lab.start()
+    rss: list[float] = []
     try:
         for k in range(WARMUP_EPISODES):
             _episode(lab, k)
@@ -50,6 +62,7 @@ def test_thirty_episodes_leave_no_threads_and_no_memory_behind(tmp_path):
         tracemalloc.start()  # Python allocations from here on that are still alive at the end
         for k in range(WARMUP_EPISODES, EPISODES):
             _episode(lab, k)
+            rss.append(process_sample().rss_mb)
         gc.collect()
         python_heap_mb = tracemalloc.get_traced_memory()[0] / 2**20
         tracemalloc.stop()
@@ -59,18 +72,20 @@ def test_thirty_episodes_leave_no_threads_and_no_memory_behind(tmp_path):
         tracemalloc.stop()
         lab.stop()
     growth = last.rss_mb - warm.rss_mb
+    slope = fit_slope(range(len(rss)), rss)
     print(
         f"\n{EPISODES - WARMUP_EPISODES} episodes after {WARMUP_EPISODES}: RSS "
-        f"{warm.rss_mb:.1f} -> {last.rss_mb:.1f} MB ({growth:+.1f}), Python heap "
+        f"{warm.rss_mb:.1f} -> {last.rss_mb:.1f} MB ({growth:+.1f}; fit "
+        f"{1e3 * slope.slope:+.0f} ± {1e3 * slope.se:.0f} kB/episode), Python heap "
         f"{python_heap_mb:+.2f} MB, threads {warm.threads} -> {last.threads}, fds {warm.fds} "
         f"-> {last.fds}"
     )
-    assert python_heap_mb < PYTHON_HEAP_MARGIN_MB
     assert episode == EPISODES + 1
+    assert len(list((tmp_path / "rec").glob("*.rrd"))) == EPISODES + 1
     assert last.threads == warm.threads, "an episode left threads behind (a rerun stream?)"
     assert last.fds <= warm.fds, "an episode left files open"
-    assert growth < RSS_MARGIN_MB
-    assert len(list((tmp_path / "rec").glob("*.rrd"))) == EPISODES + 1
+    assert python_heap_mb < PYTHON_HEAP_MARGIN_MB, "Python objects kept from episode to episode"
+    assert growth < RSS_MARGIN_MB, f"RSS by episode after the warm-up: {rss}"
 
 
 def test_a_long_episode_continues_in_new_files_each_complete(tmp_path):
