@@ -408,14 +408,21 @@ def test_push_flood_is_refused_with_429_beyond_the_rate_and_the_loop_runs_on(tmp
     offered) at a real `pushlab serve`. Beyond LabConfig.max_pushes_per_s (20/s, burst 20)
     each gets a 429 with Retry-After and the rate in its message; what got through is within
     what the bucket allows; no 5xx; the simulation holds only the pushes still to act; the
-    loop runs on. (Its real-time factor over the flood is printed: timing is a benchmark's
-    business, `pushlab bench --soak`.)"""
+    loop runs on and keeps the pace it had just before the flood: its real-time factor over
+    the flood is at least 85 % of the one over the 3 s before it, measured the same way on
+    the same (shared) machine, so what other jobs take is in both. (Before pushes over the
+    rate were refused ahead of FastAPI, a flood from 4 connections dropped it to 0.6-0.8;
+    `pushlab bench --soak` measures 0.98-1.02 over its floods.)"""
     proc, base = start_serve(tmp_path)
     port = int(base.rsplit(":", 1)[1])
     try:
         from app.soak_user import ApiClient
 
+        _, sb, _ = call(base, "GET", "/api/state")
+        wb = time.monotonic()
+        time.sleep(3.0)
         _, s0, _ = call(base, "GET", "/api/state")
+        rtf_before = (s0["sim_total_s"] - sb["sim_total_s"]) / (time.monotonic() - wb)
         clients = [ApiClient("127.0.0.1", port) for _ in range(40)]
         details: list[str] = []
         retry_after: set[str] = set()
@@ -444,8 +451,12 @@ def test_push_flood_is_refused_with_429_beyond_the_rate_and_the_loop_runs_on(tmp
                 answers[code] = answers.get(code, 0) + n
         offered = sum(answers.values()) / (w1 - w0)
         rtf = (s1["sim_total_s"] - s0["sim_total_s"]) / (w1 - w0)
-        print(f"\nflood: {answers} in {w1 - w0:.2f} s ({offered:.0f}/s); lab RTF over it {rtf:.3f}")
+        print(
+            f"\nflood: {answers} in {w1 - w0:.2f} s ({offered:.0f}/s); lab RTF over it "
+            f"{rtf:.3f}, over the 3 s before it {rtf_before:.3f}"
+        )
         assert offered > 100.0  # hundreds per second
+        assert rtf >= 0.85 * rtf_before, (rtf, rtf_before)
         assert set(answers) == {"202", "429"}, answers
         assert answers["202"] <= 20.0 + 20.0 * (w1 - w0) + 1
         assert answers["429"] > answers["202"]
