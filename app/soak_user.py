@@ -28,6 +28,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
+from controller.footsteps import StepLimits
+
 METHODS = ("proposed", "proposed-code", "krause", "instant-cp", "zmp-mpc", "fixed")
 # Bad requests and the answers they must get (422: validation; 404: not ours; 405: no such
 # method on the route).
@@ -253,10 +255,14 @@ class SoakUser:
         elif name == "walk_in_place":
             config({"walking": {"mode": "in_place"}})()
         elif name == "walk_velocity":
+            # Within the advertised walking limits (StepLimits; bad values are the bad-request
+            # list's job). The soaks in docs/soak drew from the older, wider ranges: ~64 % of
+            # their velocity commands were refused with a 422.
+            lim = StepLimits()
             vel = {
                 "mode": "velocity",
-                "vx_mps": round(rng.uniform(-0.2, 0.3), 2),
-                "vy_mps": round(rng.uniform(-0.1, 0.1), 2),
+                "vx_mps": round(rng.uniform(lim.min_vx_mps, lim.max_vx_mps), 2),
+                "vy_mps": round(rng.uniform(-lim.max_vy_mps, lim.max_vy_mps), 2),
                 "yaw_rate_radps": round(rng.uniform(-0.2, 0.2), 2),
             }
             config({"walking": vel})()
