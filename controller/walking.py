@@ -212,8 +212,9 @@ class WalkingController:
         self._com_height = com_height_m
         self.omega = 0.0
         self._v_com_f = (0.0, 0.0)
-        self._l_prev: tuple[float, float] | None = None  # angular momentum, last tick
-        self._l_side: str | None = None  # the leg it was of
+        # the swing leg's angular momentum at the last tick (None in double support: the
+        # swing side only changes through one, so the difference never spans two legs)
+        self._l_prev: tuple[float, float] | None = None
         self._ldot_f = (0.0, 0.0)  # its rate, low-passed [N m]
         self._alpha_ldot = min(
             1.0,
@@ -303,12 +304,11 @@ class WalkingController:
             self._ldot_f = (fx - a * fx, fy - a * fy)
             return
         lx, ly = self.robot.leg_angular_momentum_xy(swing_side)
-        if self._l_prev is not None and self._l_side == swing_side:
+        if self._l_prev is not None:
             dt = self.config.dt_s * self.config.wholebody_every_ticks
             px, py = self._l_prev
             self._ldot_f = (fx + a * ((lx - px) / dt - fx), fy + a * ((ly - py) / dt - fy))
         self._l_prev = (lx, ly)
-        self._l_side = swing_side
 
     # -- feet --------------------------------------------------------------------------------
     # A foot is planned by its sole centre on the ground (the ZMP reference sits there).
