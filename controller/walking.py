@@ -615,15 +615,26 @@ class WalkingController:
                         # held leg reaches for; measured in Fig. 3(a): 1.6 cm apart.)
                         self.landings[self._late_landing[0]] = self._feet_xy[side]
                         self._late_landing = None
+                    ankle_p, ankle_r = ankle_pose_for_sole_floats(sx, sy, 0.0, syaw)
+                    q_now = leg_ik_floats(side, pelvis_pos, pelvis_rot, ankle_p, ankle_r)
+                    if refresh_ff:
+                        ahead = (pelvis_pos[0] + h * pvx, pelvis_pos[1] + h * pvy, pelvis_pos[2])
+                        q_next = leg_ik_floats(side, ahead, pelvis_rot, ankle_p, ankle_r)
                 else:
                     sx, sy, syaw = self._stance_hold.get(
                         side, (*self._feet_xy[side].tolist(), self._foot_yaw(side))
                     )
-                ankle_p, ankle_r = ankle_pose_for_sole_floats(sx, sy, 0.0, syaw)
-                q_now = leg_ik_floats(side, pelvis_pos, pelvis_rot, ankle_p, ankle_r)
-                if refresh_ff:
-                    ahead = (pelvis_pos[0] + h * pvx, pelvis_pos[1] + h * pvy, pelvis_pos[2])
-                    q_next = leg_ik_floats(side, ahead, pelvis_rot, ankle_p, ankle_r)
+                    # A foot in the air is placed from the *measured* pelvis, as the swing
+                    # foot is: a leg solved from the commanded (level) pelvis swings with
+                    # the pelvis' real tilt. After a wide side step the pelvis rolls 2.6°,
+                    # and that lifted the landed foot 1 cm and slid it 3 cm inward through
+                    # the whole double support (it touched down 0.15 s late, at the next
+                    # step's start, and the other foot left the floor at once).
+                    ankle_p, ankle_r = ankle_pose_for_sole_floats(sx, sy, 0.0, syaw)
+                    q_now = leg_ik_floats(side, pelvis_meas_pos, pelvis_meas_rot, ankle_p, ankle_r)
+                    if refresh_ff:
+                        pel_p, pel_r = self._pelvis_ahead(pelvis_meas_pos, pelvis_meas_rot, h)
+                        q_next = leg_ik_floats(side, pel_p, pel_r, ankle_p, ankle_r)
             q_ref[lo : lo + 6] = q_now
             # Joint velocity feed-forward along the planned motion: damping toward zero velocity
             # (the authors' −Kd q̇) lags a 0.6 s swing by ~1.5 cm and the sway by ~0.1 s.
