@@ -7,8 +7,8 @@ left), bisected on [0, 800] N to 40 N (8 N s): the cap, then 5 halvings. What is
 - the bracket is true: the survived force is survived and the failed one is not, re-run from
   t = 0 without forking (a separate code path from the forked trials the bisection used);
 - it agrees with the finer measurement of tests/test_methods_separate.py (2 N s resolution,
-  2026-12-17: fixed 55.0 / 56.2 N s, proposed 76.2 / 77.5 N s): a regression pin, beside the
-  independent re-run above;
+  2026-12-17 after the in-air stance foot fix: fixed 56.2 / 57.5 N s, proposed 80.0 / 81.2
+  N s): a regression pin, beside the independent re-run above;
 - the CLI prints those numbers as a table, best first, impulse = force x 0.2 s.
 """
 
@@ -29,7 +29,7 @@ from tests.helpers import ROOT
 
 DIRECTION, REMAINING, CAP_N, RESOLUTION_N = 270.0, 0.7, 800.0, 40.0
 # (survived, failed) impulses [N s] measured at 2 N s resolution (see the module docstring).
-MEASURED_NS = {"fixed": (55.0, 56.2), "proposed": (76.2, 77.5)}
+MEASURED_NS = {"fixed": (56.2, 57.5), "proposed": (80.0, 81.2)}
 
 
 def _job(method: str) -> CompareJob:

@@ -3,12 +3,12 @@ steps out of it.
 
 The push is the paper's Fig. 3(a) case made harder: 340 N for 0.2 s (68 N s) toward −x
 (θ = 270°) at 70 % of step 4's SSP left, walking in place. The force comes from a measurement,
-`pushlab compare --direction 270 --remaining 0.7 --resolution-ns 2` (2026-12-17, main 46995d2):
-`fixed` endures 55.0 N s and falls at 56.2; the stepping methods endure 76.2 (proposed),
-80.0 (proposed-code, zmp-mpc) and 85.0 N s (krause, instant-cp). 68 N s sits 21 % above
-the first and 11 % below the lowest of the others, so neither side rests on a bisection
-step. (2026-12-15, before the swing leg's L̇ in the contact feed-forward: 81.2, 86.2, 86.2,
-91.2 N s.)
+`pushlab compare --direction 270 --remaining 0.7 --resolution-ns 2` (2026-12-17, main e2b636c):
+`fixed` endures 56.2 N s and falls at 57.5; the stepping methods endure 80.0 (proposed),
+85.0 (zmp-mpc), 86.2 (proposed-code), 90.0 (instant-cp) and 91.2 N s (krause). 68 N s sits
+18 % above the first and 15 % below the lowest of the others, so neither side rests on a
+bisection step. (Before the in-air stance foot was placed from the measured pelvis: 55.0,
+and 76.2 / 80.0 / 80.0 / 85.0 / 85.0 N s.)
 (tests/test_methods.py's 60 N push from behind is survived by `fixed` too.)
 """
 
