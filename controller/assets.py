@@ -1,5 +1,5 @@
 """Where the robot's data files are: the MuJoCo model (``models/``). Everything that opens
-one of them takes its path from here (the landing page's folder: app/assets.py).
+one of them takes its path from here (the landing page's folder: app/lab/assets.py).
 
 In the repository ``models/`` is a top-level folder (beside this package, which is how an
 editable install and ``PYTHONPATH=checkout`` see it). A wheel (``pip install .`` without

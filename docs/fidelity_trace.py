@@ -12,9 +12,9 @@ from __future__ import annotations
 import dataclasses
 import sys
 
-from app.overrides import parse_overrides
-from app.pushes import Push
-from app.session import Session, SessionConfig, paper_push_start_s
+from app.core.overrides import parse_overrides
+from app.core.pushes import Push
+from app.core.session import Session, SessionConfig, paper_push_start_s
 
 
 def main(argv: list[str]) -> None:

@@ -12,7 +12,7 @@ fi
 
 # Browser tests drive a system Chromium (Playwright cannot download its own browser here):
 # $PUSHLAB_CHROMIUM, else chromium / chromium-browser on PATH, else /usr/bin/chromium
-# (app/browser.py). Without one they fail, never skip; so find it or install it up front.
+# (app/bench/browser.py). Without one they fail, never skip; so find it or install it up front.
 have_chromium() {
   if [ -n "${PUSHLAB_CHROMIUM:-}" ]; then [ -x "$PUSHLAB_CHROMIUM" ]; return; fi
   command -v chromium >/dev/null 2>&1 || command -v chromium-browser >/dev/null 2>&1 \

@@ -17,8 +17,8 @@ from typing import Any
 import pytest
 import uvicorn
 
-from app.api import create_app
-from app.lab import Lab, LabConfig
+from app.lab.api import create_app
+from app.lab.loop import Lab, LabConfig
 from tests.helpers import ROOT, free_port
 
 
@@ -204,7 +204,16 @@ def test_serve_process_exits_0_on_sigterm_with_a_complete_recording(tmp_path):
     rec = tmp_path / "rec"
     port, viser_port = free_port(), free_port()
     proc = subprocess.Popen(
-        [sys.executable, "-m", "app.serve", "--port", str(port), "--viser-port", str(viser_port)]
+        [
+            sys.executable,
+            "-m",
+            "app.cli",
+            "serve",
+            "--port",
+            str(port),
+            "--viser-port",
+            str(viser_port),
+        ]
         + ["--recordings", str(rec)],
         cwd=ROOT,
         stdout=subprocess.PIPE,

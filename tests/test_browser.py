@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from app.browser import HOW_TO_INSTALL, find_chromium, launch_chromium
+from app.bench.browser import HOW_TO_INSTALL, find_chromium, launch_chromium
 from tests.helpers import free_port, wait_for
 
 # Chromium and the live lab for ~25 s: out of the fast loop (pytest -m "not slow").
@@ -43,9 +43,9 @@ def lab_stack(tmp_path_factory):
     """Lab + viser UI + FastAPI in this process, as `pushlab serve` runs them."""
     import uvicorn
 
-    from app.api import create_app
-    from app.lab import Lab, LabConfig
-    from app.ui import LabUi
+    from app.lab.api import create_app
+    from app.lab.loop import Lab, LabConfig
+    from app.lab.ui import LabUi
 
     lab = Lab(LabConfig(recordings_dir=str(tmp_path_factory.mktemp("rec"))))
     lab.start()

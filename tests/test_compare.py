@@ -21,10 +21,10 @@ from concurrent.futures import ProcessPoolExecutor
 
 import pytest
 
+from app.batch.compare import PUSH_DURATION_S, CompareJob, format_table, run_job
+from app.batch.thresholds import Bisection, PushTrial, survives
 from app.cli import main
-from app.compare import PUSH_DURATION_S, CompareJob, format_table, run_job
-from app.session import SessionConfig
-from app.thresholds import Bisection, PushTrial, survives
+from app.core.session import SessionConfig
 from tests.helpers import ROOT
 
 DIRECTION, REMAINING, CAP_N, RESOLUTION_N = 270.0, 0.7, 800.0, 40.0

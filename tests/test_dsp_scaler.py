@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from app.session import SessionConfig
+from app.core.session import SessionConfig
 from controller.dsp_scaler import (
     DspScaler,
     DspScalerConfig,

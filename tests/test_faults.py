@@ -28,10 +28,10 @@ from typing import Any
 import pytest
 import uvicorn
 
-from app.api import create_app
-from app.browser import CHROMIUM, launch_chromium
-from app.lab import Lab, LabConfig, PlayCommand, PushCommand, ResetCommand
-from app.recordings import prune_recordings
+from app.bench.browser import CHROMIUM, launch_chromium
+from app.lab.api import create_app
+from app.lab.loop import Lab, LabConfig, PlayCommand, PushCommand, ResetCommand
+from app.lab.recordings import prune_recordings
 from controller.walking import WalkingController
 from tests.helpers import free_port, wait_for
 
@@ -128,7 +128,7 @@ def test_recordings_folder_unwritable_the_lab_runs_without_recording_and_says_so
     every user, root included (a chmod'ed folder would not stop root). The lab walks and
     takes pushes without recording, /api/state and the UI say why, and once the folder can
     be made again the next episode records."""
-    from app.ui import LabUi
+    from app.lab.ui import LabUi
 
     blocker = tmp_path / "rec"
     blocker.write_text("a file where the recordings folder should be\n")
@@ -317,7 +317,7 @@ def test_browser_killed_mid_frame_leaves_the_ui_and_the_lab_running(tmp_path, ca
     error logged, viser forgets the client, and a new browser gets the scene."""
     from playwright.sync_api import sync_playwright
 
-    from app.ui import LabUi
+    from app.lab.ui import LabUi
 
     lab = Lab(LabConfig(recordings_dir=str(tmp_path / "rec")))
     lab.start()
@@ -415,7 +415,7 @@ def test_push_flood_is_refused_with_429_beyond_the_rate_and_the_loop_runs_on(tmp
     proc, base = start_serve(tmp_path)
     port = int(base.rsplit(":", 1)[1])
     try:
-        from app.soak_user import ApiClient
+        from app.bench.soak_user import ApiClient
 
         _, sb, _ = call(base, "GET", "/api/state")
         wb = time.monotonic()

@@ -12,9 +12,8 @@ import dataclasses
 
 import pytest
 
-from app.engines import LocalPoolEngine
-from app.episode import EpisodeConfig
-from app.fork_at_push import (
+from app.batch.engines import LocalPoolEngine
+from app.batch.fork_at_push import (
     HISTORIES,
     EpisodeOutput,
     HistoryCache,
@@ -22,10 +21,11 @@ from app.fork_at_push import (
     run_forked,
     run_full,
 )
-from app.pushes import Push
-from app.session import ScenarioError, SessionConfig
-from app.sweep import SweepTrial
-from app.thresholds import PushTrial
+from app.batch.sweep import SweepTrial
+from app.batch.thresholds import PushTrial
+from app.core.episode import EpisodeConfig
+from app.core.pushes import Push
+from app.core.session import ScenarioError, SessionConfig
 
 # (method, force [N]) at 70 % of step 4's SSP left, toward -x, and whether it is survived.
 CASES = [

@@ -13,7 +13,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from app.lab import (
+from app.core.pushes import PushError
+from app.core.session import Session
+from app.lab.loop import (
     ConfigCommand,
     Lab,
     LabConfig,
@@ -24,8 +26,6 @@ from app.lab import (
     SpeedCommand,
     StepCommand,
 )
-from app.pushes import PushError
-from app.session import Session
 from tests.helpers import unlimited, wait_for
 
 # The rerun CLI of the Python running the tests (whatever venv or prefix that is).

@@ -18,7 +18,8 @@ from typing import Any
 import numpy as np
 import pytest
 
-from app.lab import (
+from app.core.session import Session
+from app.lab.loop import (
     CP_RECOVERED_M,
     PUSH_SETTLE_S,
     ConfigCommand,
@@ -31,7 +32,6 @@ from app.lab import (
     StepCommand,
     WalkCommand,
 )
-from app.session import Session
 from tests.helpers import unlimited, wait_for
 
 DT_S = 0.0005

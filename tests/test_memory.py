@@ -1,13 +1,13 @@
 """A lab that runs for days: episodes leave nothing behind.
 
-What each episode left on main (e930416), measured with app/process_stats.py and tracemalloc
+What each episode left on main (e930416), measured with app/bench/process_stats.py and tracemalloc
 between resets: two rerun RecordingStreams that were never freed (the episode's own, kept in
 rerun's registry after close, and the blueprint stream `send_blueprint` makes, kept alive by
 its memory sink) — 4 threads and ~1.6 MB of RSS per episode in `pushlab serve`, none of it
 visible to tracemalloc (Rust memory: 0.05 MB of Python heap over 15 episodes) or to
 gc.get_objects() (no type grew). The heap freeze at reset kept nothing (recording off: flat).
 Then a fresh blueprint per episode: its new view ids are entity paths rerun interns for good
-(~20 kB per episode; app/recorder.py `default_blueprint`). What is left is measured in
+(~20 kB per episode; app/core/recorder.py `default_blueprint`). What is left is measured in
 docs/soak/README.md (docs/soak/episode_memory.py).
 """
 
@@ -18,9 +18,9 @@ import tracemalloc
 
 import pytest
 
-from app.lab import Lab, LabConfig, PushCommand, ResetCommand
-from app.process_stats import process_sample
-from app.soak_stats import fit_slope
+from app.bench.process_stats import process_sample
+from app.bench.soak_stats import fit_slope
+from app.lab.loop import Lab, LabConfig, PushCommand, ResetCommand
 from tests.helpers import wait_for
 
 WARMUP_EPISODES = 10

@@ -8,9 +8,9 @@ import dataclasses
 import numpy as np
 import pytest
 
-from app.episode import EpisodeConfig, run_episode
-from app.session import SessionConfig, scenario_pushes
-from app.thresholds import PushTrial, survives
+from app.batch.thresholds import PushTrial, survives
+from app.core.episode import EpisodeConfig, run_episode
+from app.core.session import SessionConfig, scenario_pushes
 from controller.methods import method_names, method_spec
 
 BASELINES = ["krause", "instant-cp", "zmp-mpc", "fixed", "proposed-code"]

@@ -21,9 +21,9 @@ from typing import Any
 import numpy as np
 import pytest
 
-from app.episode import run_episode
-from app.session import SessionConfig
-from app.thresholds import PushTrial
+from app.batch.thresholds import PushTrial
+from app.core.episode import run_episode
+from app.core.session import SessionConfig
 from controller.methods import method_names, method_spec
 
 FORCE_N, DIRECTION_DEG, REMAINING = 340.0, 270.0, 0.7

@@ -141,7 +141,7 @@ def test_scene_steps_one_second_of_random_controls_without_warnings(mj_model):
 
 
 def test_sim_step_applies_torques_within_the_motor_limits() -> None:
-    from app.sim import Sim
+    from app.core.sim import Sim
 
     sim = Sim()
     hi = sim.model.actuator_ctrlrange[:, 1]

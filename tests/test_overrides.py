@@ -1,4 +1,4 @@
-"""`--set section.field=value` (app/overrides.py): parsing, refusals, and that it runs."""
+"""`--set section.field=value` (app/core/overrides.py): parsing, refusals, and that it runs."""
 
 from __future__ import annotations
 
@@ -8,10 +8,10 @@ import sys
 
 import pytest
 
-from app.episode import EpisodeConfig, run_episode
-from app.overrides import OverrideError, parse_override, parse_overrides
-from app.session import Session, SessionConfig
-from app.sweep import SweepConfig
+from app.batch.sweep import SweepConfig
+from app.core.episode import EpisodeConfig, run_episode
+from app.core.overrides import OverrideError, parse_override, parse_overrides
+from app.core.session import Session, SessionConfig
 
 
 def test_valid_overrides_parse_to_the_field_types() -> None:
@@ -83,7 +83,7 @@ def test_an_override_changes_what_runs_and_is_reported() -> None:
     """The same short push with a halved sagittal ZMP box: a different walk, said in the
     report."""
     base = SessionConfig(scenario="paper-fig3a")
-    from app.session import scenario_pushes
+    from app.core.session import scenario_pushes
 
     pushes = scenario_pushes("paper-fig3a", base)
     import dataclasses

@@ -230,7 +230,7 @@ def test_the_installed_wheel_runs_an_episode_outside_the_checkout(installed: Ins
     where = installed.run(
         installed.python,
         "-c",
-        "import app, controller, app.assets as a, controller.assets as c;"
+        "import app, controller, app.lab.assets as a, controller.assets as c;"
         "print(app.__file__, controller.__file__, c.SCENE_XML, c.ROBOT_XML, a.STATIC_DIR)",
     )
     assert where.returncode == 0, where.stderr

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from app.pushes import MAX_DURATION_S, MAX_FORCE_N, Push, PushError
+from app.core.pushes import MAX_DURATION_S, MAX_FORCE_N, Push, PushError
 
 
 def test_direction_convention_matches_the_paper():

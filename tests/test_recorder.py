@@ -13,9 +13,9 @@ from typing import Any
 import numpy as np
 import pytest
 
-from app.process_stats import process_sample
-from app.recorder import POINTS, SERIES, EpisodeRecorder, episode_metadata
-from app.session import Session, SessionConfig
+from app.bench.process_stats import process_sample
+from app.core.recorder import POINTS, SERIES, EpisodeRecorder, episode_metadata
+from app.core.session import Session, SessionConfig
 from controller.telemetry import Telemetry
 
 RERUN_CLI = Path(sys.executable).with_name("rerun")
@@ -235,7 +235,7 @@ def test_push_arrow_events_and_solver_failures_are_recorded(tmp_path: Path) -> N
 def test_closed_recorders_leave_no_rerun_threads_behind(tmp_path: Path) -> None:
     """rerun 0.41 keeps a closed stream (2 threads, its buffers) in a registry, and
     `send_blueprint`'s temporary blueprint stream alive through its memory sink: +4 threads
-    per recording before app/recorder.py freed both (release_streams, send_blueprint)."""
+    per recording before app/core/recorder.py freed both (release_streams, send_blueprint)."""
     EpisodeRecorder(tmp_path / "warm.rrd", {"scenario": "stand"}).close()  # rerun's own start
     before = process_sample().threads
     for i in range(5):

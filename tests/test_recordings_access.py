@@ -20,8 +20,8 @@ from pathlib import Path
 import pytest
 import uvicorn
 
-from app.api import create_app
-from app.lab import Lab, LabConfig
+from app.lab.api import create_app
+from app.lab.loop import Lab, LabConfig
 from tests.helpers import free_port
 
 SECRET = b"not a recording: outside the folder"

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from app.soak_stats import fit_slope, fit_slope_hac, judge, minute_minima, slope_report
+from app.bench.soak_stats import fit_slope, fit_slope_hac, judge, minute_minima, slope_report
 
 
 def _sawtooth_run(rng: np.random.Generator, slope_h: float, minutes: float = 10.0):

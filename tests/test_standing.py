@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from app.episode import EpisodeConfig, ScenarioError, run_episode
-from app.pushes import Push
-from app.session import SessionConfig
-from app.sim import Sim
+from app.core.episode import EpisodeConfig, ScenarioError, run_episode
+from app.core.pushes import Push
+from app.core.session import SessionConfig
+from app.core.sim import Sim
 from controller.robot import Robot
 from controller.standing import StandingController
 

@@ -15,9 +15,9 @@ from pathlib import Path
 
 import pytest
 
-from app.engines import DaskEngine, EngineError, LocalPoolEngine, make_engine
-from app.polygons import PolygonError, dp_area_ns2, dp_vertices_xy, percent_larger
-from app.sweep import (
+from app.batch.engines import DaskEngine, EngineError, LocalPoolEngine, make_engine
+from app.batch.polygons import PolygonError, dp_area_ns2, dp_vertices_xy, percent_larger
+from app.batch.sweep import (
     SweepConfig,
     SweepError,
     TrialCache,
@@ -80,7 +80,7 @@ def test_local_pool_bisects_every_direction_and_rechecks_below(local_run) -> Non
         assert d["non_monotonic"] == any(f < d["force_n"] for f in failed)
         assert d["impulse_ns"] == pytest.approx(d["force_n"] * 0.2)  # 0.2 s pushes
     # Three directions 120° apart: a triangle of three sectors ½ r_i r_j sin 120° (closed
-    # form, not app/polygons.py).
+    # form, not app/batch/polygons.py).
     (area,) = res["areas"]
     r = [d["impulse_ns"] for d in res["directions"]]
     triangle = math.sqrt(3.0) / 4.0 * (r[0] * r[1] + r[1] * r[2] + r[2] * r[0])

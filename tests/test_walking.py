@@ -11,10 +11,10 @@ import dataclasses
 import numpy as np
 import pytest
 
-from app.episode import EpisodeConfig, EpisodeResult, run_episode
-from app.pushes import Push
-from app.session import SessionConfig, paper_push_start_s, scenario_pushes
-from app.thresholds import PushTrial, survives
+from app.batch.thresholds import PushTrial, survives
+from app.core.episode import EpisodeConfig, EpisodeResult, run_episode
+from app.core.pushes import Push
+from app.core.session import SessionConfig, paper_push_start_s, scenario_pushes
 
 
 @pytest.fixture(scope="module")

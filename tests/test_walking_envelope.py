@@ -8,9 +8,9 @@ import math
 import numpy as np
 import pytest
 
-from app.envelope import envelope_commands, run_envelope
-from app.episode import EpisodeConfig, run_episode
-from app.session import Session, SessionConfig
+from app.batch.envelope import envelope_commands, run_envelope
+from app.core.episode import EpisodeConfig, run_episode
+from app.core.session import Session, SessionConfig
 from controller.footsteps import StepLimits
 from controller.methods import method_names, method_spec
 
@@ -87,7 +87,7 @@ def test_zmp_box_turns_with_the_support_foot() -> None:
 def test_mpc_bounds_are_consistent_on_every_solve(vx, vy, wz, push) -> None:  # noqa: ANN001
     """lower < upper on every ZMP sample and ΔF of every solve, walking, turning and pushed
     (a zero-width or inverted box made piqp report PIQP_PRIMAL_INFEASIBLE)."""
-    from app.pushes import Push
+    from app.core.pushes import Push
 
     pushes = () if push is None else (Push(push[0], push[1], push[2], 0.2),)
     s = Session(

@@ -40,8 +40,8 @@ sys.path.insert(0, str(ROOT))
 
 import numpy as np  # noqa: E402
 
-from app import malloc  # noqa: E402
-from app.process_stats import MEMORY_KINDS, process_sample, resident_by_kind  # noqa: E402
+from app.bench.process_stats import MEMORY_KINDS, process_sample, resident_by_kind  # noqa: E402
+from app.lab import malloc  # noqa: E402
 
 METHODS = ("proposed", "proposed-code", "krause", "instant-cp", "zmp-mpc", "fixed")
 DT_S = 0.0005
@@ -82,7 +82,7 @@ def mallinfo() -> dict[str, float]:
 
 def type_counts() -> collections.Counter[str]:
     """Objects the cyclic GC tracks, by type. The lab freezes its heap at every reset
-    (gc.freeze, app/lab.py settle_heap) and gc.get_objects() skips frozen objects, so this
+    (gc.freeze, app/lab/loop.py settle_heap) and gc.get_objects() skips frozen objects, so this
     unfreezes, counts and freezes again, as the reset does (the lab is paused and idle)."""
     gc.unfreeze()
     gc.collect()
@@ -130,7 +130,7 @@ class Driver:
     """A started, paused lab and the soak user's episode, command by command."""
 
     def __init__(self, tmp: Path, record: bool, seed: int) -> None:
-        from app.lab import Lab, LabConfig, PlayCommand
+        from app.lab.loop import Lab, LabConfig, PlayCommand
 
         cfg = LabConfig(
             recordings_dir=str(tmp / "rec"),
@@ -152,7 +152,7 @@ class Driver:
         return ticket.result if ticket.error is None else {"error": ticket.error}
 
     def run(self, seconds: float) -> None:
-        from app.lab import StepCommand
+        from app.lab.loop import StepCommand
 
         n = round(seconds / DT_S)
         session = self.lab.session
@@ -168,7 +168,7 @@ class Driver:
             time.sleep(0.002)
 
     def episode(self, sim_s: float) -> dict[str, Any]:
-        from app.lab import ConfigCommand, PushCommand, ResetCommand, WalkCommand
+        from app.lab.loop import ConfigCommand, PushCommand, ResetCommand, WalkCommand
 
         r = self.rng
         if r.random() < 0.5:

@@ -12,7 +12,7 @@ MODE:
   same-blueprint  ... plus one blueprint built once (the same ids every time)
   paths-unique    ... plus 100 static TextLogs at entity paths never seen before
   paths-same      ... plus 100 static TextLogs at the same 100 paths every time
-  recorder        app.recorder.EpisodeRecorder opened and closed (as the lab's episodes)
+  recorder        app.core.recorder.EpisodeRecorder opened and closed (as the lab's episodes)
   recorder-data   ... with 3 s of samples (600 rows) and 5 events
 
 SRC=DIR runs another source tree's `app` (e.g. `git archive` of an older commit).
@@ -32,10 +32,10 @@ sys.path.insert(0, os.environ.get("SRC", str(Path(__file__).resolve().parents[2]
 import numpy as np  # noqa: E402
 import rerun as rr  # noqa: E402
 
-from app import malloc  # noqa: E402
-from app import recorder as R  # noqa: E402
-from app.process_stats import process_sample  # noqa: E402
-from app.soak_stats import fit_slope_hac  # noqa: E402
+from app.bench.process_stats import process_sample  # noqa: E402
+from app.bench.soak_stats import fit_slope_hac  # noqa: E402
+from app.core import recorder as R  # noqa: E402
+from app.lab import malloc  # noqa: E402
 
 MODES = (
     "bare",

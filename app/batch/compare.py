@@ -10,9 +10,9 @@ from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
-from app.overrides import add_set_argument, parse_overrides
-from app.session import SessionConfig
-from app.thresholds import Bisection, max_endurable_force
+from app.batch.thresholds import Bisection, max_endurable_force
+from app.core.overrides import add_set_argument, parse_overrides
+from app.core.session import SessionConfig
 from controller.methods import method_names, method_spec
 
 PUSH_DURATION_S = 0.2
@@ -33,7 +33,7 @@ class CompareJob:
     vx_mps: float = 0.0
     vy_mps: float = 0.0
     yaw_rate_radps: float = 0.0
-    overrides: tuple[tuple[str, Any], ...] = ()  # --set (app/overrides.py)
+    overrides: tuple[tuple[str, Any], ...] = ()  # --set (app/core/overrides.py)
 
 
 def run_job(job: CompareJob) -> tuple[CompareJob, Bisection]:

@@ -28,8 +28,10 @@ from fastapi.responses import JSONResponse, StreamingResponse
 from fastapi.staticfiles import StaticFiles
 from pydantic import BaseModel, ConfigDict, Field, StrictBool, field_validator
 
-from app.assets import STATIC_DIR
-from app.lab import (
+from app.core.overrides import SECTIONS, settable_fields
+from app.core.pushes import MAX_DURATION_S, MAX_FORCE_N, PushError
+from app.lab.assets import STATIC_DIR
+from app.lab.loop import (
     SPEED_MAX,
     SPEED_MIN,
     T_DSP_RANGE_S,
@@ -45,8 +47,6 @@ from app.lab import (
     WalkCommand,
     rate_message,
 )
-from app.overrides import SECTIONS, settable_fields
-from app.pushes import MAX_DURATION_S, MAX_FORCE_N, PushError
 from controller.footsteps import StepLimits
 from controller.methods import method_names
 

@@ -24,9 +24,9 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from app.engines import LocalPoolEngine
-from app.sweep import SweepConfig, TrialCache, run_sweep
-from app.thresholds import SURVIVE_AFTER_S
+from app.batch.engines import LocalPoolEngine
+from app.batch.sweep import SweepConfig, TrialCache, run_sweep
+from app.batch.thresholds import SURVIVE_AFTER_S
 
 BENCH_CONFIG = SweepConfig(
     methods=("proposed",),
@@ -142,7 +142,7 @@ def run_sweep_bench(
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m app.sweep_bench", description=__doc__)
+    p = argparse.ArgumentParser(prog="python -m app.bench.sweep_throughput", description=__doc__)
     p.add_argument("--directions", type=int, default=BENCH_CONFIG.n_directions)
     p.add_argument("--survive-s", type=float, default=BENCH_CONFIG.survive_after_s)
     p.add_argument("--workers", type=int, default=2, help="workers of the parallel runs")

@@ -12,7 +12,7 @@ frozen configuration, so a restarted sweep skips what is done. The key covers co
 not code: delete the cache after changing the controller. It does not cover how the trial ran:
 
 Every trial of one (variant, case) walks the same ~5.9 s up to its push, so by default each
-worker simulates that history once and forks every trial from it (app/fork_at_push.py): ~3.2 s
+worker simulates that history once and forks every trial from it (app/batch/fork_at_push.py): ~3.2 s
 of simulation per trial instead of ~9 s, with results bit-identical to a full run (tested), so
 forked and full trials share one cache. `--no-fork` runs every trial from scratch.
 """
@@ -35,14 +35,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from app.engines import ENGINES, Engine, EngineError, make_engine
-from app.episode import EpisodeConfig
-from app.fork_at_push import EpisodeOutput, run_forked, run_full
-from app.overrides import OverrideError, add_set_argument, parse_overrides
-from app.polygons import PolygonError, dp_area_ns2, percent_larger, plot_polygons
-from app.pushes import MAX_FORCE_N, PushError
-from app.session import ScenarioError, SessionConfig
-from app.thresholds import SURVIVE_AFTER_S, PushTrial
+from app.batch.engines import ENGINES, Engine, EngineError, make_engine
+from app.batch.fork_at_push import EpisodeOutput, run_forked, run_full
+from app.batch.polygons import PolygonError, dp_area_ns2, percent_larger, plot_polygons
+from app.batch.thresholds import SURVIVE_AFTER_S, PushTrial
+from app.core.episode import EpisodeConfig
+from app.core.overrides import OverrideError, add_set_argument, parse_overrides
+from app.core.pushes import MAX_FORCE_N, PushError
+from app.core.session import ScenarioError, SessionConfig
 from controller.methods import method_names
 
 log = logging.getLogger(__name__)
@@ -193,7 +193,7 @@ class SweepConfig:
     push_duration_s: float = 0.2
     check_fractions: tuple[float, ...] = (0.25, 0.5, 0.75)
     survive_after_s: float = SURVIVE_AFTER_S
-    # controller settings changed for every trial (`--set`, app/overrides.py)
+    # controller settings changed for every trial (`--set`, app/core/overrides.py)
     overrides: tuple[tuple[str, Any], ...] = ()
 
     def __post_init__(self) -> None:

@@ -24,7 +24,8 @@ import numpy as np
 import viser
 import viser.uplot
 
-from app.lab import (
+from app.core.pushes import PushError
+from app.lab.loop import (
     SPEED_MAX,
     SPEED_MIN,
     ConfigCommand,
@@ -37,8 +38,7 @@ from app.lab import (
     StepCommand,
     WalkCommand,
 )
-from app.pushes import PushError
-from app.scene import closed_loop_segments, robot_geom_batches, unit_mesh
+from app.lab.scene import closed_loop_segments, robot_geom_batches, unit_mesh
 from controller.footsteps import StepLimits
 from controller.methods import method_names, method_spec
 

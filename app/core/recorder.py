@@ -15,7 +15,7 @@ Why it is built this way:
 - One `RecordingStream` per episode writes one file; `default_blueprint()` is saved with it so
   the file opens on the useful plots on the `sim_time` timeline.
 
-Usage in a loop (see `app/episode.py`)::
+Usage in a loop (see `app/core/episode.py`)::
 
     with EpisodeRecorder(path, episode_metadata(config)) as recorder:
         for _ in range(n_ticks):

@@ -11,7 +11,6 @@ from __future__ import annotations
 import argparse
 import logging
 import signal
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -84,14 +83,14 @@ def serve(config: ServeConfig, announce: Any = None) -> int:
     """Run the lab until SIGINT/SIGTERM; returns 0 after a clean shutdown."""
     import uvicorn
 
-    from app import malloc
+    from app.lab import malloc
 
-    # Before any thread starts: a server that runs for days, see app/malloc.py.
+    # Before any thread starts: a server that runs for days, see app/lab/malloc.py.
     malloc.limit_arenas(2)
 
-    from app.api import create_app
-    from app.lab import Lab, LabConfig, settle_heap
-    from app.ui import LabUi
+    from app.lab.api import create_app
+    from app.lab.loop import Lab, LabConfig, settle_heap
+    from app.lab.ui import LabUi
 
     lab = Lab(
         LabConfig(
@@ -135,17 +134,3 @@ def serve(config: ServeConfig, announce: Any = None) -> int:
         lab.stop()
         log.info("lab stopped; last recording %s", lab.recording_path)
     return 0
-
-
-def main(argv: list[str] | None = None) -> int:
-    """Stand-alone entry (`python -m app.serve`) until the CLI wires `serve`."""
-    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
-    parser = argparse.ArgumentParser(prog="pushlab")
-    sub = parser.add_subparsers(dest="command", required=True)
-    add_serve_parser(sub)
-    args = parser.parse_args(["serve", *(argv if argv is not None else sys.argv[1:])])
-    return int(args.func(args))
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -6,7 +6,7 @@ the force assumes every weaker push is survived too; callers that care (the swee
 few forces below the answer.
 
 All trials of one bisection share the walk up to the push: with `fork=True` it is simulated
-once per process and every trial forked from it (app/fork_at_push.py; same results, ~3x less
+once per process and every trial forked from it (app/batch/fork_at_push.py; same results, ~3x less
 simulation). Forking is opt-in here because it needs a process whose other threads hold no
 state the child needs (a pool worker, not e.g. a test process running a server thread).
 """
@@ -16,10 +16,10 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 
-from app.episode import EpisodeConfig, run_episode
-from app.fork_at_push import run_forked
-from app.pushes import Push
-from app.session import SessionConfig, paper_push_start_s
+from app.batch.fork_at_push import run_forked
+from app.core.episode import EpisodeConfig, run_episode
+from app.core.pushes import Push
+from app.core.session import SessionConfig, paper_push_start_s
 
 SURVIVE_AFTER_S = 3.0
 

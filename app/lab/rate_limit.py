@@ -5,7 +5,7 @@ cheap — a reset builds a new MuJoCo model and controller (~0.1 s of that threa
 to the forces summed every tick. A script firing hundreds of requests per second would
 otherwise take the loop away from real time. A bucket lets a burst through (a user clicking
 fast, a script sending a short batch) and then holds the sustained rate; beyond it the
-caller gets a clear refusal with how long to wait (HTTP 429 + Retry-After in app/api.py).
+caller gets a clear refusal with how long to wait (HTTP 429 + Retry-After in app/lab/api.py).
 """
 
 from __future__ import annotations

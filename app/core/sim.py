@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from app.pushes import Push
+from app.core.pushes import Push
 from controller.assets import SCENE_XML
 from controller.types import Measurement
 

@@ -1,7 +1,7 @@
 """`pushlab bench --soak`: the lab server left running, with a scripted user, for `minutes`.
 
 One `pushlab serve` subprocess (free ports, a tmp recordings folder with a small retention
-limit so retention runs too, HOME/XDG in a tmp dir) and app/soak_user.py's scripted user
+limit so retention runs too, HOME/XDG in a tmp dir) and app/bench/soak_user.py's scripted user
 over the REST API: a push every `push_every_s`, switches, resets, walking commands, pauses,
 speed changes, downloads, bad requests and a request flood now and then. Every
 `sample_every_s` this process reads the server's resident memory, threads and open file
@@ -10,7 +10,7 @@ descriptors from /proc, and the lab's episode, real-time factor and dropped sim 
 every recording left in the folder.
 
 Figures: RSS first/last/max and its slope per hour and per episode with standard errors and
-95 % intervals (app/soak_stats.py: all samples with a Newey-West error, each minute's lowest
+95 % intervals (app/bench/soak_stats.py: all samples with a Newey-West error, each minute's lowest
 RSS, the second half), fitted to the samples after `warmup_s` and `warmup_episodes`
 (start-up allocations are not growth), the aim judged against the interval, not the bare
 slope; threads and fds first, last and max; the lab's RTF at x1 while playing (median and
@@ -43,9 +43,9 @@ from typing import Any
 
 import numpy as np
 
-from app.process_stats import MEMORY_KINDS, process_sample, resident_by_kind
-from app.soak_stats import fit_slope_hac, slope_report
-from app.soak_user import ApiClient, SoakUser, UserLog
+from app.bench.process_stats import MEMORY_KINDS, process_sample, resident_by_kind
+from app.bench.soak_stats import fit_slope_hac, slope_report
+from app.bench.soak_user import ApiClient, SoakUser, UserLog
 
 AIM_RSS_MB_PER_H = 5.0
 STARTUP_TIMEOUT_S = 180.0

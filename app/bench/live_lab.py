@@ -55,13 +55,13 @@ from typing import Any
 
 import numpy as np
 
-from app.browser import CHROMIUM, launch_chromium
+from app.bench.browser import CHROMIUM, launch_chromium
 
 TARGET_RTF = 0.99
 TARGET_LAG_P99_MS = 20.0
 TARGET_PUSH_MS = 50.0
 SAMPLE_HZ = 10.0
-# The GUI's Push tab defaults (app/ui.py), so GUI and API pushes are the same push.
+# The GUI's Push tab defaults (app/lab/ui.py), so GUI and API pushes are the same push.
 PUSH = {"force_n": 150.0, "direction_deg": 90.0, "duration_s": 0.2, "timing": "now"}
 STARTUP_TIMEOUT_S = 180.0
 SHUTDOWN_TIMEOUT_S = 30.0

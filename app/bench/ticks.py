@@ -11,7 +11,7 @@ import time
 import mujoco
 import numpy as np
 
-from app.sim import Sim, SimConfig
+from app.core.sim import Sim, SimConfig
 from controller.robot import Robot
 from controller.standing import StandingController
 
@@ -51,7 +51,7 @@ def bench_standing_tick(seconds: float) -> np.ndarray:
 
 def bench_walking(seconds: float, wholebody_hz: float) -> dict[str, np.ndarray]:
     """The full walking loop (proposed method), in place, from the 2 s stand into walking."""
-    from app.session import Session, SessionConfig
+    from app.core.session import Session, SessionConfig
 
     session = Session(
         SessionConfig(scenario="walk-in-place", method="proposed", wholebody_hz=wholebody_hz)
@@ -96,7 +96,7 @@ def _walking_lines(label: str, run: dict[str, np.ndarray], physics: np.ndarray) 
 
 
 def run_bench(seconds: float = 2.0) -> str:
-    from app.session import SessionConfig
+    from app.core.session import SessionConfig
 
     default_hz = SessionConfig().wholebody_hz
     walk_s = max(seconds, 2.0)

@@ -13,7 +13,7 @@ Workers must run one task at a time (one thread each): piqp and pinocchio hold t
 threads in one worker process would only queue behind each other.
 
 Workers live for the whole sweep on purpose: each keeps the pre-push histories it forks the
-sweep's trials from (app/fork_at_push.py), so it must be a POSIX process that may fork.
+sweep's trials from (app/batch/fork_at_push.py), so it must be a POSIX process that may fork.
 """
 
 from __future__ import annotations

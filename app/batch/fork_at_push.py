@@ -41,8 +41,8 @@ from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
 
-from app.episode import EpisodeConfig, EpisodeResult, EpisodeRun
-from app.session import ScenarioError, Session, SessionConfig
+from app.core.episode import EpisodeConfig, EpisodeResult, EpisodeRun
+from app.core.session import ScenarioError, Session, SessionConfig
 
 # Histories one worker keeps [-]. One is a Session (~10 MB: MuJoCo model and data, pinocchio,
 # controller); a paper sweep needs methods x timing cases = 12 of them per worker.
@@ -75,7 +75,7 @@ class EpisodeOutput:
 def run_full(config: EpisodeConfig) -> EpisodeOutput:
     """The episode from scratch (the reference every forked trial must reproduce)."""
     if config.rrd_path is not None:
-        raise ScenarioError("run_full does not record; use app.episode.run_episode")
+        raise ScenarioError("run_full does not record; use app.core.episode.run_episode")
     run = EpisodeRun(config, Session(config.session))
     run.advance()
     return _output(run, forked=False, history_built=False)

@@ -8,8 +8,8 @@ import logging
 import sys
 from pathlib import Path
 
-from app.overrides import add_set_argument, parse_overrides
-from app.pushes import Push, PushError
+from app.core.overrides import add_set_argument, parse_overrides
+from app.core.pushes import Push, PushError
 
 
 def _add_push_args(p: argparse.ArgumentParser) -> None:
@@ -42,8 +42,8 @@ def _on_off(value: str) -> bool:
 def cmd_run(args: argparse.Namespace) -> int:
     import dataclasses
 
-    from app.episode import EpisodeConfig, run_episode
-    from app.session import SessionConfig, scenario_pushes
+    from app.core.episode import EpisodeConfig, run_episode
+    from app.core.session import SessionConfig, scenario_pushes
 
     session = SessionConfig(
         scenario=args.scenario,
@@ -71,21 +71,21 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 def cmd_bench(args: argparse.Namespace) -> int:
     if args.soak:
-        from app.soak_bench import run_soak_bench, soak_config_from
+        from app.bench.soak import run_soak_bench, soak_config_from
 
         print(run_soak_bench(soak_config_from(args)))
         return 0
     if args.lab:
-        from app.lab_bench import run_lab_bench
+        from app.bench.live_lab import run_lab_bench
 
         print(run_lab_bench(seconds=args.lab_seconds))
         return 0
     if args.sweep:
-        from app.sweep_bench import run_sweep_bench
+        from app.bench.sweep_throughput import run_sweep_bench
 
         print(run_sweep_bench())
         return 0
-    from app.bench import run_bench
+    from app.bench.ticks import run_bench
 
     print(run_bench(seconds=args.seconds))
     return 0
@@ -95,19 +95,19 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="pushlab", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
 
-    from app.serve import add_serve_parser
+    from app.lab.serve import add_serve_parser
 
     add_serve_parser(sub)
 
-    from app.sweep import add_sweep_parser
+    from app.batch.sweep import add_sweep_parser
 
     add_sweep_parser(sub)
 
-    from app.compare import add_compare_parser
+    from app.batch.compare import add_compare_parser
 
     add_compare_parser(sub)
 
-    from app.envelope import add_envelope_parser
+    from app.batch.envelope import add_envelope_parser
 
     add_envelope_parser(sub)
 
@@ -160,7 +160,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="instead: batch trials per second from t = 0 vs forked from the pre-push "
         "history, on 1 and 2 workers (speedup and parallel efficiency)",
     )
-    from app.soak_bench import add_soak_args
+    from app.bench.soak import add_soak_args
 
     add_soak_args(bench)
     bench.set_defaults(func=cmd_bench)
@@ -175,7 +175,3 @@ def main(argv: list[str] | None = None) -> int:
     except (PushError, ValueError) as exc:
         print(f"pushlab: error: {exc}", file=sys.stderr)
         return 2
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from app.session import SCENARIOS, ScenarioError, Session, SessionConfig
+from app.core.session import SCENARIOS, ScenarioError, Session, SessionConfig
 from controller.frames import wrap_angle
 
 __all__ = ["SCENARIOS", "EpisodeConfig", "EpisodeResult", "ScenarioError", "run_episode"]
@@ -41,7 +41,7 @@ class EpisodeResult:
     dsp_scaler: bool
     t_dsp_s: float  # nominal double support
     wholebody_hz: float  # rate of the controller's whole-body layer (README, "Rates")
-    # controller settings changed from their defaults (`--set`, app/overrides.py): {key: value}
+    # controller settings changed from their defaults (`--set`, app/core/overrides.py): {key: value}
     overrides: dict[str, Any]
     duration_s: float
     survived: bool
@@ -104,7 +104,7 @@ def run_episode(config: EpisodeConfig) -> EpisodeResult:
         run = EpisodeRun(config, session)
         run.advance()
         return run.result()
-    from app.recorder import EpisodeRecorder, episode_metadata
+    from app.core.recorder import EpisodeRecorder, episode_metadata
 
     with EpisodeRecorder(config.rrd_path, episode_metadata(config.session)) as recorder:
         run = EpisodeRun(config, session, recorder)
@@ -119,7 +119,7 @@ class EpisodeRun:
 
     `run_episode` advances it to the end in one go. The sweep instead advances a push-free copy
     up to the push (`advance(until_s=...)`), keeps it, and forks every trial from it
-    (app/fork_at_push.py): so that a forked trial reports exactly what a full run does, every
+    (app/batch/fork_at_push.py): so that a forked trial reports exactly what a full run does, every
     per-episode accumulator lives here, not in local variables.
 
     `push_start_s` is when the pelvis reference for the push displacement is taken: the first

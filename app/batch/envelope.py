@@ -20,10 +20,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from app.engines import make_engine
-from app.episode import EpisodeConfig, run_episode
-from app.overrides import add_set_argument, parse_overrides
-from app.session import SessionConfig
+from app.batch.engines import make_engine
+from app.core.episode import EpisodeConfig, run_episode
+from app.core.overrides import add_set_argument, parse_overrides
+from app.core.session import SessionConfig
 from controller.footsteps import StepLimits
 from controller.methods import METHODS, method_names
 

@@ -15,10 +15,10 @@ State out: at ~30 Hz the loop publishes an immutable `LabSnapshot` (geom poses, 
 JSON-able info dict); a lock-guarded ring buffer keeps a few seconds of decimated telemetry
 for the plots. Readers (viser UI, FastAPI) only ever read those.
 
-Each episode (reset to reset) is recorded to its own .rrd by app/recorder.py's
+Each episode (reset to reset) is recorded to its own .rrd by app/core/recorder.py's
 EpisodeRecorder, closed (complete file) when the episode ends and on `stop()`; an episode
 longer than LabConfig.max_recording_s continues in a new file. The folder is kept to the
-newest LabConfig.max_recordings files (app/recordings.py); when it cannot be written or the
+newest LabConfig.max_recordings files (app/lab/recordings.py); when it cannot be written or the
 disk is nearly full, the lab runs on without recording and says so (`recording_error`).
 """
 
@@ -39,13 +39,13 @@ from typing import Any, Literal, Protocol
 
 import numpy as np
 
-from app import malloc
-from app.overrides import parse_overrides
-from app.pushes import Push, PushError
-from app.rate_limit import TokenBucket
-from app.recordings import free_disk_mb, mark_incomplete, prune_recordings
-from app.scene import support_polygon_xy
-from app.session import Session, SessionConfig
+from app.core.overrides import parse_overrides
+from app.core.pushes import Push, PushError
+from app.core.session import Session, SessionConfig
+from app.lab import malloc
+from app.lab.rate_limit import TokenBucket
+from app.lab.recordings import free_disk_mb, mark_incomplete, prune_recordings
+from app.lab.scene import support_polygon_xy
 from controller.methods import method_names
 from controller.telemetry import Telemetry
 
@@ -103,7 +103,7 @@ class ConfigCommand:
     episode, so they take effect with a new Session: `apply='now'` restarts with a fresh robot
     standing (then it walks again), `apply='reset'` waits for the next reset (button, API or
     after a fall). `overrides`: "section.field=value" texts, as `--set` takes them
-    (app/overrides.py); they replace the lab's overrides as a whole ([] clears them)."""
+    (app/core/overrides.py); they replace the lab's overrides as a whole ([] clears them)."""
 
     method: str | None = None
     dsp_scaler: bool | None = None
@@ -222,7 +222,7 @@ class Ticket:
 
 # --- recording hook ---------------------------------------------------------------------------
 class Recorder(Protocol):
-    """What the lab needs of app/recorder.py's EpisodeRecorder (tests may pass their own)."""
+    """What the lab needs of app/core/recorder.py's EpisodeRecorder (tests may pass their own)."""
 
     def log_tick(self, tel: Telemetry | None) -> None: ...
     def log_event(self, time_s: float, kind: str, text: str) -> None: ...
@@ -247,9 +247,9 @@ LAB_FLUSH_EVERY_SAMPLES = 1000
 
 
 def make_recorder(path: Path, metadata: dict[str, Any]) -> Recorder:
-    """One episode's .rrd: app/recorder.py's EpisodeRecorder (fed every tick, it samples at
+    """One episode's .rrd: app/core/recorder.py's EpisodeRecorder (fed every tick, it samples at
     200 Hz and batches with send_columns)."""
-    from app.recorder import EpisodeRecorder
+    from app.core.recorder import EpisodeRecorder
 
     return EpisodeRecorder(path, metadata, flush_every_samples=LAB_FLUSH_EVERY_SAMPLES)
 
@@ -277,7 +277,7 @@ class LabConfig:
     fall_reset_s: float = 3.0  # auto reset this long after a fall
     max_errors: int = 3  # this many controller errors within `error_window_s` pause the lab
     error_window_s: float = 10.0
-    # Recordings retention (app/recordings.py): before each new recording the oldest lab
+    # Recordings retention (app/lab/recordings.py): before each new recording the oldest lab
     # files go until at most this many remain, holding at most this much. A typical episode
     # is ~0.8 MB, so the defaults keep the last few hundred episodes.
     max_recordings: int = 300
@@ -289,7 +289,7 @@ class LabConfig:
     # what rerun holds for an open file grows with it (~1.2 MB per minute, see
     # LAB_FLUSH_EVERY_SAMPLES), so this bounds it for an episode that walks for hours.
     max_recording_s: float = 300.0
-    # Command rates (app/rate_limit.py), per second, each with a burst of one second's
+    # Command rates (app/lab/rate_limit.py), per second, each with a burst of one second's
     # worth: pushes; episode restarts (reset, controller switch; each builds a new robot,
     # ~0.1 s of the loop); everything else. Beyond them, and with `max_queued_commands`
     # waiting, a command is refused (RateLimited, HTTP 429).
@@ -326,8 +326,9 @@ def settle_heap() -> float:
     time (`pushlab bench --lab`: real-time factor 0.965 -> 0.987 with a browser connected).
     Unfreezing first lets the previous episode's garbage go (measured: with recording off,
     80 episodes of resets leave the RSS flat, so the freeze itself keeps nothing). Then the
-    C heap gives its free pages back (app/malloc.py `trim`). Called by `serve()` at start-up and by
-    the loop at each reset (the robot is standing then); returns its wall time [s]."""
+    C heap gives its free pages back (app/lab/malloc.py `trim`). Called by `serve()` at
+    start-up and by the loop at each reset (the robot is standing then); returns its wall
+    time [s]."""
     t0 = time.perf_counter()
     gc.unfreeze()
     gc.collect()

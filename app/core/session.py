@@ -13,9 +13,9 @@ from typing import Any
 
 import numpy as np
 
-from app.overrides import walking_config
-from app.pushes import Push
-from app.sim import Sim, SimConfig
+from app.core.overrides import walking_config
+from app.core.pushes import Push
+from app.core.sim import Sim, SimConfig
 from controller.dsp_scaler import DspScalerConfig
 from controller.footsteps import StepSchedule, VelocityPlanner, plan_in_place
 from controller.methods import method_spec
@@ -54,7 +54,7 @@ class SessionConfig:
     yaw_rate_radps: float = 0.0
     pushes: tuple[Push, ...] = ()
     sim: SimConfig = field(default_factory=SimConfig)
-    # ("section.field", value) pairs on the controller's configs (app/overrides.py, --set)
+    # ("section.field", value) pairs on the controller's configs (app/core/overrides.py, --set)
     overrides: tuple[tuple[str, Any], ...] = ()
 
     def __post_init__(self) -> None:
@@ -172,9 +172,9 @@ class Session:
         """Become the session of `config`: this push-free session's config plus its pushes.
 
         For a history simulated without pushes and continued as a pushed trial
-        (app/fork_at_push.py). Refused unless the configs differ only in the pushes and no push
-        would have acted on a tick already run; then the session is what a fresh one of
-        `config` would be now.
+        (app/batch/fork_at_push.py). Refused unless the configs differ only in the pushes and
+        no push would have acted on a tick already run; then the session is what a fresh one
+        of `config` would be now.
         """
         if self.config.pushes or self.sim.pushes:
             raise ScenarioError("adopt applies to a push-free session; this one has pushes")

@@ -23,7 +23,7 @@ from pathlib import Path
 
 log = logging.getLogger(__name__)
 
-# What the lab names its own files (app/lab.py `_open_recording`): the only files pruned.
+# What the lab names its own files (app/lab/loop.py `_open_recording`): the only files pruned.
 LAB_FILE = re.compile(r"^lab-[A-Za-z0-9._-]*\.rrd(\.incomplete)?$")
 INCOMPLETE_SUFFIX = ".incomplete"
 

@@ -1,0 +1,1 @@
+"""Batch experiments: many headless episodes (sweeps, comparisons, the walking envelope)."""

@@ -1,0 +1,1 @@
+"""Benchmarks and their tools; the product never imports this package."""
