@@ -10,6 +10,7 @@ folder onto that subpackage and ships every file in it. The paths are real files
 
 from __future__ import annotations
 
+import xml.etree.ElementTree as ET
 from pathlib import Path
 
 _HERE = Path(__file__).resolve().parent
@@ -32,3 +33,24 @@ MODELS_DIR = data_folder(_HERE, "models")
 SCENE_XML = MODELS_DIR / "scene.xml"
 ROBOT_XML = MODELS_DIR / "tocabi.xml"
 FACTS_JSON = MODELS_DIR / "tocabi_facts.json"
+
+
+def _robot_xml() -> ET.Element:
+    return ET.parse(ROBOT_XML).getroot()
+
+
+def _sole_half_xy_m(root: ET.Element) -> tuple[float, float]:
+    geom = root.find(".//geom[@name='l_sole']")
+    if geom is None:
+        raise ValueError(f"{ROBOT_XML} has no geom 'l_sole'")
+    x, y, _ = (float(v) for v in geom.get("size", "").split())
+    return x, y
+
+
+_ROOT = _robot_xml()
+# The numbers that are the model's, read from it (one source of truth):
+# - the control period [s]: one control tick per MuJoCo step, at the model's timestep (2 kHz);
+_option = _ROOT.find("option")
+CONTROL_DT_S = float(_option.get("timestep", "nan") if _option is not None else "nan")
+# - the sole box's half length and half width [m] (sole centre based; both soles alike).
+SOLE_HALF_XY_M = _sole_half_xy_m(_ROOT)

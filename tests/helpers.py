@@ -12,7 +12,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from app.lab.loop import LabConfig
+from app.lab.config import LabConfig
 from controller.cp_mpc import CpMpcConfig, DenseBoxMpc, MpcSolution, selection_matrix
 from controller.lipm import discrete_cp_coefficients
 

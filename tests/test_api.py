@@ -18,7 +18,8 @@ import pytest
 import uvicorn
 
 from app.lab.api import create_app
-from app.lab.loop import Lab, LabConfig
+from app.lab.config import LabConfig
+from app.lab.loop import Lab
 from tests.helpers import ROOT, free_port
 
 

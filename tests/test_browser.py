@@ -44,7 +44,8 @@ def lab_stack(tmp_path_factory):
     import uvicorn
 
     from app.lab.api import create_app
-    from app.lab.loop import Lab, LabConfig
+    from app.lab.config import LabConfig
+    from app.lab.loop import Lab
     from app.lab.ui import LabUi
 
     lab = Lab(LabConfig(recordings_dir=str(tmp_path_factory.mktemp("rec"))))

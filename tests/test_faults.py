@@ -30,7 +30,9 @@ import uvicorn
 
 from app.bench.browser import CHROMIUM, launch_chromium
 from app.lab.api import create_app
-from app.lab.loop import Lab, LabConfig, PlayCommand, PushCommand, ResetCommand
+from app.lab.commands import PlayCommand, PushCommand, ResetCommand
+from app.lab.config import LabConfig
+from app.lab.loop import Lab
 from app.lab.recordings import prune_recordings
 from controller.walking import WalkingController
 from tests.helpers import free_port, wait_for

@@ -15,10 +15,8 @@ import pytest
 
 from app.core.pushes import PushError
 from app.core.session import Session
-from app.lab.loop import (
+from app.lab.commands import (
     ConfigCommand,
-    Lab,
-    LabConfig,
     LabError,
     PlayCommand,
     PushCommand,
@@ -26,6 +24,8 @@ from app.lab.loop import (
     SpeedCommand,
     StepCommand,
 )
+from app.lab.config import LabConfig
+from app.lab.loop import Lab
 from tests.helpers import unlimited, wait_for
 
 # The rerun CLI of the Python running the tests (whatever venv or prefix that is).

@@ -19,12 +19,8 @@ import numpy as np
 import pytest
 
 from app.core.session import Session
-from app.lab.loop import (
-    CP_RECOVERED_M,
-    PUSH_SETTLE_S,
+from app.lab.commands import (
     ConfigCommand,
-    Lab,
-    LabConfig,
     LabError,
     PlayCommand,
     PushCommand,
@@ -32,6 +28,9 @@ from app.lab.loop import (
     StepCommand,
     WalkCommand,
 )
+from app.lab.config import LabConfig
+from app.lab.loop import Lab
+from app.lab.push_log import CP_RECOVERED_M, PUSH_SETTLE_S
 from tests.helpers import unlimited, wait_for
 
 DT_S = 0.0005

@@ -20,7 +20,9 @@ import pytest
 
 from app.bench.process_stats import process_sample
 from app.bench.soak_stats import fit_slope
-from app.lab.loop import Lab, LabConfig, PushCommand, ResetCommand
+from app.lab.commands import PushCommand, ResetCommand
+from app.lab.config import LabConfig
+from app.lab.loop import Lab
 from tests.helpers import wait_for
 
 WARMUP_EPISODES = 10

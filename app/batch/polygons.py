@@ -15,15 +15,11 @@ from typing import Any
 
 import numpy as np
 
+from app.core.pushes import push_direction_xy
+
 
 class PolygonError(ValueError):
     """A polygon that has no area: the message names the value and what is allowed."""
-
-
-def push_unit_xy(direction_deg: float) -> np.ndarray:
-    """The paper's push direction in the world xy-plane: (sin θ, −cos θ)."""
-    th = math.radians(direction_deg)
-    return np.array([math.sin(th), -math.cos(th)])
 
 
 def dp_vertices_xy(directions_deg: Sequence[float], impulses_ns: Sequence[float]) -> np.ndarray:
@@ -39,7 +35,7 @@ def dp_vertices_xy(directions_deg: Sequence[float], impulses_ns: Sequence[float]
     if bad:
         raise PolygonError(f"impulses {bad} are outside the allowed range [0, inf) N s")
     order = sorted(range(len(directions_deg)), key=lambda i: directions_deg[i] % 360.0)
-    return np.array([impulses_ns[i] * push_unit_xy(directions_deg[i]) for i in order])
+    return np.array([impulses_ns[i] * push_direction_xy(directions_deg[i]) for i in order])
 
 
 def dp_area_ns2(directions_deg: Sequence[float], impulses_ns: Sequence[float]) -> float:

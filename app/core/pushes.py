@@ -12,6 +12,8 @@ import numpy as np
 MAX_FORCE_N = 2000.0
 MAX_DURATION_S = 2.0
 MAX_START_S = 1.0e6
+# The paper's pushes last 0.2 s (its Fig. 3/4 and disturbance polygons): the default push.
+PAPER_PUSH_DURATION_S = 0.2
 
 
 class PushError(ValueError):
@@ -34,18 +36,25 @@ def _range(lo: float, hi: float, lo_open: bool) -> str:
     return f"{'(' if lo_open else '['}{lo:g}, {hi:g}]"
 
 
+def push_direction_xy(direction_deg: float) -> np.ndarray:
+    """The paper's convention: a push toward θ acts along (sin θ, −cos θ) in world xy, so
+    θ = 90° pushes toward +x (from behind), θ = 270° toward −x, θ = 0° toward −y (from the
+    robot's left). Every push, polygon vertex and drawn arrow takes its direction here."""
+    theta = math.radians(direction_deg)
+    return np.array([math.sin(theta), -math.cos(theta)])
+
+
 @dataclass(frozen=True)
 class Push:
     """A constant force on the pelvis, at its CoM, in the world frame.
 
-    Direction follows the paper: force = F (sin θ, −cos θ, 0), so θ = 90° pushes toward +x
-    (from behind), θ = 270° toward −x, θ = 0° toward −y (from the robot's left).
+    Direction follows the paper (`push_direction_xy`): force = F (sin θ, −cos θ, 0).
     """
 
     force_n: float
     direction_deg: float
     start_s: float
-    duration_s: float = 0.2
+    duration_s: float = PAPER_PUSH_DURATION_S
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "force_n", _check("force_n", self.force_n, 0.0, MAX_FORCE_N))
@@ -69,8 +78,8 @@ class Push:
 
     def force_vector(self) -> np.ndarray:
         """World-frame force [N] (3,)."""
-        theta = math.radians(self.direction_deg)
-        return self.force_n * np.array([math.sin(theta), -math.cos(theta), 0.0])
+        x, y = push_direction_xy(self.direction_deg)
+        return self.force_n * np.array([x, y, 0.0])
 
     def active(self, t_s: float) -> bool:
         return self.start_s <= t_s < self.end_s

@@ -16,6 +16,7 @@ import numpy as np
 from app.core.overrides import walking_config
 from app.core.pushes import Push
 from app.core.sim import Sim, SimConfig
+from controller.assets import CONTROL_DT_S
 from controller.dsp_scaler import DspScalerConfig
 from controller.footsteps import StepSchedule, VelocityPlanner, plan_in_place
 from controller.methods import method_spec
@@ -27,8 +28,10 @@ from controller.walking import WalkingConfig, WalkingController
 SCENARIOS = ("stand", "walk-in-place", "paper-fig3a", "paper-fig4a", "walk")
 PUSH_STEP_INDEX = 4  # the paper's 5th step, left support
 PAPER_PUSH_N = 225.0
-CONTROL_HZ = 2000.0
+CONTROL_HZ = 1.0 / CONTROL_DT_S  # 2 kHz: the model's timestep (controller/assets.py)
 WHOLEBODY_HZ = (2000.0, 1000.0, 500.0)
+# The nominal double support time a session (and so the lab, the sweep, the CLI) accepts [s].
+T_DSP_RANGE_S = (0.05, 0.6)
 
 
 class ScenarioError(ValueError):
@@ -68,9 +71,10 @@ class SessionConfig:
                 f"wholebody_hz={self.wholebody_hz} is not allowed; valid rates: "
                 f"{', '.join(f'{hz:g}' for hz in WHOLEBODY_HZ)} Hz"
             )
-        if not (0.05 <= self.t_dsp_s <= 0.6):
+        lo, hi = T_DSP_RANGE_S
+        if not (lo <= self.t_dsp_s <= hi):
             raise ScenarioError(
-                f"t_dsp_s={self.t_dsp_s} is outside the allowed range [0.05, 0.6] s"
+                f"t_dsp_s={self.t_dsp_s} is outside the allowed range [{lo}, {hi}] s"
             )
         if not (1 <= self.n_steps <= 200):
             raise ScenarioError(f"n_steps={self.n_steps} is outside the allowed range [1, 200]")

@@ -30,13 +30,12 @@ from pydantic import BaseModel, ConfigDict, Field, StrictBool, field_validator
 
 from app.core.overrides import SECTIONS, settable_fields
 from app.core.pushes import MAX_DURATION_S, MAX_FORCE_N, PushError
+from app.core.session import T_DSP_RANGE_S
 from app.lab.assets import STATIC_DIR
-from app.lab.loop import (
+from app.lab.commands import (
     SPEED_MAX,
     SPEED_MIN,
-    T_DSP_RANGE_S,
     ConfigCommand,
-    Lab,
     LabError,
     PlayCommand,
     PushCommand,
@@ -47,6 +46,7 @@ from app.lab.loop import (
     WalkCommand,
     rate_message,
 )
+from app.lab.loop import Lab
 from controller.footsteps import StepLimits
 from controller.methods import method_names
 

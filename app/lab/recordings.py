@@ -1,4 +1,5 @@
-"""The live lab's recordings folder: retention, free space, and what a failed file becomes.
+"""The live lab's recordings folder: retention, free space, what a failed file becomes, and
+which files it lists and serves (the recordings guard).
 
 Why: the lab writes one .rrd per episode (~0.8 MB for a typical few-second episode, measured
 on main: 114 files, 90 MB in 8 minutes of pushes), and a lab left running for a week of
@@ -18,14 +19,19 @@ from __future__ import annotations
 import logging
 import os
 import re
+import stat
 from collections.abc import Iterable
 from pathlib import Path
+from typing import Any
 
 log = logging.getLogger(__name__)
 
-# What the lab names its own files (app/lab/loop.py `_open_recording`): the only files pruned.
+# What the lab names its own files (app/lab/recording.py `EpisodeRecording.open`): the only
+# files pruned.
 LAB_FILE = re.compile(r"^lab-[A-Za-z0-9._-]*\.rrd(\.incomplete)?$")
 INCOMPLETE_SUFFIX = ".incomplete"
+# What the lab lists and serves as a recording.
+RECORDING_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*\.rrd$")
 
 
 def free_disk_mb(folder: Path) -> float:
@@ -87,3 +93,43 @@ def mark_incomplete(path: Path) -> Path | None:
         log.warning("could not mark %s incomplete: %s", path, exc)
         return None
     return target
+
+
+def recording_file(folder: Path, name: str) -> Path | None:
+    """The path of one of our recordings in `folder` (a resolved path), or None for anything
+    else (no path tricks)."""
+    if not RECORDING_NAME.match(name) or "/" in name or "\\" in name or ".." in name:
+        return None
+    path = (folder / name).resolve()
+    if path.parent != folder or not path.is_file():
+        return None
+    return path
+
+
+def list_recordings(folder: Path, current: str | None) -> list[dict[str, Any]]:
+    """Our .rrd files in `folder`, newest first: those `recording_file` serves (a symlink out
+    of the folder is not ours, and listing it would show the outside file's size and date);
+    a file deleted by retention meanwhile is skipped. `current`: the name being written."""
+    out: list[dict[str, Any]] = []
+    try:
+        paths = list(folder.iterdir())
+    except OSError:  # no folder (yet), not a folder, or unreadable: nothing to list
+        return []
+    for p in paths:
+        if RECORDING_NAME.match(p.name) and recording_file(folder, p.name) is not None:
+            try:
+                st = p.stat()
+            except OSError:
+                continue
+            if not stat.S_ISREG(st.st_mode):
+                continue
+            out.append(
+                {
+                    "name": p.name,
+                    "bytes": st.st_size,
+                    "modified_s": st.st_mtime,
+                    "current": p.name == current,
+                }
+            )
+    out.sort(key=lambda r: r["modified_s"], reverse=True)
+    return out

@@ -89,7 +89,8 @@ def serve(config: ServeConfig, announce: Any = None) -> int:
     malloc.limit_arenas(2)
 
     from app.lab.api import create_app
-    from app.lab.loop import Lab, LabConfig, settle_heap
+    from app.lab.config import LabConfig
+    from app.lab.loop import Lab, settle_heap
     from app.lab.ui import LabUi
 
     lab = Lab(

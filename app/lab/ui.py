@@ -15,7 +15,6 @@ from the lab's immutable snapshot (published at ~30 Hz), at FRAME_HZ. The GUI li
 from __future__ import annotations
 
 import logging
-import math
 import threading
 import time
 from typing import Any, Literal
@@ -24,13 +23,12 @@ import numpy as np
 import viser
 import viser.uplot
 
-from app.core.pushes import PushError
-from app.lab.loop import (
+from app.core.pushes import PushError, push_direction_xy
+from app.core.session import T_DSP_RANGE_S
+from app.lab.commands import (
     SPEED_MAX,
     SPEED_MIN,
     ConfigCommand,
-    Lab,
-    LabSnapshot,
     PlayCommand,
     PushCommand,
     ResetCommand,
@@ -38,7 +36,9 @@ from app.lab.loop import (
     StepCommand,
     WalkCommand,
 )
+from app.lab.loop import Lab
 from app.lab.scene import closed_loop_segments, robot_geom_batches, unit_mesh
+from app.lab.snapshot import LabSnapshot
 from controller.footsteps import StepLimits
 from controller.methods import method_names, method_spec
 
@@ -71,12 +71,6 @@ LEGEND = (
     "measured <span style='color:#1e5ae6'>●</span>; support polygon (blue line); next footstep "
     "planned (grey) / adjusted (yellow) / frozen (orange); push (red arrow)."
 )
-
-
-def push_direction_xy(direction_deg: float) -> np.ndarray:
-    """The paper's convention: force along (sin θ, −cos θ); 90° pushes toward +x."""
-    th = math.radians(direction_deg)
-    return np.array([math.sin(th), -math.cos(th)])
 
 
 class LabUi:
@@ -309,9 +303,11 @@ class LabUi:
                 "behind), 270° toward −x, 0° toward −y. Drawn on the floor; the pink arrow "
                 "previews the push."
             )
-            self.duration = gui.add_slider("Duration [s]", 0.05, 1.0, 0.05, 0.2)
+            self.duration = gui.add_slider("Duration [s]", 0.05, 1.0, 0.05, PushCommand.duration_s)
             self.timing = gui.add_dropdown("Timing", TIMING_OPTIONS, initial_value="now")
-            self.remaining = gui.add_slider("SSP remaining (fraction)", 0.05, 1.0, 0.05, 0.7)
+            self.remaining = gui.add_slider(
+                "SSP remaining (fraction)", 0.05, 1.0, 0.05, PushCommand.remaining_fraction
+            )
             self.impulse = gui.add_markdown("")
             self.push_button = gui.add_button("Push", color="red")
             self.last_push = gui.add_markdown("Last push: none yet")
@@ -330,7 +326,7 @@ class LabUi:
                 "DSP scaler (eq. 8)", initial_value=bool(info["settings"]["dsp_scaler"])
             )
             self.t_dsp = gui.add_slider(
-                "Nominal DSP [s]", 0.05, 0.6, 0.01, float(info["settings"]["t_dsp_s"])
+                "Nominal DSP [s]", *T_DSP_RANGE_S, 0.01, float(info["settings"]["t_dsp_s"])
             )
             self.apply = gui.add_dropdown("Switch takes effect", APPLY_OPTIONS)
             self.controller_note = gui.add_markdown("")

@@ -130,7 +130,9 @@ class Driver:
     """A started, paused lab and the soak user's episode, command by command."""
 
     def __init__(self, tmp: Path, record: bool, seed: int) -> None:
-        from app.lab.loop import Lab, LabConfig, PlayCommand
+        from app.lab.commands import PlayCommand
+        from app.lab.config import LabConfig
+        from app.lab.loop import Lab
 
         cfg = LabConfig(
             recordings_dir=str(tmp / "rec"),
@@ -152,7 +154,7 @@ class Driver:
         return ticket.result if ticket.error is None else {"error": ticket.error}
 
     def run(self, seconds: float) -> None:
-        from app.lab.loop import StepCommand
+        from app.lab.commands import StepCommand
 
         n = round(seconds / DT_S)
         session = self.lab.session
@@ -168,7 +170,7 @@ class Driver:
             time.sleep(0.002)
 
     def episode(self, sim_s: float) -> dict[str, Any]:
-        from app.lab.loop import ConfigCommand, PushCommand, ResetCommand, WalkCommand
+        from app.lab.commands import ConfigCommand, PushCommand, ResetCommand, WalkCommand
 
         r = self.rng
         if r.random() < 0.5:

@@ -1,0 +1,209 @@
+"""The live lab's commands: small frozen requests built in any thread, applied by the loop.
+
+viser callbacks and HTTP handlers only *build and submit* these (`Lab.submit`); each one
+validates itself where it is built, naming the bad value and its range, and the loop thread
+applies it between ticks (app/lab/loop.py). A `Ticket` carries a command's fate back to the
+thread that submitted it. The ranges and rate kinds the API and the UI show live here too,
+beside the commands they bound.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from dataclasses import dataclass
+from typing import Any, Literal
+
+from app.core.overrides import parse_overrides
+from app.core.pushes import PAPER_PUSH_DURATION_S, Push
+from app.core.session import T_DSP_RANGE_S, SessionConfig
+from app.lab.config import LabConfig
+from controller.footsteps import StepLimits
+from controller.methods import method_names
+
+SPEED_MIN, SPEED_MAX = 0.125, 1.0
+
+
+class LabError(ValueError):
+    """A refused lab command; the message names the value and what is allowed."""
+
+
+class RateLimited(LabError):
+    """A command beyond the lab's documented rate (LabConfig.max_*_per_s) or with the queue
+    full: try again after `retry_after_s` (HTTP 429 with Retry-After)."""
+
+    def __init__(self, message: str, retry_after_s: float) -> None:
+        super().__init__(message)
+        self.retry_after_s = retry_after_s
+
+
+# --- commands (frozen: built in any thread, applied in the loop thread) -----------------------
+@dataclass(frozen=True)
+class PushCommand:
+    """A push on the pelvis. timing 'now' starts it at the next tick; 'ssp' starts it when
+    `remaining_fraction` of the next single support (the current one if still ahead) is left."""
+
+    force_n: float
+    direction_deg: float
+    duration_s: float = PAPER_PUSH_DURATION_S
+    timing: Literal["now", "ssp"] = "now"
+    remaining_fraction: float = 0.7
+
+    def validate(self) -> None:
+        Push(self.force_n, self.direction_deg, 0.0, self.duration_s)  # raises PushError
+        if self.timing not in ("now", "ssp"):
+            raise LabError(f"timing={self.timing!r} is unknown; allowed: 'now', 'ssp'")
+        f = float(self.remaining_fraction)
+        if not (math.isfinite(f) and 0.0 < f <= 1.0):
+            raise LabError(f"remaining_fraction={f} is outside the allowed range (0, 1]")
+
+
+@dataclass(frozen=True)
+class ConfigCommand:
+    """Change method / DSP scaler / nominal DSP time / controller overrides. They define an
+    episode, so they take effect with a new Session: `apply='now'` restarts with a fresh robot
+    standing (then it walks again), `apply='reset'` waits for the next reset (button, API or
+    after a fall). `overrides`: "section.field=value" texts, as `--set` takes them
+    (app/core/overrides.py); they replace the lab's overrides as a whole ([] clears them)."""
+
+    method: str | None = None
+    dsp_scaler: bool | None = None
+    t_dsp_s: float | None = None
+    apply: Literal["now", "reset"] = "now"
+    overrides: tuple[str, ...] | None = None
+
+    def parsed_overrides(self) -> tuple[tuple[str, Any], ...]:
+        """The overrides as typed (key, value) pairs; LabError naming a bad one."""
+        try:
+            parsed = parse_overrides(self.overrides or ())
+            SessionConfig(overrides=parsed)  # an override that cannot apply is refused here
+        except ValueError as e:
+            raise LabError(str(e)) from None
+        return parsed
+
+    def validate(self) -> None:
+        if self.method is not None and self.method not in method_names():
+            raise LabError(
+                f"method={self.method!r} is unknown; valid methods: {', '.join(method_names())}"
+            )
+        if self.t_dsp_s is not None:
+            lo, hi = T_DSP_RANGE_S
+            t = float(self.t_dsp_s)
+            if not (math.isfinite(t) and lo <= t <= hi):
+                raise LabError(f"t_dsp_s={t} is outside the allowed range [{lo}, {hi}] s")
+        if self.apply not in ("now", "reset"):
+            raise LabError(f"apply={self.apply!r} is unknown; allowed: 'now', 'reset'")
+        self.parsed_overrides()
+
+
+@dataclass(frozen=True)
+class WalkCommand:
+    """mode 'in_place' (zero velocity), 'velocity' (vx [m/s], vy [m/s], yaw rate [rad/s]) or
+    'stop' (feet together, stand). Applied live through the velocity planner; walking again
+    after a stop needs a new episode, which the lab starts by itself."""
+
+    mode: Literal["in_place", "velocity", "stop"] = "in_place"
+    vx_mps: float = 0.0
+    vy_mps: float = 0.0
+    yaw_rate_radps: float = 0.0
+
+    def validate(self) -> None:
+        if self.mode not in ("in_place", "velocity", "stop"):
+            raise LabError(f"mode={self.mode!r} is unknown; allowed: in_place, velocity, stop")
+        try:
+            StepLimits().check(self.vx_mps, self.vy_mps, self.yaw_rate_radps)
+        except ValueError as exc:
+            raise LabError(str(exc)) from None
+
+
+@dataclass(frozen=True)
+class ResetCommand:
+    reason: str = "reset requested"
+
+
+@dataclass(frozen=True)
+class PlayCommand:
+    playing: bool
+
+
+@dataclass(frozen=True)
+class StepCommand:
+    """Advance this many control ticks (pauses first)."""
+
+    ticks: int = 20
+
+    def validate(self) -> None:
+        if not (isinstance(self.ticks, int) and 1 <= self.ticks <= 20000):
+            raise LabError(f"ticks={self.ticks!r} is outside the allowed range [1, 20000]")
+
+
+@dataclass(frozen=True)
+class SpeedCommand:
+    speed: float
+
+    def validate(self) -> None:
+        s = float(self.speed)
+        if not (math.isfinite(s) and SPEED_MIN <= s <= SPEED_MAX):
+            raise LabError(f"speed={s} is outside the allowed range [{SPEED_MIN}, {SPEED_MAX}]")
+
+
+Command = (
+    PushCommand
+    | ConfigCommand
+    | WalkCommand
+    | ResetCommand
+    | PlayCommand
+    | StepCommand
+    | SpeedCommand
+)
+
+
+class Ticket:
+    """The fate of one submitted command: `wait()` until the loop applied or refused it."""
+
+    def __init__(self, command: Command) -> None:
+        self.command = command
+        self.submitted_wall_s = time.perf_counter()
+        self.applied_wall_s: float | None = None
+        self.error: str | None = None
+        self.result: dict[str, Any] = {}
+        self._done = threading.Event()
+
+    def finish(self, error: str | None = None, **result: Any) -> None:
+        self.error = error
+        self.result = result
+        self.applied_wall_s = time.perf_counter()
+        self._done.set()
+
+    def wait(self, timeout_s: float = 2.0) -> bool:
+        return self._done.wait(timeout_s)
+
+
+# Rate-limit kinds: what they cover (for messages) and the LabConfig field of their rate.
+RATE_KINDS = {
+    "push": ("pushes", "max_pushes_per_s"),
+    "reset": ("resets and controller switches", "max_resets_per_s"),
+    "command": ("other commands", "max_commands_per_s"),
+}
+
+
+def rate_kind(command: Command) -> str:
+    """Which rate limit a command counts against (a key of RATE_KINDS)."""
+    if isinstance(command, PushCommand):
+        return "push"
+    if isinstance(command, ResetCommand) or (
+        isinstance(command, ConfigCommand) and command.apply == "now"
+    ):
+        return "reset"
+    return "command"
+
+
+def rate_message(kind: str, cfg: LabConfig, wait_s: float) -> str:
+    """The refusal of a command over its rate: the rate, where it is set, when to retry."""
+    what, field_name = RATE_KINDS[kind]
+    rate = getattr(cfg, field_name)
+    return (
+        f"too many {what}: at most {rate:g} per second (LabConfig.{field_name}); "
+        f"try again in {wait_s:.2f} s"
+    )

@@ -1,0 +1,97 @@
+"""What the live lab publishes: an immutable snapshot of the scene and the loop's state.
+
+The loop thread builds a `LabSnapshot` at ~30 Hz (and right after applying commands);
+readers (the viser UI, FastAPI) only ever read the last one. `LoopStats` is the loop's own
+timing, published through the snapshot.
+"""
+
+from __future__ import annotations
+
+import collections
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from controller.telemetry import Telemetry
+
+MARKERS = ("cp", "cp_ref", "zmp_des", "zmp_meas", "planned", "f_des", "f_fix")
+
+
+@dataclass(frozen=True)
+class LabSnapshot:
+    """What the loop published last: never mutated after publication.
+
+    geom_xpos (ngeom, 3) [m] and geom_xmat (ngeom, 9) in world; markers: name -> (x, y, z) or
+    None; support_xy (K, 2) hull of the feet in contact; push_force: world force [N] acting
+    now (or None) applied at push_point; info: JSON-able state (GET /api/state)."""
+
+    seq: int
+    geom_xpos: np.ndarray
+    geom_xmat: np.ndarray
+    markers: dict[str, tuple[float, float, float] | None]
+    support_xy: np.ndarray
+    push_force: np.ndarray | None
+    push_point: np.ndarray
+    pelvis: np.ndarray
+    info: dict[str, Any]
+
+
+@dataclass
+class LoopStats:
+    """Loop timing, owned by the loop thread, published through the snapshot."""
+
+    rtf_window: collections.deque[tuple[float, float]] = field(
+        default_factory=lambda: collections.deque(maxlen=40)  # 2 s at 20 Hz
+    )
+    lag_s: collections.deque[float] = field(default_factory=lambda: collections.deque(maxlen=600))
+    tick_s: collections.deque[float] = field(default_factory=lambda: collections.deque(maxlen=2000))
+    sim_total_s: float = 0.0
+    dropped_sim_s: float = 0.0
+
+    def rtf(self) -> float:
+        """Real-time factor over the window: sim seconds per wall second."""
+        w = self.rtf_window
+        if len(w) < 2:
+            return 0.0
+        (w0, s0), (w1, s1) = w[0], w[-1]
+        return (s1 - s0) / (w1 - w0) if w1 > w0 else 0.0
+
+
+def settings_json(settings: dict[str, Any]) -> dict[str, Any]:
+    """Episode settings for JSON: the overrides as {key: value}, as the reports write them."""
+    out = dict(settings)
+    if "overrides" in out:
+        out["overrides"] = dict(out["overrides"])
+    return out
+
+
+def markers(
+    tel: Telemetry | None, planned_landing: tuple[int, tuple[float, float]] | None
+) -> dict[str, tuple[float, float, float] | None]:
+    """The scene's markers (MARKERS) on the floor, None where there is nothing to show;
+    `planned`: the landing as planned when the current step began (shown in its SSP)."""
+
+    def at(xy: Any, z: float = 0.0) -> tuple[float, float, float] | None:
+        if xy is None:
+            return None
+        a = np.asarray(xy, dtype=float)
+        if not np.all(np.isfinite(a)):
+            return None
+        return (float(a[0]), float(a[1]), z)
+
+    if tel is None or tel.step_index < 0:
+        return {k: None for k in MARKERS}
+    planned = None
+    if tel.phase == "ssp" and planned_landing is not None:
+        k_planned, xy = planned_landing
+        planned = xy if k_planned == tel.step_index else None
+    return {
+        "cp": at(tel.cp_xy),
+        "cp_ref": at(tel.cp_ref_xy),
+        "zmp_des": at(tel.zmp_des_xy),
+        "zmp_meas": at(tel.zmp_meas_xy),
+        "planned": at(planned),
+        "f_des": at(tel.f_des_xy) if tel.phase == "ssp" else None,
+        "f_fix": at(tel.f_fix_xy) if tel.phase == "ssp" else None,
+    }
