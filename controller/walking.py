@@ -31,6 +31,7 @@ from typing import NamedTuple
 import numpy as np
 import pinocchio as pin  # noqa: F401  (types)
 
+from controller.assets import CONTROL_DT_S
 from controller.cp_mpc import CpMpcConfig, MpcSolution, selection_matrix
 from controller.dsp_scaler import DspScaler, DspScalerConfig
 from controller.footsteps import Phase, StepSchedule
@@ -95,7 +96,7 @@ class WalkingConfig:
     instant_cp: InstantCpConfig = field(default_factory=InstantCpConfig)
     # The stepping QP's weights and boxes; None: the method's own preset (controller/methods.py)
     stepping: SteppingConfig | None = None
-    dt_s: float = 0.0005
+    dt_s: float = CONTROL_DT_S  # the model's timestep (controller/assets.py)
     mpc_every_ticks: int = 40  # 50 Hz
     mpc_horizon: int = 75
     mpc_ts_s: float = 0.02

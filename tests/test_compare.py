@@ -14,15 +14,14 @@ left), bisected on [0, 800] N to 40 N (8 N s): the cap, then 5 halvings. What is
 
 from __future__ import annotations
 
-import multiprocessing
 import subprocess
 import sys
-from concurrent.futures import ProcessPoolExecutor
 
 import pytest
 
-from app.batch.compare import PUSH_DURATION_S, CompareJob, format_table, run_job
-from app.batch.thresholds import Bisection, PushTrial, survives
+from app.batch.bisection import Bisection
+from app.batch.compare import PUSH_DURATION_S, CompareJob, format_table, run_compare
+from app.batch.trials import PushTrial, survives
 from app.cli import main
 from app.core.session import SessionConfig
 from tests.helpers import ROOT
@@ -38,10 +37,10 @@ def _job(method: str) -> CompareJob:
 
 @pytest.fixture(scope="module")
 def bisections() -> dict[str, Bisection]:
-    """run_job as `pushlab compare` runs it: one spawned process per method, trials forked."""
+    """run_compare as `pushlab compare` runs it: the sweep's search, in lockstep over a pool
+    of 2 workers, trials forked."""
     jobs = [_job("fixed"), _job("proposed")]
-    with ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("spawn")) as pool:
-        return {job.method: b for job, b in pool.map(run_job, jobs)}
+    return {job.method: b for job, b in run_compare(jobs, 2)}
 
 
 @pytest.mark.slow

@@ -21,8 +21,7 @@ from app.batch.fork_at_push import (
     run_forked,
     run_full,
 )
-from app.batch.sweep import SweepTrial
-from app.batch.thresholds import PushTrial
+from app.batch.trials import PushTrial, SweepTrial
 from app.core.episode import EpisodeConfig
 from app.core.pushes import Push
 from app.core.session import ScenarioError, SessionConfig

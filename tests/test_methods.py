@@ -8,7 +8,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from app.batch.thresholds import PushTrial, survives
+from app.batch.trials import PushTrial, survives
 from app.core.episode import EpisodeConfig, run_episode
 from app.core.session import SessionConfig, scenario_pushes
 from controller.methods import method_names, method_spec

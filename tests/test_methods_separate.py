@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from app.batch.thresholds import PushTrial
+from app.batch.trials import PushTrial
 from app.core.episode import run_episode
 from app.core.session import SessionConfig
 from controller.methods import method_names, method_spec

@@ -17,14 +17,9 @@ import pytest
 
 from app.batch.engines import DaskEngine, EngineError, LocalPoolEngine, make_engine
 from app.batch.polygons import PolygonError, dp_area_ns2, dp_vertices_xy, percent_larger
-from app.batch.sweep import (
-    SweepConfig,
-    SweepError,
-    TrialCache,
-    TrialOutcome,
-    add_sweep_parser,
-    run_sweep,
-)
+from app.batch.sweep import SweepConfig, SweepError, run_sweep
+from app.batch.trials import TrialCache, TrialOutcome
+from app.cli.sweep import add_sweep_parser
 from controller.methods import method_names
 
 TINY = SweepConfig(

@@ -11,7 +11,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from app.batch.thresholds import PushTrial, survives
+from app.batch.trials import PushTrial, survives
 from app.core.episode import EpisodeConfig, EpisodeResult, run_episode
 from app.core.pushes import Push
 from app.core.session import SessionConfig, paper_push_start_s, scenario_pushes

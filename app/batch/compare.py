@@ -1,26 +1,38 @@
 """`pushlab compare`: the largest endurable impulse of each method for one push direction and
-timing, as a table (the paper's method comparison at a single point of its polygons)."""
+timing, as a table (the paper's method comparison at a single point of its polygons).
+
+Built on the sweep's search (app/batch/bisection.py): one bisection per method, all advanced
+in lockstep over a local pool, with no re-checks below the answer (`pushlab sweep` does
+those) and an in-memory trial cache.
+"""
 
 from __future__ import annotations
 
-import argparse
-import multiprocessing
-import os
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
-from app.batch.thresholds import Bisection, max_endurable_force
-from app.core.overrides import add_set_argument, parse_overrides
+from app.batch.bisection import Bisection, Search, search_in_lockstep
+from app.batch.engines import LocalPoolEngine
+from app.batch.trials import (
+    SURVIVE_AFTER_S,
+    PushTrial,
+    SweepTrial,
+    TrialCache,
+    run_trial,
+    run_trial_full,
+)
+from app.core.pushes import PAPER_PUSH_DURATION_S
 from app.core.session import SessionConfig
-from controller.methods import method_names, method_spec
 
-PUSH_DURATION_S = 0.2
+PUSH_DURATION_S = PAPER_PUSH_DURATION_S
 PAPER_ORDER = "proposed > krause > zmp-mpc; fixed (no stepping) lowest"
 
 
 @dataclass(frozen=True)
 class CompareJob:
+    """One method's bisection: push toward θ = direction_deg at remaining_fraction of step
+    4's SSP left, on [0, max_force_n] to resolution_n [N]."""
+
     method: str
     dsp_scaler: bool
     t_dsp_s: float
@@ -28,35 +40,50 @@ class CompareJob:
     remaining_fraction: float
     max_force_n: float
     resolution_n: float
-    fork: bool = True  # trials forked from one pre-push history per job (same results)
     scenario: str = "walk-in-place"  # or 'walk' from the velocity command below
     vx_mps: float = 0.0
     vy_mps: float = 0.0
     yaw_rate_radps: float = 0.0
     overrides: tuple[tuple[str, Any], ...] = ()  # --set (app/core/overrides.py)
 
+    def base(self) -> SessionConfig:
+        return SessionConfig(
+            scenario=self.scenario,
+            method=self.method,
+            dsp_scaler=self.dsp_scaler,
+            t_dsp_s=self.t_dsp_s,
+            vx_mps=self.vx_mps,
+            vy_mps=self.vy_mps,
+            yaw_rate_radps=self.yaw_rate_radps,
+            overrides=self.overrides,
+        )
 
-def run_job(job: CompareJob) -> tuple[CompareJob, Bisection]:
-    base = SessionConfig(
-        scenario=job.scenario,
-        method=job.method,
-        dsp_scaler=job.dsp_scaler,
-        t_dsp_s=job.t_dsp_s,
-        vx_mps=job.vx_mps,
-        vy_mps=job.vy_mps,
-        yaw_rate_radps=job.yaw_rate_radps,
-        overrides=job.overrides,
-    )
-    result = max_endurable_force(
-        base,
-        job.direction_deg,
-        job.remaining_fraction,
-        hi_n=job.max_force_n,
-        resolution_n=job.resolution_n,
-        duration_s=PUSH_DURATION_S,
-        fork=job.fork,
-    )
-    return job, result
+    def trial(self, force_n: float) -> SweepTrial:
+        push = PushTrial(
+            self.base(), self.direction_deg, self.remaining_fraction, force_n, PUSH_DURATION_S
+        )
+        return SweepTrial(push, SURVIVE_AFTER_S)
+
+
+def run_compare(
+    jobs: list[CompareJob], workers: int, *, fork: bool = True
+) -> list[tuple[CompareJob, Bisection]]:
+    """Every job's bisection, in lockstep over a local pool of `workers` processes; results
+    in the order of `jobs`. fork: trials forked from each worker's pre-push history of their
+    method (the same results as from t = 0, ~3x faster)."""
+    searches = {job: Search(job.max_force_n, job.resolution_n) for job in jobs}
+    engine = LocalPoolEngine(workers)
+    try:
+        search_in_lockstep(
+            searches,
+            lambda job, force: job.trial(force),
+            engine,
+            TrialCache(None),
+            run_trial if fork else run_trial_full,
+        )
+    finally:
+        engine.close()
+    return [(job, searches[job].bisection(PUSH_DURATION_S)) for job in jobs]
 
 
 def format_table(rows: list[tuple[CompareJob, Bisection]]) -> str:
@@ -74,84 +101,3 @@ def format_table(rows: list[tuple[CompareJob, Bisection]]) -> str:
         "note: bisection assumes every weaker push is survived; `pushlab sweep` re-checks that"
     )
     return "\n".join(lines)
-
-
-def cmd_compare(args: argparse.Namespace) -> int:
-    methods = [m.strip() for m in args.methods.split(",") if m.strip()]
-    for m in methods:
-        method_spec(m)  # refuses unknown names with the valid list
-    if not (0.0 < args.remaining <= 1.0):
-        raise ValueError(f"--remaining={args.remaining} is outside the allowed range (0, 1]")
-    if args.scenario not in ("walk-in-place", "walk"):
-        raise ValueError(f"--scenario={args.scenario!r} is not allowed: walk-in-place or walk")
-    if args.scenario == "walk":
-        from controller.footsteps import StepLimits
-
-        StepLimits().check(args.vx, args.vy, args.yaw_rate)
-    if not (0.0 < args.resolution_ns <= 50.0):
-        raise ValueError(f"--resolution-ns={args.resolution_ns} is outside (0, 50] N s")
-    overrides = parse_overrides(args.overrides)
-    jobs = [
-        CompareJob(
-            method=m,
-            dsp_scaler=args.dsp_scaler and method_spec(m).stepping is not None,
-            t_dsp_s=args.t_dsp,
-            direction_deg=args.direction,
-            remaining_fraction=args.remaining,
-            max_force_n=args.max_force_n,
-            resolution_n=args.resolution_ns / PUSH_DURATION_S,
-            fork=not args.no_fork,
-            scenario=args.scenario,
-            vx_mps=args.vx,
-            vy_mps=args.vy,
-            yaw_rate_radps=args.yaw_rate,
-            overrides=overrides,
-        )
-        for m in methods
-    ]
-    workers = max(1, min(args.workers or (os.cpu_count() or 1), len(jobs)))
-    # spawn: each worker builds its own MuJoCo/pinocchio models from scratch.
-    ctx = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-        rows = list(pool.map(run_job, jobs))
-    print(
-        f"largest endurable impulse, push toward θ = {args.direction:g} deg for "
-        f"{PUSH_DURATION_S} s at {args.remaining:.0%} of step 4's SSP left"
-        + (
-            f", walking at vx {args.vx:g}, vy {args.vy:g} m/s, yaw rate {args.yaw_rate:g} rad/s"
-            if args.scenario == "walk"
-            else ", walking in place"
-        )
-    )
-    print(format_table(rows))
-    return 0
-
-
-def add_compare_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
-    from app.cli import _on_off
-
-    p = sub.add_parser("compare", help="largest endurable impulse of each method, as a table")
-    p.add_argument("--methods", default=",".join(method_names()), help="comma-separated")
-    p.add_argument("--direction", type=float, default=270.0, help="push direction θ [deg]")
-    p.add_argument("--remaining", type=float, default=0.7, help="fraction of the SSP left")
-    p.add_argument("--resolution-ns", type=float, default=1.0, help="bisection resolution [N s]")
-    p.add_argument("--max-force-n", type=float, default=800.0, help="upper end of the search [N]")
-    p.add_argument("--dsp-scaler", type=_on_off, default=False, metavar="on|off")
-    p.add_argument("--t-dsp", type=float, default=0.3, help="nominal double support [s]")
-    p.add_argument(
-        "--scenario",
-        default="walk-in-place",
-        help="walk-in-place (the paper's protocol, default) | walk (from --vx/--vy/--yaw-rate)",
-    )
-    p.add_argument("--vx", type=float, default=0.0, help="walk: forward speed [m/s]")
-    p.add_argument("--vy", type=float, default=0.0, help="walk: lateral speed [m/s]")
-    p.add_argument("--yaw-rate", type=float, default=0.0, help="walk: yaw rate [rad/s]")
-    p.add_argument("--workers", type=int, default=0, help="processes (default: one per core)")
-    p.add_argument(
-        "--no-fork",
-        action="store_true",
-        help="simulate every trial from t = 0 instead of forking it from the shared pre-push "
-        "history (same results, ~3x slower)",
-    )
-    add_set_argument(p)
-    p.set_defaults(func=cmd_compare)

@@ -25,8 +25,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from app.batch.engines import LocalPoolEngine
-from app.batch.sweep import SweepConfig, TrialCache, run_sweep
-from app.batch.thresholds import SURVIVE_AFTER_S
+from app.batch.sweep import SweepConfig, run_sweep
+from app.batch.trials import SURVIVE_AFTER_S, TrialCache
 
 BENCH_CONFIG = SweepConfig(
     methods=("proposed",),

@@ -12,6 +12,7 @@ import mujoco
 import numpy as np
 
 from app.core.sim import Sim, SimConfig
+from controller.assets import CONTROL_DT_S
 from controller.robot import Robot
 from controller.standing import StandingController
 
@@ -60,6 +61,7 @@ def bench_walking(seconds: float, wholebody_hz: float) -> dict[str, np.ndarray]:
     while session.time_s < 2.0:
         session.tick()
     n = int(seconds / session.sim.dt_s)
+    mpc_every = session.mpc_every_ticks
     tick = np.empty(n)
     mpc: list[float] = []
     stepping: list[float] = []
@@ -73,7 +75,7 @@ def bench_walking(seconds: float, wholebody_hz: float) -> dict[str, np.ndarray]:
         if tel is last:  # a joint-servo tick between whole-body ticks
             continue
         last = tel
-        if (session.ticks - 1) % 40 == 0:
+        if (session.ticks - 1) % mpc_every == 0:
             mpc.append(tel.mpc_solve_time_s)
         if tel.f_opt_xy is not None:
             stepping.append(tel.stepping_solve_time_s)
@@ -91,7 +93,7 @@ def _walking_lines(label: str, run: dict[str, np.ndarray], physics: np.ndarray) 
         f"{'  stepping QP solve':<34}{p50_step:>10.1f}{p99_step:>10.1f}",
         f"  ratio full loop / physics step per tick (mean): "
         f"{run['tick'].mean() / physics.mean():.2f}",
-        f"  real-time factor on one core (mean): {5e-4 / run['tick'].mean():.2f}",
+        f"  real-time factor on one core (mean): {CONTROL_DT_S / run['tick'].mean():.2f}",
     ]
 
 
@@ -114,7 +116,7 @@ def run_bench(seconds: float = 2.0) -> str:
         f"{'standing tick (measure+ctrl+step)':<34}{p50_stand:>10.1f}{p99_stand:>10.1f}",
         f"ratio noslip 30 / no noslip (p50): {p50_ns / p50_phys:.2f}",
         f"ratio standing tick / physics step (p50): {p50_stand / p50_phys:.2f}",
-        f"standing real-time factor at 2 kHz (mean): {5e-4 / standing.mean():.2f}",
+        f"standing real-time factor at 2 kHz (mean): {CONTROL_DT_S / standing.mean():.2f}",
     ]
     lines += _walking_lines(
         f"whole-body layer at {default_hz:g} Hz (the default), servo and physics at 2 kHz",

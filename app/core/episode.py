@@ -181,6 +181,7 @@ class EpisodeRun:
         """
         session, sim, recorder = self.session, self.session.sim, self.recorder
         push_dir = self._push_dir()
+        mpc_every = session.mpc_every_ticks  # the ticks the balance MPC solves on
         wall0 = time.perf_counter()
         while not self.finished and (until_s is None or sim.time_s < until_s):
             i = self.ticks_run
@@ -195,7 +196,7 @@ class EpisodeRun:
                 self._last_tel = tel
                 err = float(np.linalg.norm(tel.cp_xy - tel.cp_ref_xy))
                 self.max_cp_err_m = max(self.max_cp_err_m, err)
-                if i % 40 == 0:
+                if i % mpc_every == 0:
                     self.mpc_times_s.append(tel.mpc_solve_time_s)
                     if not tel.mpc_found:
                         self.mpc_failures += 1

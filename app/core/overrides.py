@@ -138,19 +138,6 @@ def parse_overrides(texts: Iterable[str]) -> tuple[Override, ...]:
     return tuple(parse_override(t) for t in texts)
 
 
-def add_set_argument(parser: Any) -> None:
-    """The repeatable `--set section.field=value` of run / compare / sweep / envelope."""
-    parser.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="SECTION.FIELD=VALUE",
-        help="override a controller setting (repeatable), e.g. cp_mpc.w_f=0.001; sections: "
-        + ", ".join(SECTIONS),
-    )
-
-
 def _replace(section: str, config: Any, fields: dict[str, Any]) -> Any:
     try:
         return dataclasses.replace(config, **fields)

@@ -40,18 +40,18 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from controller.assets import CONTROL_DT_S, SOLE_HALF_XY_M
 from controller.telemetry import Telemetry
 
 logger = logging.getLogger(__name__)
 
 APPLICATION_ID = "pushlab"
 TIMELINE = "sim_time"
-CONTROL_DT_S = 0.0005  # the control tick log_tick is called at [s]
 DEFAULT_DECIMATION = 10  # 2 kHz control ticks → 200 Hz samples
 DEFAULT_FLUSH_EVERY_SAMPLES = 200  # 1 s of sim time at 200 Hz
 PUSH_ARROW_M_PER_N = 0.002  # 225 N → a 0.45 m arrow
-# TOCABI sole box (models/README.md): 0.30 × 0.13 m.
-SOLE_HALF_SIZE_M = (0.15, 0.065, 0.005)
+# The sole box as drawn: the model's half length and width, 5 mm thick.
+SOLE_HALF_SIZE_M = (*SOLE_HALF_XY_M, 0.005)
 # rerun writes the file in its own thread and tells Python nothing when a write fails; a
 # blocking flush does raise then ("File-writer thread shut down prematurely"). One per
 # `flush()` (every 1 s of sim time by default, 5 s in the live lab) costs ~0.25 ms (p90

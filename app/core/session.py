@@ -123,6 +123,8 @@ class Session:
         self.walker: WalkingController | None = None
         self.stander: StandingController | None = None
         self.ticks = 0
+        # The balance MPC solves on every mpc_every_ticks-th tick (50 Hz); the planner with it.
+        self.mpc_every_ticks = config.walking_config().mpc_every_ticks
         # Sim time at the start of the last tick [s]: a push starting later has not acted yet.
         self.last_tick_start_s = -math.inf
         if config.scenario == "stand":
@@ -197,7 +199,8 @@ class Session:
             self.sim.add_push(push)
 
     def tick(self) -> None:
-        if self.planner is not None and self.ticks % 40 == 0:
+        # The velocity planner re-plans at the balance MPC's cadence (50 Hz).
+        if self.planner is not None and self.ticks % self.mpc_every_ticks == 0:
             self.planner.update(self.sim.time_s)
         meas = self.sim.measure()
         self.last_tick_start_s = meas.time_s

@@ -8,75 +8,31 @@ the file is complete) and viser, and the process exits 0.
 
 from __future__ import annotations
 
-import argparse
 import logging
 import signal
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from app.lab.config import LabConfig
+
 log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
 class ServeConfig:
+    """Where the lab listens, and the LabConfig settings `pushlab serve` exposes (their
+    defaults are LabConfig's)."""
+
     host: str = "127.0.0.1"
     port: int = 8000  # FastAPI
     viser_port: int = 8080
-    recordings_dir: str = "recordings"
-    method: str = "proposed"
-    dsp_scaler: bool = False
-    t_dsp_s: float = 0.3
-    max_recordings: int = 300  # LabConfig's retention: the newest N lab recordings ...
-    max_recordings_mb: float = 2000.0  # ... holding at most this much
-
-
-def add_serve_parser(subparsers: Any) -> None:
-    """Register `serve` on the CLI's subparsers (`argparse._SubParsersAction`)."""
-    p = subparsers.add_parser(
-        "serve",
-        help="live lab: TOCABI in the browser (viser), REST API (FastAPI), rerun recordings",
-        description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
-    p.add_argument("--host", default="127.0.0.1", help="bind address (default 127.0.0.1)")
-    p.add_argument("--port", type=int, default=8000, help="FastAPI port (default 8000)")
-    p.add_argument("--viser-port", type=int, default=8080, help="viser port (default 8080)")
-    p.add_argument(
-        "--recordings",
-        default="recordings",
-        metavar="DIR",
-        help="folder for the episodes' .rrd files (default ./recordings)",
-    )
-    p.add_argument(
-        "--keep-recordings",
-        type=int,
-        default=300,
-        metavar="N",
-        help="retention: keep the newest N lab recordings, older ones are deleted (default 300)",
-    )
-    p.add_argument(
-        "--recordings-max-mb",
-        type=float,
-        default=2000.0,
-        metavar="MB",
-        help="retention: and at most this many MB of them (default 2000)",
-    )
-    p.add_argument("--method", default="proposed", help="controller method at start")
-    p.set_defaults(func=cmd_serve)
-
-
-def cmd_serve(args: argparse.Namespace) -> int:
-    config = ServeConfig(
-        host=args.host,
-        port=args.port,
-        viser_port=args.viser_port,
-        recordings_dir=args.recordings,
-        method=getattr(args, "method", "proposed"),
-        max_recordings=args.keep_recordings,
-        max_recordings_mb=args.recordings_max_mb,
-    )
-    return serve(config, announce=lambda text: print(text, flush=True))
+    recordings_dir: str = LabConfig.recordings_dir
+    method: str = LabConfig.method
+    dsp_scaler: bool = LabConfig.dsp_scaler
+    t_dsp_s: float = LabConfig.t_dsp_s
+    max_recordings: int = LabConfig.max_recordings  # retention: the newest N lab recordings
+    max_recordings_mb: float = LabConfig.max_recordings_mb  # ... holding at most this much
 
 
 def serve(config: ServeConfig, announce: Any = None) -> int:
@@ -89,7 +45,6 @@ def serve(config: ServeConfig, announce: Any = None) -> int:
     malloc.limit_arenas(2)
 
     from app.lab.api import create_app
-    from app.lab.config import LabConfig
     from app.lab.loop import Lab, settle_heap
     from app.lab.ui import LabUi
 

@@ -1,0 +1,64 @@
+"""`pushlab bench`: per-tick costs, or (--lab / --sweep / --soak) the lab, batch throughput or a
+soak, each measured by its module in app/bench/."""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+from app.bench.soak import add_soak_args
+from app.bench.ticks import run_bench
+from app.cli.args import default_arg
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    if args.soak:
+        from app.bench.soak import run_soak_bench, soak_config_from
+
+        print(run_soak_bench(soak_config_from(args)))
+        return 0
+    if args.lab:
+        from app.bench.live_lab import run_lab_bench
+
+        print(run_lab_bench(seconds=args.lab_seconds))
+        return 0
+    if args.sweep:
+        from app.bench.sweep_throughput import run_sweep_bench
+
+        print(run_sweep_bench())
+        return 0
+    print(run_bench(seconds=args.seconds))
+    return 0
+
+
+def add_bench_parser(sub: Any) -> None:
+    from app.bench.live_lab import run_lab_bench
+
+    bench = sub.add_parser("bench", help="measure per-tick costs, as ratios from one run")
+    bench.add_argument(
+        "--seconds",
+        type=float,
+        default=default_arg(run_bench, "seconds"),
+        help="simulated seconds per item",
+    )
+    bench.add_argument(
+        "--lab",
+        action="store_true",
+        help="instead: the live lab end to end (pushlab serve + one headless Chromium): "
+        "real-time factor, lag of sim behind wall time, push latency (GUI and API)",
+    )
+    lab_s = default_arg(run_lab_bench, "seconds")
+    bench.add_argument(
+        "--lab-seconds",
+        type=float,
+        default=lab_s,
+        help=f"--lab: wall seconds measured (default {lab_s:g})",
+    )
+    bench.add_argument(
+        "--sweep",
+        action="store_true",
+        help="instead: batch trials per second from t = 0 vs forked from the pre-push "
+        "history, on 1 and 2 workers (speedup and parallel efficiency)",
+    )
+    add_soak_args(bench)
+    bench.set_defaults(func=cmd_bench)
