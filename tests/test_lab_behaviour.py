@@ -25,15 +25,16 @@ from app.lab.commands import (
     PlayCommand,
     PushCommand,
     ResetCommand,
-    StepCommand,
     WalkCommand,
 )
 from app.lab.config import LabConfig
+from app.lab.drive import run_paused
 from app.lab.loop import Lab
 from app.lab.push_log import CP_RECOVERED_M, PUSH_SETTLE_S
+from controller.assets import CONTROL_DT_S
 from tests.helpers import unlimited, wait_for
 
-DT_S = 0.0005
+DT_S = CONTROL_DT_S
 
 
 class PausedLab:
@@ -48,14 +49,7 @@ class PausedLab:
 
     def run(self, seconds: float) -> None:
         """Advance the current episode by `seconds` of sim time and wait until it has."""
-        n = round(seconds / DT_S)
-        session = self.lab.session
-        target = session.ticks + n
-        while n > 0:
-            chunk = min(n, 20000)
-            assert self.lab.submit(StepCommand(chunk)).wait(5.0)
-            n -= chunk
-        wait_for(lambda: session.ticks >= target, timeout_s=120.0, period_s=0.001)
+        run_paused(self.lab, seconds)
 
     def run_until(self, t_s: float) -> None:
         self.run(max(0.0, t_s - self.lab.session.time_s))

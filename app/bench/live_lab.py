@@ -221,7 +221,6 @@ class _PushWatcher:
         self.seen_w_s: float | None = None
         self.before_w_s: float | None = None  # the last reply without the push
         self.push_id: int | None = None
-        self.polls = 0
         self._thread = threading.Thread(target=self._run, name="lab-bench-push", daemon=True)
         self._thread.start()
 
@@ -234,7 +233,6 @@ class _PushWatcher:
                 time.sleep(WATCH_PERIOD_S)
                 continue
             t = time.perf_counter()
-            self.polls += 1
             p = st.get("last_push")
             if (
                 p is not None

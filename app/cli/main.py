@@ -1,4 +1,5 @@
-"""`pushlab` command line: serve | run | compare | sweep | envelope | bench, one module each."""
+"""`pushlab` command line: serve | run | compare | sweep | envelope | bench (app/cli/, one
+module per subcommand)."""
 
 from __future__ import annotations
 

@@ -151,7 +151,7 @@ class EpisodeRun:
         self.max_cp_err_m = 0.0
         self.mpc_failures = 0
         self.mpc_failure_statuses: dict[str, int] = {}
-        self._yaw_start = self._yaw_last = session.sim.pelvis_yaw_rad()
+        self._yaw_last = session.sim.pelvis_yaw_rad()
         self.turned_rad = 0.0
         self.stepping_failures = 0
         self.mpc_times_s: list[float] = []

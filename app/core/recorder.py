@@ -379,7 +379,6 @@ class EpisodeRecorder:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.decimation = decimation
         self.flush_every_samples = flush_every_samples
-        self.samples_logged = 0
         self._countdown = 1  # sample the first tick
         self._samples: list[tuple[float, ...]] = []
         self._closed = False
@@ -454,7 +453,6 @@ class EpisodeRecorder:
             return False
         try:
             self._send_block(to_block(samples))
-            self.samples_logged += len(samples)
         except Exception as exc:  # noqa: BLE001 - losing 1 s of plots beats a crash
             self._report(f"{len(samples)} samples dropped", exc)
         return True

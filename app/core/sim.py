@@ -153,10 +153,6 @@ class Sim:
         return self.fall_reason is not None
 
     # -- sensing -----------------------------------------------------------------------------
-    def _read(self, name: str) -> np.ndarray:
-        adr, dim = self._sensor[name]
-        return self.data.sensordata[adr : adr + dim]
-
     def foot_contacts(self) -> tuple[bool, bool]:
         return bool(self._contact_bits & CONTACT_LEFT), bool(self._contact_bits & CONTACT_RIGHT)
 

@@ -165,7 +165,6 @@ class Ticket:
     def __init__(self, command: Command) -> None:
         self.command = command
         self.submitted_wall_s = time.perf_counter()
-        self.applied_wall_s: float | None = None
         self.error: str | None = None
         self.result: dict[str, Any] = {}
         self._done = threading.Event()
@@ -173,7 +172,6 @@ class Ticket:
     def finish(self, error: str | None = None, **result: Any) -> None:
         self.error = error
         self.result = result
-        self.applied_wall_s = time.perf_counter()
         self._done.set()
 
     def wait(self, timeout_s: float = 2.0) -> bool:

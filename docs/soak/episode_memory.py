@@ -44,7 +44,6 @@ from app.bench.process_stats import MEMORY_KINDS, process_sample, resident_by_ki
 from app.lab import malloc  # noqa: E402
 
 METHODS = ("proposed", "proposed-code", "krause", "instant-cp", "zmp-mpc", "fixed")
-DT_S = 0.0005
 
 
 class _Mallinfo2(ctypes.Structure):
@@ -154,20 +153,9 @@ class Driver:
         return ticket.result if ticket.error is None else {"error": ticket.error}
 
     def run(self, seconds: float) -> None:
-        from app.lab.commands import StepCommand
+        from app.lab.drive import run_paused
 
-        n = round(seconds / DT_S)
-        session = self.lab.session
-        target = session.ticks + n
-        while n > 0:
-            chunk = min(n, 20000)
-            self.submit(StepCommand(chunk))
-            n -= chunk
-        t0 = time.perf_counter()
-        while session.ticks < target and self.lab.session is session:
-            if time.perf_counter() - t0 > 300:
-                raise RuntimeError("the lab did not step")
-            time.sleep(0.002)
+        run_paused(self.lab, seconds, timeout_s=300.0, source="probe")
 
     def episode(self, sim_s: float) -> dict[str, Any]:
         from app.lab.commands import ConfigCommand, PushCommand, ResetCommand, WalkCommand
