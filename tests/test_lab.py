@@ -13,10 +13,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from app.lab import (
+from app.core.pushes import PushError
+from app.core.session import Session
+from app.lab.commands import (
     ConfigCommand,
-    Lab,
-    LabConfig,
     LabError,
     PlayCommand,
     PushCommand,
@@ -24,8 +24,8 @@ from app.lab import (
     SpeedCommand,
     StepCommand,
 )
-from app.pushes import PushError
-from app.session import Session
+from app.lab.config import LabConfig
+from app.lab.loop import Lab
 from tests.helpers import unlimited, wait_for
 
 # The rerun CLI of the Python running the tests (whatever venv or prefix that is).

@@ -1,0 +1,129 @@
+"""`pushlab bench`: per-tick costs measured in one run, reported with their ratios.
+
+The machine is shared and noisy, so absolute numbers drift between runs; ratios of things
+measured back to back (full tick / bare physics) are what to compare.
+"""
+
+from __future__ import annotations
+
+import time
+
+import mujoco
+import numpy as np
+
+from app.core.sim import Sim, SimConfig
+from controller.assets import CONTROL_DT_S
+from controller.robot import Robot
+from controller.standing import StandingController
+
+
+def _percentiles_us(samples_s: np.ndarray) -> tuple[float, float]:
+    return float(np.percentile(samples_s, 50) * 1e6), float(np.percentile(samples_s, 99) * 1e6)
+
+
+def bench_physics(seconds: float, noslip_iterations: int = 0) -> np.ndarray:
+    """Bare `mj_step` with a fixed torque (the stand pose's gravity compensation)."""
+    sim = Sim(SimConfig(noslip_iterations=noslip_iterations))
+    robot = Robot()
+    ctrl = StandingController(robot, sim.data.qpos[7:].copy())
+    torque = ctrl.step(sim.measure()).torque
+    n = int(seconds / sim.dt_s)
+    out = np.empty(n)
+    sim.data.ctrl[:] = torque
+    for i in range(n):
+        t0 = time.perf_counter()
+        mujoco.mj_step(sim.model, sim.data)
+        out[i] = time.perf_counter() - t0
+    return out
+
+
+def bench_standing_tick(seconds: float) -> np.ndarray:
+    sim = Sim()
+    robot = Robot()
+    ctrl = StandingController(robot, sim.data.qpos[7:].copy())
+    n = int(seconds / sim.dt_s)
+    out = np.empty(n)
+    for i in range(n):
+        t0 = time.perf_counter()
+        sim.step(ctrl.step(sim.measure()).torque)
+        out[i] = time.perf_counter() - t0
+    return out
+
+
+def bench_walking(seconds: float, wholebody_hz: float) -> dict[str, np.ndarray]:
+    """The full walking loop (proposed method), in place, from the 2 s stand into walking."""
+    from app.core.session import Session, SessionConfig
+
+    session = Session(
+        SessionConfig(scenario="walk-in-place", method="proposed", wholebody_hz=wholebody_hz)
+    )
+    # Skip the stand; time walking ticks (SSP and DSP alike).
+    while session.time_s < 2.0:
+        session.tick()
+    n = int(seconds / session.sim.dt_s)
+    mpc_every = session.mpc_every_ticks
+    tick = np.empty(n)
+    mpc: list[float] = []
+    stepping: list[float] = []
+    last = None
+    for i in range(n):
+        t0 = time.perf_counter()
+        session.tick()
+        tick[i] = time.perf_counter() - t0
+        tel = session.telemetry
+        assert tel is not None
+        if tel is last:  # a joint-servo tick between whole-body ticks
+            continue
+        last = tel
+        if (session.ticks - 1) % mpc_every == 0:
+            mpc.append(tel.mpc_solve_time_s)
+        if tel.f_opt_xy is not None:
+            stepping.append(tel.stepping_solve_time_s)
+    return {"tick": tick, "mpc": np.array(mpc), "stepping": np.array(stepping)}
+
+
+def _walking_lines(label: str, run: dict[str, np.ndarray], physics: np.ndarray) -> list[str]:
+    p50_walk, p99_walk = _percentiles_us(run["tick"])
+    p50_mpc, p99_mpc = _percentiles_us(run["mpc"])
+    p50_step, p99_step = _percentiles_us(run["stepping"])
+    return [
+        f"walking, proposed, {label}:",
+        f"{'  control tick, full loop':<34}{p50_walk:>10.1f}{p99_walk:>10.1f}",
+        f"{'  CP-MPC solve (50 Hz, both axes)':<34}{p50_mpc:>10.1f}{p99_mpc:>10.1f}",
+        f"{'  stepping QP solve':<34}{p50_step:>10.1f}{p99_step:>10.1f}",
+        f"  ratio full loop / physics step per tick (mean): "
+        f"{run['tick'].mean() / physics.mean():.2f}",
+        f"  real-time factor on one core (mean): {CONTROL_DT_S / run['tick'].mean():.2f}",
+    ]
+
+
+def run_bench(seconds: float = 2.0) -> str:
+    from app.core.session import SessionConfig
+
+    default_hz = SessionConfig().wholebody_hz
+    walk_s = max(seconds, 2.0)
+    walking = {hz: bench_walking(walk_s, hz) for hz in (default_hz, 2000.0)}
+    physics = bench_physics(seconds)
+    physics_noslip = bench_physics(seconds, noslip_iterations=30)
+    standing = bench_standing_tick(seconds)
+    p50_phys, p99_phys = _percentiles_us(physics)
+    p50_stand, p99_stand = _percentiles_us(standing)
+    p50_ns, p99_ns = _percentiles_us(physics_noslip)
+    lines = [
+        f"{'item':<34}{'p50 [us]':>10}{'p99 [us]':>10}",
+        f"{'physics step (mj_step)':<34}{p50_phys:>10.1f}{p99_phys:>10.1f}",
+        f"{'physics step, noslip 30':<34}{p50_ns:>10.1f}{p99_ns:>10.1f}",
+        f"{'standing tick (measure+ctrl+step)':<34}{p50_stand:>10.1f}{p99_stand:>10.1f}",
+        f"ratio noslip 30 / no noslip (p50): {p50_ns / p50_phys:.2f}",
+        f"ratio standing tick / physics step (p50): {p50_stand / p50_phys:.2f}",
+        f"standing real-time factor at 2 kHz (mean): {CONTROL_DT_S / standing.mean():.2f}",
+    ]
+    lines += _walking_lines(
+        f"whole-body layer at {default_hz:g} Hz (the default), servo and physics at 2 kHz",
+        walking[default_hz],
+        physics,
+    )
+    lines += _walking_lines("everything at 2 kHz (--wholebody-hz 2000)", walking[2000.0], physics)
+    speedup = walking[2000.0]["tick"].mean() / walking[default_hz]["tick"].mean()
+    lines.append(f"ratio 2 kHz loop / default loop (mean tick): {speedup:.2f}")
+    return "\n".join(lines)

@@ -1,0 +1,183 @@
+"""MuJoCo side of pushlab: load the scene, step with torques, measure, push, detect falls."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from app.core.pushes import Push
+from controller.assets import SCENE_XML
+from controller.types import Measurement
+
+# A fall: the pelvis origin below this height (it stands at ~0.93 m and walks at ~0.90 m),
+# or anything but a foot touching the floor.
+FALL_PELVIS_HEIGHT_M = 0.55
+CONTACT_LEFT, CONTACT_RIGHT, CONTACT_OTHER = 1, 2, 4
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    scene_path: str = str(SCENE_XML)
+    keyframe: str = "stand"
+    # noslip doubles the cost of a step and changed nothing in the walk (models/README.md).
+    noslip_iterations: int = 0
+
+
+class Sim:
+    """One MuJoCo model and data; the only code that writes to them."""
+
+    def __init__(self, config: SimConfig | None = None) -> None:
+        self.config = config or SimConfig()
+        self.model = mujoco.MjModel.from_xml_path(self.config.scene_path)
+        self.model.opt.noslip_iterations = self.config.noslip_iterations
+        self.data = mujoco.MjData(self.model)
+        self.dt_s = float(self.model.opt.timestep)
+        self.pelvis_id = self.model.body("pelvis").id
+        self.floor_geom = self.model.geom("floor").id
+        self.foot_body = {s: self.model.body(f"{s}_foot").id for s in ("l", "r")}
+        self._sensor = {
+            name: (self.model.sensor(name).adr[0], self.model.sensor(name).dim[0])
+            for name in ("l_foot_force", "l_foot_torque", "r_foot_force", "r_foot_torque")
+        }
+        # Each foot's force and torque sensors sit next to each other in sensordata: one
+        # 6-slice per foot (checked here, so a reordered model fails loudly, not silently).
+        self._wrench_adr = {}
+        for side in ("l", "r"):
+            f_adr, f_dim = self._sensor[f"{side}_foot_force"]
+            t_adr, _ = self._sensor[f"{side}_foot_torque"]
+            if f_dim != 3 or t_adr != f_adr + 3:
+                raise ValueError(f"{side} foot force/torque sensors are not adjacent 3-vectors")
+            self._wrench_adr[side] = int(f_adr)
+        # Robot geoms never collide with each other (contype/conaffinity), so every contact is
+        # geom-vs-floor: a bit per geom (floor 0, left foot 1, right foot 2, rest 4) OR-ed
+        # over the contact list says who touches the floor in a few µs.
+        self._geom_bit = np.full(self.model.ngeom, CONTACT_OTHER, dtype=np.int64)
+        self._geom_bit[self.floor_geom] = 0
+        for bit, side in ((CONTACT_LEFT, "l"), (CONTACT_RIGHT, "r")):
+            self._geom_bit[self.model.geom_bodyid == self.foot_body[side]] = bit
+        self._geom_bits = self._geom_bit.tolist()  # per-contact lookups in plain Python
+        self._contact_bits = 0
+        self.pushes: list[Push] = []
+        self.fall_reason: str | None = None
+        self.fell_at_s: float | None = None
+        self.reset()
+
+    # -- state -------------------------------------------------------------------------------
+    def reset(self, keyframe: str | None = None) -> None:
+        key = self.model.key(keyframe or self.config.keyframe).id
+        mujoco.mj_resetDataKeyframe(self.model, self.data, key)
+        mujoco.mj_forward(self.model, self.data)
+        self._update_contacts()
+        self.pushes = []
+        self._active_pushes: tuple[int, ...] = ()
+        self.data.xfrc_applied[:] = 0.0
+        self.fall_reason = None
+        self.fell_at_s = None
+
+    @property
+    def time_s(self) -> float:
+        return float(self.data.time)
+
+    def add_push(self, push: Push) -> None:
+        """Schedule a validated push (a :class:`Push` validates itself on construction)."""
+        self.pushes.append(push)
+
+    def forget_finished_pushes(self) -> int:
+        """Drop the pushes that ended before now (they can never act again); returns how
+        many. For a live episode that runs for hours: `step` scans the list every tick."""
+        t = float(self.data.time)
+        keep = [p for p in self.pushes if p.end_s > t]
+        dropped = len(self.pushes) - len(keep)
+        if dropped:
+            self.pushes = keep
+            # `_active_pushes` holds indices into the old list: make the next step recompute
+            # the force (the same sum: only pushes that no longer act were removed).
+            self._active_pushes = (-1,)
+        return dropped
+
+    def push_force(self, t_s: float) -> np.ndarray:
+        force = np.zeros(3)
+        for push in self.pushes:
+            if push.active(t_s):
+                force += push.force_vector()
+        return force
+
+    # -- stepping ----------------------------------------------------------------------------
+    def step(self, torque: np.ndarray) -> None:
+        """Apply joint torques [N m] (clipped to the motors' limits) for one timestep."""
+        # MuJoCo clamps ctrl to the motors' ctrlrange itself (ctrllimited, clampctrl on).
+        self.data.ctrl[:] = torque
+        if self.pushes:
+            # xfrc_applied acts at the body's CoM, in world coordinates: the paper's push.
+            # Written only when the sum of active pushes changes (pushes last ~400 ticks).
+            t = float(self.data.time)
+            active = tuple(i for i, p in enumerate(self.pushes) if p.start_s <= t < p.end_s)
+            if active != self._active_pushes:
+                self._active_pushes = active
+                self.data.xfrc_applied[self.pelvis_id, :3] = self.push_force(t)
+        mujoco.mj_step(self.model, self.data)
+        self._update_contacts()
+        if self.fall_reason is None:
+            reason = self._fall_check()
+            if reason is not None:
+                self.fall_reason = reason
+                self.fell_at_s = self.time_s
+
+    def _update_contacts(self) -> None:
+        ncon = self.data.ncon
+        bits = 0
+        if ncon:
+            # A handful of contacts: a Python loop beats numpy's fancy indexing + reduce here.
+            lut = self._geom_bits
+            for g1, g2 in self.data.contact.geom[:ncon].tolist():
+                bits |= lut[g1] | lut[g2]
+        self._contact_bits = bits
+
+    def _fall_check(self) -> str | None:
+        z = float(self.data.xpos[self.pelvis_id][2])
+        if z < FALL_PELVIS_HEIGHT_M:
+            return f"pelvis at {z:.3f} m, below {FALL_PELVIS_HEIGHT_M} m"
+        if self._contact_bits & CONTACT_OTHER:
+            pairs = self.data.contact.geom[: self.data.ncon]
+            robot_geoms = pairs[pairs != self.floor_geom]
+            culprit = robot_geoms[self._geom_bit[robot_geoms] == CONTACT_OTHER][0]
+            body = self.model.body(int(self.model.geom_bodyid[culprit])).name
+            return f"{body} touched the floor"
+        return None
+
+    @property
+    def fallen(self) -> bool:
+        return self.fall_reason is not None
+
+    # -- sensing -----------------------------------------------------------------------------
+    def foot_contacts(self) -> tuple[bool, bool]:
+        return bool(self._contact_bits & CONTACT_LEFT), bool(self._contact_bits & CONTACT_RIGHT)
+
+    def measure(self) -> Measurement:
+        contact_l, contact_r = self.foot_contacts()
+        # MuJoCo's force/torque sensors give the force the parent exerts on the foot body;
+        # negate so standing on a foot reads fz > 0 (the foot pushing up on the leg).
+        sd = self.data.sensordata
+        a_l, a_r = self._wrench_adr["l"], self._wrench_adr["r"]
+        wrench_l = -sd[a_l : a_l + 6]  # negation makes a copy
+        wrench_r = -sd[a_r : a_r + 6]
+        return Measurement(
+            time_s=float(self.data.time),
+            qpos=self.data.qpos.copy(),
+            qvel=self.data.qvel.copy(),
+            wrench_left=wrench_l,
+            wrench_right=wrench_r,
+            contact_left=contact_l,
+            contact_right=contact_r,
+        )
+
+    def pelvis_position(self) -> np.ndarray:
+        return self.data.xpos[self.pelvis_id].copy()
+
+    def pelvis_yaw_rad(self) -> float:
+        """Heading of the pelvis about world z [rad], in (−π, π]."""
+        w, x, y, z = self.data.xquat[self.pelvis_id].tolist()
+        return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
