@@ -171,7 +171,10 @@ def installed(tmp_path_factory: pytest.TempPathFactory) -> Installed:
     src, dist, venv, outside = tmp / "src", tmp / "dist", tmp / "venv", tmp / "elsewhere"
     shutil.copytree(ROOT, src, ignore=_NOT_SOURCES)
     outside.mkdir()
-    quiet = {**os.environ, "PIP_DISABLE_PIP_VERSION_CHECK": "1"}
+    # No PYTHONPATH: a checkout on it (its pushlab.egg-info) makes pip take the wheel as
+    # installed already and install nothing.
+    quiet = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    quiet["PIP_DISABLE_PIP_VERSION_CHECK"] = "1"
     build = subprocess.run(
         [sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "-w", str(dist), str(src)],
         capture_output=True,

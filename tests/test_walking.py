@@ -69,11 +69,12 @@ def test_lateral_push_at_half_ssp_is_survived():
 
 @pytest.mark.slow
 def test_stepping_matters_the_fixed_controller_falls_where_the_proposed_one_recovers():
-    """Bisection (10 N, 70 % left, toward −x) measured: without stepping the robot survives
-    270 N and falls at 280 N (56 N s), with the whole-body layer at 500 Hz and at 2 kHz alike;
-    the full controller survives up to 420 N (430 N at 2 kHz) and every force tried below."""
-    fixed = PushTrial(SessionConfig(method="fixed"), 270.0, 0.7, 280.0)
-    proposed = PushTrial(SessionConfig(method="proposed"), 270.0, 0.7, 280.0)
+    """Bisection (2 N s, 70 % left, toward −x; `pushlab compare --direction 270 --remaining
+    0.7 --resolution-ns 2`, main e2b636c) measured: without stepping the robot survives 281 N
+    (56.2 N s) and falls at 287.5 N; the proposed controller survives 400 N (80.0 N s). 300 N
+    lies between. (Before the in-air stance foot fix: 270 N survived, 280 N fell; 2 kHz alike.)"""
+    fixed = PushTrial(SessionConfig(method="fixed"), 270.0, 0.7, 300.0)
+    proposed = PushTrial(SessionConfig(method="proposed"), 270.0, 0.7, 300.0)
     assert not survives(fixed)
     assert survives(proposed)
 
