@@ -30,10 +30,20 @@ DSP after the pushed step, one run each, with the walking controller of 2026-12-
 L̇ in the contact feed-forward): 1600 -> 0.160 s, 1675 -> 0.147 s, 1710 -> 0.141 s,
 1750 -> 0.133 s. Defaults: K_s = (1710, 684) (the authors' x:y ratio 2.5), D_s = 50.
 (Before that controller: 1600 -> 0.140 s; with the 'fix' reference K_x = 2700 -> 0.148 s.)
-Unpushed, the proposed method's DSPs stay within 5 % of nominal across the walking
-envelope; with Khadiv's weights (the baselines: cheap steps, so F^opt follows every
-centimetre of CP error) some combined commands at the limits shorten them by 5-10 %
-(README, "Walking envelope").
+Which errors count. Eq. 8 as printed takes |F^opt − F^opt_fix| both ways; the authors' code
+counts an error only when it points outward, i.e. extends the step (controller: the sign of
+F_fix − u0 sagittally, away from the support foot laterally), and so does this module by
+default (``outward_only``), for both laws. Physics agrees: an inward error says the frozen
+step already reaches further than the CP needs, and an earlier next step buys nothing. And
+the envelope needs it: counted both ways, with Khadiv's QP weights (the baselines: cheap
+steps, F^opt follows every millimetre of CP error) unpushed double supports at the envelope's
+combined commands came out 5-12 % short (krause and instant-cp at (0.2, −0.06 m/s, −0.8
+rad/s) 0.265-0.284 s, instant-cp at (0.2, 0, 0) too), and every one of those errors pointed
+inward: the MPC's plan at the freeze predicts the CP coming back toward its reference, the
+measured CP does not follow (the baselines' desired ZMP sits on the ±7 cm lateral box, past
+the sole), so the plan's expected drift moved 10-36 mm while F^opt itself moved <= 8 mm.
+Counted outward only, those rows stay at 0.298-0.300 s and Fig. 4(a) (an outward error) is
+unchanged at 0.148 s (20 s coarse grid, `pushlab envelope --grid coarse --seconds 20`).
 """
 
 from __future__ import annotations
@@ -62,8 +72,9 @@ class DspScalerConfig:
     'coded' — the authors' code: r = min(||S||, r_max_s) seconds removed from each half of the
     DSP, T_dsp − 2r. outward_only: count an error only when it points outward, i.e. extends the
     step (sagittal: the sign of the step F_fix − u0; lateral: away from the support foot), as
-    the authors' code does. min_dsp_s: no law shortens a DSP below this (nor a nominal DSP
-    shorter than it): 0.06 s holds the two 0.03 s weight transfers of the authors' DSP.
+    the authors' code does -- on by default for both laws (module docstring). min_dsp_s: no
+    law shortens a DSP below this (nor a nominal DSP shorter than it): 0.06 s holds the two
+    0.03 s weight transfers of the authors' DSP.
     """
 
     k_s: tuple[float, float] = (1710.0, 684.0)
@@ -71,7 +82,7 @@ class DspScalerConfig:
     s_max: float = 0.95
     enabled: bool = True
     law: str = "paper"
-    outward_only: bool = False
+    outward_only: bool = True
     r_max_s: float = 0.08
     min_dsp_s: float = 0.06
     error_reference: str = "plan"

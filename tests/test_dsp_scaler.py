@@ -19,6 +19,9 @@ from controller.dsp_scaler import (
 DT = 1.0 / SessionConfig().wholebody_hz
 F_FIX = np.array([-0.10, -0.1225])
 F_OPT = F_FIX + np.array([-0.02, 0.0])  # 2 cm further back than the frozen step
+# Eq. 8 as printed: |F^opt − F^opt_fix| counted both ways (the default counts outward only,
+# as the authors' code; test_default_counts_only_errors_that_extend_the_step).
+BOTH_WAYS = DspScalerConfig(outward_only=False)
 
 
 def _run(scaler: DspScaler, duration_s: float, in_fix: bool, f_opt=F_OPT) -> None:
@@ -27,13 +30,13 @@ def _run(scaler: DspScaler, duration_s: float, in_fix: bool, f_opt=F_OPT) -> Non
 
 
 def test_error_outside_the_fix_window_is_ignored() -> None:
-    scaler = DspScaler()
+    scaler = DspScaler(BOTH_WAYS)
     _run(scaler, 0.5, in_fix=False)
     assert np.all(scaler.S == 0.0) and scaler.s == 0.0
 
 
 def test_error_inside_the_fix_window_grows_S_on_that_axis_only() -> None:
-    scaler = DspScaler()
+    scaler = DspScaler(BOTH_WAYS)
     _run(scaler, 0.05, True, F_FIX + np.array([-0.01, 0.0]))  # 1 cm: s stays below the clamp
     # Euler on dS/dt = K e − D S from 0: S = (K e / D) (1 − (1 − D dt)^n)
     kx = scaler.config.k_s[0]
@@ -44,14 +47,14 @@ def test_error_inside_the_fix_window_grows_S_on_that_axis_only() -> None:
 
 
 def test_sign_of_the_error_does_not_matter() -> None:
-    a, b = DspScaler(), DspScaler()
+    a, b = DspScaler(BOTH_WAYS), DspScaler(BOTH_WAYS)
     _run(a, 0.05, True, F_FIX + np.array([-0.02, 0.01]))
     _run(b, 0.05, True, F_FIX + np.array([0.02, -0.01]))
     np.testing.assert_allclose(a.S, b.S, rtol=0, atol=1e-12)
 
 
 def test_state_decays_with_D_outside_the_window() -> None:
-    scaler = DspScaler()
+    scaler = DspScaler(BOTH_WAYS)
     _run(scaler, 0.1, in_fix=True)
     s_end = scaler.S
     _run(scaler, 0.02, in_fix=False)
@@ -64,12 +67,13 @@ def test_state_decays_with_D_outside_the_window() -> None:
 
 
 def test_scale_is_clamped_below_one_and_dsp_floored() -> None:
-    scaler = DspScaler(DspScalerConfig(s_max=0.95, min_dsp_s=0.0))
+    scaler = DspScaler(DspScalerConfig(s_max=0.95, min_dsp_s=0.0, outward_only=False))
     _run(scaler, 0.1, True, F_FIX + np.array([-0.3, 0.2]))  # absurd 30 cm error
     assert float(scaler.S @ scaler.S) > 1.0
     assert scaler.s == 0.95
     assert scaler.t_dsp_scaled(0.3) == pytest.approx(0.015)
-    floored = DspScaler(DspScalerConfig(s_max=0.95))  # default floor: two 0.03 s transfers
+    # default floor: two 0.03 s transfers
+    floored = DspScaler(DspScalerConfig(s_max=0.95, outward_only=False))
     _run(floored, 0.1, True, F_FIX + np.array([-0.3, 0.2]))
     assert floored.t_dsp_scaled(0.3) == 0.06
     assert floored.t_dsp_scaled(0.04) == 0.04  # a nominal below the floor is kept
@@ -129,7 +133,7 @@ def test_disabled_scaler_keeps_s_zero_and_dsp_unchanged() -> None:
 
 
 def test_closed_form_matches_euler_integration() -> None:
-    cfg = DspScalerConfig()
+    cfg = BOTH_WAYS
     scaler = DspScaler(cfg)
     error = (0.015, 0.004)
     _run(scaler, 0.1, True, F_FIX + np.array([error[0], -error[1]]))
@@ -161,11 +165,11 @@ def test_default_gains_against_the_constant_error_design_rule() -> None:
     assert k == pytest.approx(1838.1, abs=0.1)
     cfg = DspScalerConfig()
     assert cfg.k_s == (1710.0, 684.0) and cfg.d_s == (50.0, 50.0)
-    assert cfg.law == "paper" and cfg.error_reference == "plan" and not cfg.outward_only
+    assert cfg.law == "paper" and cfg.error_reference == "plan" and cfg.outward_only
 
 
 def test_non_finite_step_counts_as_zero_error() -> None:
-    scaler = DspScaler()
+    scaler = DspScaler(BOTH_WAYS)
     _run(scaler, 0.01, True, np.array([np.nan, np.inf]))
     assert np.all(np.isfinite(scaler.S)) and scaler.s == 0.0
 
@@ -176,7 +180,23 @@ def test_unstable_time_step_is_rejected_with_the_range() -> None:
 
 
 def test_reset_clears_the_state() -> None:
-    scaler = DspScaler()
+    scaler = DspScaler(BOTH_WAYS)
     _run(scaler, 0.05, True)
     scaler.reset()
     assert scaler.s == 0.0 and np.all(scaler.S == 0.0)
+
+
+def test_default_counts_only_errors_that_extend_the_step() -> None:
+    """The default law (paper's s = ||S||^2) with the authors' outward rule: an error that
+    extends the step grows S as eq. 8 would, one that shortens it (F^opt between the frozen
+    step and the support foot) leaves S at zero."""
+    u0 = np.array([0.0, 0.0])  # support foot; the frozen step lies back and to the right
+    outward, inward = DspScaler(), DspScaler()
+    for _ in range(round(0.05 / DT)):
+        outward.update(DT, True, F_FIX + np.array([-0.01, -0.01]), F_FIX, u0)
+        inward.update(DT, True, F_FIX + np.array([0.01, 0.01]), F_FIX, u0)
+    both = DspScaler(BOTH_WAYS)
+    _run(both, 0.05, True, F_FIX + np.array([-0.01, -0.01]))
+    np.testing.assert_allclose(outward.S, both.S, rtol=0, atol=1e-15)
+    assert outward.S[0] > 0.0 and outward.S[1] > 0.0
+    assert np.all(inward.S == 0.0) and inward.t_dsp_scaled(0.3) == 0.3

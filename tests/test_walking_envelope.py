@@ -131,14 +131,12 @@ def test_dsp_scaler_is_idle_when_nothing_happened(method: str, vx: float) -> Non
     assert max(abs(d - 0.3) for d in dsps) <= 0.05 * 0.3, dsps
 
 
-# Rows outside the 5 % DSP promise, measured (20 s and 60 s runs, 2026-12-17): Khadiv's weights
-# with the scaler on at the fastest combined command. The robot's own stance foot slips 2-5°
-# in yaw on its right-support steps there (measured with fixed; README "Walking envelope"), the CP
-# drifts, and Khadiv's cheap steps pass the drift on to F^opt in the fix window; the proposed
-# weights do not. The 60 s envelope (docs/envelope/envelope-60s.txt) has five such rows, the
-# worst instant-cp there at 0.265 s (11.7 %). They must still walk, with no MPC failure and
-# within 15 %; once fixed they fail this test, so the list shrinks.
-DSP_SHORT_KNOWN = {("krause", 0.2, -0.06, -0.8), ("instant-cp", 0.2, -0.06, -0.8)}
+# Rows outside the 5 % DSP promise: none since the scaler counts outward errors only (the
+# authors' rule, controller/dsp_scaler.py). Before (20 s coarse grid, 2026-12-17): krause and
+# instant-cp at (0.2, -0.06, -0.8), instant-cp at (0.2, 0, 0) and proposed-code at
+# (0.2, -0.06, -0.8), 5-12 % short unpushed. Kept as a set so that a row that leaves the
+# promise is named in the failure.
+DSP_SHORT_KNOWN: set[tuple[str, float, float, float]] = set()
 
 
 def test_coarse_envelope_grid_walks_with_every_row_ok() -> None:
