@@ -25,7 +25,7 @@ def bench_physics(seconds: float, noslip_iterations: int = 0) -> np.ndarray:
     sim = Sim(SimConfig(noslip_iterations=noslip_iterations))
     robot = Robot()
     ctrl = StandingController(robot, sim.data.qpos[7:].copy())
-    torque = ctrl.step(sim.measure()).torque
+    torque = ctrl.tick(sim.measure()).torque
     n = int(seconds / sim.dt_s)
     out = np.empty(n)
     sim.data.ctrl[:] = torque
@@ -44,7 +44,7 @@ def bench_standing_tick(seconds: float) -> np.ndarray:
     out = np.empty(n)
     for i in range(n):
         t0 = time.perf_counter()
-        sim.step(ctrl.step(sim.measure()).torque)
+        sim.step(ctrl.tick(sim.measure()).torque)
         out[i] = time.perf_counter() - t0
     return out
 

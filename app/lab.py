@@ -874,11 +874,11 @@ class Lab:
         raise LabError("no single support ahead: the walk has ended (walk again or reset)")
 
     def _apply_walk(self, cmd: WalkCommand) -> dict[str, Any]:
-        planner = self.session.planner
+        walker = self.session.walker
         self._walk = cmd
         if cmd.mode == "stop":
-            if planner is not None:
-                planner.stop()
+            if walker is not None:
+                walker.stop_walking()
             return {"walking": "stop"}
         vel = (
             (0.0, 0.0, 0.0)
@@ -889,11 +889,11 @@ class Lab:
                 cmd.yaw_rate_radps,
             )
         )
-        if planner is None or planner.stopped:
+        if walker is None or walker.walking_stopped:
             self._reset("walking again after a stop")
             return {"walking": cmd.mode, "restarted": True}
         try:
-            planner.set_command(*vel)
+            walker.command_walk(*vel)
         except RuntimeError:  # a stop is pending in the planner: start afresh
             self._reset("walking again after a stop")
             return {"walking": cmd.mode, "restarted": True}

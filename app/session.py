@@ -45,7 +45,7 @@ class SessionConfig:
     dsp: DspScalerConfig = field(default_factory=DspScalerConfig)
     t_dsp_s: float = 0.3
     t_ssp_s: float = 0.6
-    # Rate of the walking controller's whole-body layer (controller/walking.py); the joint
+    # Rate of the walking controller's whole-body layer (controller/walking/); the joint
     # servo always runs at the 2 kHz control rate.
     wholebody_hz: float = 500.0
     n_steps: int = 14
@@ -115,7 +115,6 @@ class Session:
         self.sim = Sim(config.sim)
         self.robot = Robot()
         self.q_stand = self.sim.data.qpos[7:].copy()
-        self.planner: VelocityPlanner | None = None
         self.walker: WalkingController | None = None
         self.stander: StandingController | None = None
         self.ticks = 0
@@ -124,13 +123,15 @@ class Session:
         if config.scenario == "stand":
             self.stander = StandingController(self.robot, self.q_stand)
         else:
-            self.schedule = self._make_schedule()
+            self.schedule, planner = self._make_schedule()
             self.planned = self.schedule.copy()
             self.walker = WalkingController(
                 self.robot,
                 self.schedule,
                 self.q_stand,
+                self.sim.measure(),
                 config.walking_config(),
+                planner=planner,
             )
         for push in config.pushes:
             self.sim.add_push(push)
@@ -140,22 +141,20 @@ class Session:
         right = self.sim.data.site_xpos[self.sim.model.site("r_sole_site").id][:2].copy()
         return left, right
 
-    def _make_schedule(self) -> StepSchedule:
+    def _make_schedule(self) -> tuple[StepSchedule, VelocityPlanner | None]:
         cfg = self.config
         left, right = self._feet_xy()
         if cfg.scenario == "walk":
-            self.planner = VelocityPlanner(
-                left, right, 0.0, t_dsp_s=cfg.t_dsp_s, t_ssp_s=cfg.t_ssp_s
-            )
-            self.planner.set_command(cfg.vx_mps, cfg.vy_mps, cfg.yaw_rate_radps)
-            return self.planner.update(0.0)
+            planner = VelocityPlanner(left, right, 0.0, t_dsp_s=cfg.t_dsp_s, t_ssp_s=cfg.t_ssp_s)
+            planner.set_command(cfg.vx_mps, cfg.vy_mps, cfg.yaw_rate_radps)
+            return planner.update(0.0), planner
         return plan_in_place(
             cfg.n_steps,
             t_dsp_s=cfg.t_dsp_s,
             t_ssp_s=cfg.t_ssp_s,
             y_init_m=float(left[1]),
             x_m=float(0.5 * (left[0] + right[0])),
-        )
+        ), None
 
     @property
     def time_s(self) -> float:
@@ -193,21 +192,19 @@ class Session:
             self.sim.add_push(push)
 
     def tick(self) -> None:
-        if self.planner is not None and self.ticks % 40 == 0:
-            self.planner.update(self.sim.time_s)
         meas = self.sim.measure()
         self.last_tick_start_s = meas.time_s
         if self.walker is not None:
-            cmd = self.walker.step(meas)
+            cmd = self.walker.tick(meas)
         else:
             assert self.stander is not None
-            cmd = self.stander.step(meas)
+            cmd = self.stander.tick(meas)
         self.sim.step(cmd.torque)
         self.ticks += 1
 
     def walk_end_s(self) -> float:
         """When the planned walk ends (inf for continuous walking)."""
-        if self.walker is None or self.planner is not None:
+        if self.walker is None or self.walker.planner is not None:
             return math.inf
         return self.schedule.t_walk_end_s
 

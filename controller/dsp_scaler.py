@@ -21,8 +21,9 @@ so off to track the CP. Measured in the fix windows (max |F^opt − F^opt_fix| p
 push; the paper's law then shortened unpushed double supports to 0.282 s in place and
 0.141 s at 0.2 m/s, the coded law to 0.258 s in place. So by default (``error_reference
 = 'plan'``) the error is taken against F^opt_fix carried along the drift that the MPC's plan
-at the freeze predicts (WalkingController._expected_drift): 1.8 mm in place, <= 3.8 mm at
-0.2 m/s, 29.7 mm for Fig. 4(a); ``'fix'`` is the paper's F^opt − F^opt_fix as written.
+at the freeze predicts (`StepAdjuster._expected_drift`, controller/walking/step_adjustment.py):
+1.8 mm in place, <= 3.8 mm at 0.2 m/s, 29.7 mm for Fig. 4(a); ``'fix'`` is the paper's
+F^opt − F^opt_fix as written.
 
 Tuning (the paper's law, plan reference, whole-body layer at 500 Hz): K_x on the simulated
 Fig. 4(a) case (225 N x 0.2 s toward −x at 30 % SSP left; nominals latched at the freeze),
@@ -48,7 +49,7 @@ from controller.lipm import FloatArray
 LAWS = ("paper", "coded")
 # What F^opt is compared with in the fix window: 'fix' -- F^opt_fix, the step frozen at the
 # fix margin (the paper); 'plan' -- F^opt_fix moved along the drift the MPC's plan at the
-# freeze predicts (controller/walking.py, WalkingController._expected_drift).
+# freeze predicts (controller/walking/step_adjustment.py, StepAdjuster._expected_drift).
 ERROR_REFERENCES = ("fix", "plan")
 XYLike = FloatArray | tuple[float, float]
 

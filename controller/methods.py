@@ -170,7 +170,7 @@ def stepping_bounds(
     """(U_lb, U_ub, b_lb, b_ub) as (x, y) floats, in the support frame: proposed boxes around
     the nominals; the baselines' U_x box around where the swing foot is headed on its plan
     (Khadiv's kinematic reach; the authors' "±0.20 m of the swing foot" walking in place,
-    `WalkingController._swing_anchor`)."""
+    `controller.walking.landing.swing_anchor`)."""
     assert spec.stepping is not None
     hx, hy = spec.stepping.step_half_width_xy_m
     bhx, bhy = spec.stepping.offset_half_width_xy_m

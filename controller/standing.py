@@ -18,7 +18,8 @@ class StandingController:
         self.q_ref = np.asarray(q_stand, dtype=float).copy()
         self.kp, self.kd = gains_for(robot.joint_names)
 
-    def step(self, meas: Measurement) -> Command:
+    def tick(self, meas: Measurement) -> Command:
+        """One control tick: PD + gravity on the measurement."""
         self.robot.update(meas.qpos, meas.qvel)
         tau_g = contact_gravity_torque(self.robot, 0.5, meas.contact_left, meas.contact_right)
         tau = pd_torque(self.kp, self.kd, self.q_ref, meas.q_joints, meas.qd_joints, tau_g)

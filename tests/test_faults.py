@@ -270,10 +270,10 @@ def test_controller_raising_every_tick_resets_then_pauses_with_its_error_window(
         wait_for(lambda: lab.state()["step_index"] >= 0, 60)
         episode = lab.state()["episode"]
 
-        def broken_step(self: WalkingController, meas: Any) -> Any:
+        def broken_tick(self: WalkingController, meas: Any) -> Any:
             raise RuntimeError("injected controller failure")
 
-        monkeypatch.setattr(WalkingController, "step", broken_step)
+        monkeypatch.setattr(WalkingController, "tick", broken_tick)
         state = wait_for(lambda: not (s := lab.state())["playing"] and s, 60)
         assert state["episode"] == episode + 3
         assert "RuntimeError" in state["last_error"]

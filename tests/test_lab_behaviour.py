@@ -347,7 +347,7 @@ def test_velocity_then_stop_then_walk_again(paused):
     p.run(4.0)
     sim = lab.session.sim
     assert sim.foot_contacts() == (True, True) and not sim.fallen
-    assert lab.session.planner is not None and lab.session.planner.stopped
+    assert lab.session.walker is not None and lab.session.walker.walking_stopped
     x2 = float(sim.pelvis_position()[0])
     p.run(1.0)
     assert abs(float(sim.pelvis_position()[0]) - x2) < 0.005  # standing still
@@ -362,7 +362,8 @@ def test_velocity_then_stop_then_walk_again(paused):
     out = p.submit(WalkCommand("velocity", 0.0, 0.05, 0.0))
     assert out["walking"] == "velocity" and "restarted" not in out
     assert p.state()["episode"] == episode + 1  # applied live
-    planner = lab.session.planner
+    assert lab.session.walker is not None
+    planner = lab.session.walker.planner
     assert planner is not None and planner.command == (0.0, 0.05, 0.0)
 
 

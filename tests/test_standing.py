@@ -49,7 +49,7 @@ def test_push_direction_moves_the_pelvis_that_way(direction, axis, sign):
     start = sim.pelvis_position()
     sim.add_push(Push(force_n=80, direction_deg=direction, start_s=0.1, duration_s=0.2))
     for _ in range(int(0.35 / sim.dt_s)):
-        sim.step(ctrl.step(sim.measure()).torque)
+        sim.step(ctrl.tick(sim.measure()).torque)
     moved = sim.pelvis_position() - start
     assert sign * moved[axis] > 0.002
     assert abs(moved[1 - axis]) < 0.5 * abs(moved[axis])
@@ -59,7 +59,7 @@ def test_feet_carry_the_weight_while_standing():
     sim = Sim()
     ctrl = StandingController(Robot(), sim.data.qpos[7:].copy())
     for _ in range(400):
-        sim.step(ctrl.step(sim.measure()).torque)
+        sim.step(ctrl.tick(sim.measure()).torque)
     meas = sim.measure()
     assert meas.contact_left and meas.contact_right
     # Each ankle sensor carries half the weight above it: (95.62 - 2 x 2.326 kg) g / 2.

@@ -33,9 +33,7 @@ def _spy_mpc(
 ) -> list[tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
     """Record (time, zmp_lb, zmp_ub, df_lb, df_ub) of every MPC solve of the session."""
     assert session.walker is not None
-    session.tick()  # builds the MPC
     mpc = session.walker.mpc
-    assert mpc is not None
     calls: list[tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
     solve = mpc.solve
 

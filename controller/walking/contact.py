@@ -1,0 +1,142 @@
+"""Stage 5, contact feed-forward: the LIPM's force through the loaded feet as joint torques.
+
+The CoP goes where the MPC wants the force line (its desired ZMP P₀), shifted by the swing
+leg's angular momentum rate L̇ (low-passed, `WalkingConfig.angular_momentum_cutoff_hz` says
+why only the swing leg's); the weight is split between the loaded feet by where that CoP
+lies between them, each foot's CoP shifted inside its sole by what the split leaves over,
+and the horizontal force is m ω² (c − p_des).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from controller.frames import SupportFrame
+from controller.gravity import contact_wrench_torque, foot_wrench
+from controller.robot import Robot
+from controller.walking.config import WalkingConfig
+from controller.walking.estimate import Feet
+
+GRAVITY = 9.81
+_SOLE_FRAME = {"l": "l_sole_site", "r": "r_sole_site"}
+
+
+class ContactFeedforward:
+    """Owns the swing leg's L̇ filter."""
+
+    def __init__(self, robot: Robot, config: WalkingConfig, omega_per_s: float) -> None:
+        self.robot = robot
+        self.config = cfg = config
+        self.omega = omega_per_s
+        # the swing leg's angular momentum at the last tick (None in double support: the
+        # swing side only changes through one, so the difference never spans two legs)
+        self._l_prev: tuple[float, float] | None = None
+        self._ldot_f = (0.0, 0.0)  # its rate, low-passed [N m]
+        self._alpha_ldot = min(
+            1.0,
+            2 * math.pi * cfg.angular_momentum_cutoff_hz * cfg.dt_s * cfg.wholebody_every_ticks,
+        )
+
+    def update(
+        self,
+        com_x: float,
+        com_y: float,
+        zmp_des_x: float,
+        zmp_des_y: float,
+        feet: Feet,
+        swing_side: str | None,
+        frame: SupportFrame,
+    ) -> np.ndarray:
+        """Feed-forward joint torques (33,) [N m]; ``frame``: the support foot's, whose axes
+        the single support's sole has (in double support the feet's mean heading is used)."""
+        cfg = self.config
+        loaded: tuple[str, ...]
+        if swing_side is not None:
+            loaded = ("r",) if swing_side == "l" else ("l",)
+        else:
+            loaded = ("l", "r")
+        foot_frame = (
+            frame if len(loaded) == 1 else SupportFrame(feet.mid_yaw_rad)
+        )  # the sole's axes, for its CoP limits
+        if self._alpha_ldot > 0.0:
+            self._filter_angular_momentum_rate(swing_side)
+        mg = self.robot.mass_kg * GRAVITY
+        ldx, ldy = self._ldot_f
+        sag, lat = foot_frame.to_local(-ldy / mg, ldx / mg)
+        if cfg.angular_momentum_axes == "sagittal":
+            lat = 0.0
+        return self._torques(
+            loaded,
+            com_x,
+            com_y,
+            zmp_des_x,
+            zmp_des_y,
+            feet,
+            foot_frame,
+            cop_shift=foot_frame.to_world(sag, lat),
+        )
+
+    def _filter_angular_momentum_rate(self, swing_side: str | None) -> None:
+        """The swing leg's L̇ about the CoM (x, y): finite difference over one whole-body
+        tick, low-passed; 0 in (and no difference across the switches to and from) double
+        support, where no leg swings. (Differenced across a switch, the leg's momentum
+        appearing or vanishing at once read as 35 cm of CoP shift for one tick.)"""
+        a = self._alpha_ldot
+        fx, fy = self._ldot_f
+        if swing_side is None:
+            self._l_prev = None
+            self._ldot_f = (fx - a * fx, fy - a * fy)
+            return
+        lx, ly = self.robot.leg_angular_momentum_xy(swing_side)
+        if self._l_prev is not None:
+            dt = self.config.dt_s * self.config.wholebody_every_ticks
+            px, py = self._l_prev
+            self._ldot_f = (fx + a * ((lx - px) / dt - fx), fy + a * ((ly - py) / dt - fy))
+        self._l_prev = (lx, ly)
+
+    def _torques(
+        self,
+        loaded: tuple[str, ...],
+        cx: float,
+        cy: float,
+        px: float,
+        py: float,
+        feet: Feet,
+        foot_frame: SupportFrame,
+        cop_shift: tuple[float, float] = (0.0, 0.0),
+    ) -> np.ndarray:
+        """Foot wrenches that realise the desired ZMP p_des: the weight split between the
+        loaded feet by where the CoP (p_des + ``cop_shift``, the angular momentum's part)
+        lies between them, each foot's CoP shifted (inside its sole, whose axes are
+        ``foot_frame``'s) by what the split leaves over, and the LIPM horizontal force
+        m ω² (c − p_des)."""
+        cfg = self.config
+        mass = self.robot.mass_kg
+        w2 = mass * self.omega**2
+        fx, fy = w2 * (cx - px), w2 * (cy - py)
+        px, py = px + cop_shift[0], py + cop_shift[1]
+        if len(loaded) == 2:
+            lx, ly = feet.l_xy.tolist()
+            rx, ry = feet.r_xy.tolist()
+            dx, dy = lx - rx, ly - ry
+            share_l = ((px - rx) * dx + (py - ry) * dy) / max(dx * dx + dy * dy, 1e-9)
+            share_l = min(1.0, max(0.0, share_l))
+            sx = share_l * lx + (1.0 - share_l) * rx
+            sy = share_l * ly + (1.0 - share_l) * ry
+        else:
+            share_l = 1.0 if loaded[0] == "l" else 0.0
+            sx, sy = feet.xy(loaded[0]).tolist()
+        lo_x, hi_x = cfg.ankle_shift_x_m
+        sag, lat = foot_frame.to_local(px - sx, py - sy)
+        res_x, res_y = foot_frame.to_world(
+            min(hi_x, max(lo_x, sag)), min(cfg.ankle_shift_y_m, max(-cfg.ankle_shift_y_m, lat))
+        )
+        fz = mass * GRAVITY
+        frames, wrenches = [], []
+        for side in loaded:
+            sh = share_l if side == "l" else 1.0 - share_l
+            frames.append(_SOLE_FRAME[side])
+            wrenches.append(foot_wrench((sh * fx, sh * fy, sh * fz), (res_x, res_y)))
+        return contact_wrench_torque(self.robot, frames, wrenches)

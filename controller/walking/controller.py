@@ -1,0 +1,193 @@
+"""The walking controller: the paper's Fig. 1 as six stages run in order every tick."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from controller.footsteps import StepSchedule, VelocityPlanner
+from controller.lipm import natural_frequency
+from controller.methods import BalanceMpc, MethodSpec, method_spec
+from controller.robot import Robot
+from controller.stepping import SteppingQp
+from controller.telemetry import Telemetry
+from controller.types import Command, Measurement
+from controller.walking.balance import Balance
+from controller.walking.config import WalkingConfig
+from controller.walking.contact import ContactFeedforward
+from controller.walking.estimate import Estimator, support_frame
+from controller.walking.leg_targets import LegTargets
+from controller.walking.servo import Servo
+from controller.walking.step_adjustment import StepAdjuster
+
+
+class WalkingController:
+    """Walks a `StepSchedule` on the robot, from the state it is built on.
+
+    Who writes the schedule: before this controller is built, whoever plans it (a
+    `VelocityPlanner` or `plan_in_place`). From then on only this controller, inside
+    `tick`, in this order: (1) with a ``planner``, its `update` every ``mpc_every_ticks``
+    ticks re-plans the steps after the next one and keeps its preview ahead (a command given
+    through `command_walk` / `stop_walking` takes effect there); (2) the step adjustment
+    writes the current step: its SSP duration (stepping QP), at touchdown its landing and the
+    next double support (DSP scaler). Everyone else only reads it.
+
+    ``initial``: the measurement the walk starts from; ω comes from the CoM height above the
+    ankles in it (the authors' choice) unless ``com_height_m`` is given.
+    """
+
+    def __init__(
+        self,
+        robot: Robot,
+        schedule: StepSchedule,
+        q_stand: np.ndarray,
+        initial: Measurement,
+        config: WalkingConfig | None = None,
+        *,
+        planner: VelocityPlanner | None = None,
+        com_height_m: float | None = None,
+    ) -> None:
+        if planner is not None and planner.schedule is not schedule:
+            raise ValueError("planner= must be the planner of schedule= (planner.schedule)")
+        self.robot = robot
+        self.config = cfg = config or WalkingConfig()
+        spec = method_spec(cfg.method)
+        if cfg.stepping is not None and spec.stepping is not None:
+            spec = dataclasses.replace(spec, stepping=cfg.stepping)
+        self.spec: MethodSpec = spec
+        self.schedule = schedule
+        self._planner = planner
+        robot.update(initial.qpos, initial.qvel)
+        c = robot.com()
+        ankle_z = 0.5 * sum(robot.frame_pose(f"{s}_ankle").translation[2] for s in "lr")
+        z_c = com_height_m if com_height_m is not None else float(c[2] - ankle_z)
+        self.omega = natural_frequency(z_c)
+        pelvis_z = float(robot.frame_pose("pelvis").translation[2])
+        self.estimator = Estimator(robot, cfg, self.omega)
+        self.balance = Balance(spec, cfg, schedule, self.omega, c)
+        self.adjuster = StepAdjuster(spec, cfg, schedule, self.omega)
+        self.legs = LegTargets(cfg, q_stand, pelvis_z)
+        self.contact = ContactFeedforward(robot, cfg, self.omega)
+        self.servo = Servo(robot.joint_names)
+        self.ticks = 0  # control ticks run
+        self.telemetry = Telemetry.empty()
+
+    # -- what others read ----------------------------------------------------------------------
+    @property
+    def mpc(self) -> BalanceMpc:
+        return self.balance.mpc
+
+    @property
+    def stepping(self) -> SteppingQp | None:
+        return self.adjuster.stepping
+
+    @property
+    def mpc_failure_counts(self) -> dict[str, int]:
+        """Failed MPC solves by solver status."""
+        return self.balance.failure_counts
+
+    @property
+    def landings(self) -> dict[int, np.ndarray]:
+        """Where each step's swing foot landed, world xy [m], by step index."""
+        return self.adjuster.landings
+
+    @property
+    def planner(self) -> VelocityPlanner | None:
+        """The velocity planner (read only: command it through this controller)."""
+        return self._planner
+
+    # -- walking commands (applied by the planner's next update, inside a tick) -------------------
+    @property
+    def walking_stopped(self) -> bool:
+        """True when no walk command is taken: no planner (a fixed schedule), or it has
+        ended its schedule."""
+        return self._planner is None or self._planner.stopped
+
+    def command_walk(self, vx_mps: float, vy_mps: float, yaw_rate_radps: float) -> None:
+        """New velocity command (walking frame). ValueError outside the planner's limits;
+        RuntimeError without a planner or once it was told to stop."""
+        if self._planner is None:
+            raise RuntimeError("command_walk needs a planner: this walk is a fixed schedule")
+        self._planner.set_command(vx_mps, vy_mps, yaw_rate_radps)
+
+    def stop_walking(self) -> None:
+        """Feet together and stand, at the planner's next update (a fixed schedule ends by
+        itself: nothing to do)."""
+        if self._planner is not None:
+            self._planner.stop()
+
+    # -- the tick --------------------------------------------------------------------------------
+    # The stages work in plain floats: at 0.5-2 kHz each numpy call on a 2- or 3-vector (~1 µs)
+    # counts, and there were ~150 of them. Arrays are made once, for the telemetry.
+    def tick(self, meas: Measurement) -> Command:
+        """One 0.5 ms control tick: the joint servo always; every ``wholebody_every_ticks``
+        ticks first estimate → balance → step adjustment → leg targets → contact
+        feed-forward."""
+        cfg = self.config
+        n = self.ticks
+        self.ticks = n + 1
+        if self._planner is not None and n % cfg.mpc_every_ticks == 0:
+            self._planner.update(meas.time_s)
+        if n % cfg.wholebody_every_ticks != 0 and self.servo.holding:
+            return self.servo.hold(meas)
+        t = meas.time_s
+        dt = cfg.dt_s * cfg.wholebody_every_ticks  # the whole-body layer's period
+        sched = self.schedule
+        est = self.estimator.update(meas)
+        phase = sched.locate(t)
+        k = phase.k
+        frame = support_frame(sched, k, est.feet)
+        bal = self.balance.update(
+            t,
+            est.cp_xy,
+            phase,
+            frame,
+            est.feet,
+            self.adjuster.liftoff,  # as the last tick left it
+            n % cfg.mpc_every_ticks == 0,
+            dt,
+        )
+        adj = self.adjuster.update(meas, est, phase, frame, bal, dt)
+        target_yaw = sched.landing_yaw_rad(k) if adj.swing_side is not None else 0.0
+        legs = self.legs.update(
+            meas, est, phase, bal, adj, float(target_yaw), n % cfg.velocity_ff_every_ticks == 0
+        )
+        tau_ff = self.contact.update(
+            est.com_x, est.com_y, bal.zmp_des_x, bal.zmp_des_y, est.feet, adj.swing_side, frame
+        )
+        cmd = self.servo.track(meas, legs.q_ref, legs.qd_ref, tau_ff)
+
+        # The ZMP box lives in the support frame; the telemetry gives its world-axis extent.
+        plan = bal.plan
+        sol = plan.solution
+        hx, hy = plan.frame.box_extent_world(cfg.zmp_half_x_m, cfg.zmp_half_y_m)
+        zrx, zry = bal.zmp_ref_x, bal.zmp_ref_y
+        self.telemetry = Telemetry(
+            time_s=t,
+            step_index=k,
+            phase=phase.name,
+            cp_xy=est.cp_xy,
+            cp_ref_xy=np.array((bal.cp_ref_x, bal.cp_ref_y)),
+            com_xy=np.array((est.com_x, est.com_y)),
+            com_ref_xy=np.array((bal.com_ref_x, bal.com_ref_y)),
+            zmp_des_xy=np.array((bal.zmp_des_x, bal.zmp_des_y)),
+            zmp_ref_xy=np.array((zrx, zry)),
+            zmp_lb_xy=np.array((zrx - hx, zry - hy)),
+            zmp_ub_xy=np.array((zrx + hx, zry + hy)),
+            zmp_meas_xy=est.zmp_meas_xy,
+            df_xy=sol.df_xy,
+            f_des_xy=adj.f_des,
+            f_opt_xy=adj.f_opt,
+            f_fix_xy=adj.f_fix,
+            t_ssp_opt_s=adj.t_ssp_opt,
+            dsp_S=adj.dsp_S,
+            dsp_s=adj.dsp_s,
+            mpc_found=bool(sol.found),
+            mpc_status=sol.status,
+            support_yaw_rad=frame.yaw_rad,
+            mpc_solve_time_s=sol.solve_time_s,
+            stepping_found=adj.step_found,
+            stepping_solve_time_s=adj.step_time_s,
+        )
+        return cmd

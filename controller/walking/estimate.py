@@ -1,0 +1,154 @@
+"""Stage 1, the state estimate: the robot model on the measurement, both feet, CoM and CP.
+
+The only stage that writes the `Robot` (its `update`); the later stages query it on the same
+state. Everything is read once per whole-body tick and handed on as plain floats: a pose
+look-up is ~2-4 µs, a numpy call on a 2-vector ~1 µs.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from controller.footsteps import StepSchedule
+from controller.frames import SupportFrame, mean_yaw
+from controller.ik import Rot3, Vec3
+from controller.robot import Robot
+from controller.types import Measurement
+from controller.walking.config import WalkingConfig
+
+
+class Feet(NamedTuple):
+    """Both soles as measured: centre on the ground xy [m] world (2,), yaw [rad] (atan2,
+    wraps at ±π), and the heading half-way between them [rad]."""
+
+    l_xy: np.ndarray
+    r_xy: np.ndarray
+    l_yaw_rad: float
+    r_yaw_rad: float
+    mid_yaw_rad: float
+
+    def xy(self, side: str) -> np.ndarray:
+        return self.l_xy if side == "l" else self.r_xy
+
+    def yaw(self, side: str) -> float:
+        return self.l_yaw_rad if side == "l" else self.r_yaw_rad
+
+
+class Estimate(NamedTuple):
+    """One whole-body tick's state estimate, world frame.
+
+    com: CoM xy [m]; cp = com + v_f / ω [m], also as ``cp_xy`` (2,); v_f: the CoM velocity
+    low-passed at ``com_velocity_cutoff_hz`` [m/s]; vcom: unfiltered [m/s]; pelvis_pos /
+    pelvis_rot: the measured pelvis pose (rows of its rotation); pelvis_twist: its velocity
+    (vx, vy, vz [m/s], wx, wy, wz [rad/s]) in the *pelvis* frame; zmp_meas_xy: from the
+    ankle F/T sensors, refreshed every ``zmp_measure_period_s`` (telemetry only).
+    """
+
+    com_x: float
+    com_y: float
+    cp_x: float
+    cp_y: float
+    cp_xy: np.ndarray
+    vcom_f_x: float
+    vcom_f_y: float
+    vcom_x: float
+    vcom_y: float
+    feet: Feet
+    pelvis_pos: Vec3
+    pelvis_rot: Rot3
+    pelvis_twist: tuple[float, float, float, float, float, float]
+    zmp_meas_xy: np.ndarray
+
+
+def support_frame(schedule: StepSchedule, k: int, feet: Feet) -> SupportFrame:
+    """Frame of the support foot of step k (its measured yaw); standing before the first step
+    or after the last one, the heading half-way between the feet."""
+    if 0 <= k < schedule.n_steps:
+        return SupportFrame(feet.l_yaw_rad if schedule.step(k).support == "L" else feet.r_yaw_rad)
+    return SupportFrame(feet.mid_yaw_rad)
+
+
+class Estimator:
+    """Owns the CoM velocity filter and the measured ZMP's sample clock."""
+
+    def __init__(self, robot: Robot, config: WalkingConfig, omega_per_s: float) -> None:
+        self.robot = robot
+        self.omega = omega_per_s
+        cfg = self.config = config
+        self._alpha_lpf = (
+            2 * math.pi * cfg.com_velocity_cutoff_hz * cfg.dt_s * cfg.wholebody_every_ticks
+        )
+        self._v_com_f = (0.0, 0.0)
+        self._next_zmp_meas_s = 0.0
+        self._zmp_meas = np.full(2, np.nan)
+
+    def update(self, meas: Measurement) -> Estimate:
+        robot = self.robot
+        robot.update(meas.qpos, meas.qvel)
+        feet = read_feet(robot)
+        # CoM xy and CP = c + v_f / ω (floats), v_f the CoM velocity low-passed at 3 Hz.
+        cx, cy = robot.data.com[0][:2].tolist()
+        vx, vy = robot.data.vcom[0][:2].tolist()
+        a = self._alpha_lpf
+        fx, fy = self._v_com_f
+        fx += a * (vx - fx)
+        fy += a * (vy - fy)
+        self._v_com_f = (fx, fy)
+        xix, xiy = cx + fx / self.omega, cy + fy / self.omega
+        ph = robot.frame_pose("pelvis").homogeneous.tolist()
+        t = meas.time_s
+        if t >= self._next_zmp_meas_s:  # telemetry only: 200 Hz is plenty
+            self._next_zmp_meas_s = t + self.config.zmp_measure_period_s
+            self._zmp_meas = measured_zmp(robot, meas)
+        return Estimate(
+            cx,
+            cy,
+            xix,
+            xiy,
+            np.array((xix, xiy)),
+            fx,
+            fy,
+            vx,
+            vy,
+            feet,
+            (ph[0][3], ph[1][3], ph[2][3]),
+            (tuple(ph[0][:3]), tuple(ph[1][:3]), tuple(ph[2][:3])),  # type: ignore[arg-type]
+            tuple(robot.v[:6].tolist()),  # type: ignore[arg-type]
+            self._zmp_meas,
+        )
+
+
+# A foot is planned by its sole centre on the ground (the ZMP reference sits there).
+def read_feet(robot: Robot) -> Feet:
+    """Both soles' sites (the pose look-ups are ~4 µs each: read once per tick)."""
+    out = []
+    for frame in ("l_sole_site", "r_sole_site"):
+        # One homogeneous matrix per foot: pinocchio's SE3 accessors cost ~2 µs each.
+        (m00, _, _, x), (m10, _, _, y), _, _ = robot.frame_pose(frame).homogeneous.tolist()
+        out.append((np.array((x, y)), math.atan2(m10, m00)))
+    (l_xy, l_yaw), (r_xy, r_yaw) = out
+    return Feet(l_xy, r_xy, l_yaw, r_yaw, mean_yaw(l_yaw, r_yaw))
+
+
+def measured_zmp(robot: Robot, meas: Measurement) -> np.ndarray:
+    """ZMP [m] from the ankle force/torque sensors (sole plane 0.0685 m below them)."""
+    d = 0.1585 - 0.09
+    num = np.zeros(2)
+    fz_sum = 0.0
+    for side, w, touching in (
+        ("l", meas.wrench_left, meas.contact_left),
+        ("r", meas.wrench_right, meas.contact_right),
+    ):
+        if not touching or w[2] < 10.0:
+            continue
+        px = -(w[4] + d * w[0]) / w[2]
+        py = (w[3] - d * w[1]) / w[2]
+        pose = robot.frame_pose(f"{side}_foot")
+        site = pose.translation + pose.rotation @ np.array([0.0, 0.0, -0.09])
+        p_world = site[:2] + (pose.rotation @ np.array([px, py, 0.0]))[:2]
+        num += w[2] * p_world
+        fz_sum += w[2]
+    return num / fz_sum if fz_sum > 0 else np.full(2, np.nan)

@@ -1,0 +1,344 @@
+"""Stage 3, step adjustment: the stepping QP (eq. 7), its freeze at the fix margin, the DSP
+scaler (eq. 8) with its expected-drift reference, and touchdowns.
+
+This stage writes the current step into the schedule: the SSP the QP re-times
+(`set_current_ssp`), at touchdown the landing (`set_landing`) and the scaled next double
+support (`set_next_dsp`). Which stepping QP and scaler run is the method's
+(controller/methods.py).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from controller.dsp_scaler import DspScaler, DspScalerConfig
+from controller.footsteps import Phase, StepSchedule
+from controller.frames import SupportFrame
+from controller.methods import MethodSpec, stepping_bounds, stepping_nominals
+from controller.stepping import SteppingQp
+from controller.types import Measurement
+from controller.walking.balance import BalanceRef, MpcPlan, sampled_at
+from controller.walking.config import WalkingConfig
+from controller.walking.estimate import Estimate, Feet
+from controller.walking.landing import Liftoff, reach_interval, swing_anchor
+
+_ZERO2 = np.zeros(2)  # read only
+
+
+class SteppingProblem(NamedTuple):
+    """Eq. 7's data for one step, in the support ``frame``: nominal step F_nom and CP offset
+    b_nom, boxes on U (f_lb, f_ub) and b (b_lb, b_ub), all (2,) [m]."""
+
+    frame: SupportFrame
+    f_nom: np.ndarray
+    b_nom: np.ndarray
+    f_lb: np.ndarray
+    f_ub: np.ndarray
+    b_lb: np.ndarray
+    b_ub: np.ndarray
+
+
+class Adjustment(NamedTuple):
+    """This tick's step adjustment, world xy [m].
+
+    swing_side: 'l' | 'r' in single support, else None; liftoff: where the current (or last)
+    swing began; f_des: the swing target (held from the last SSP through a double support);
+    f_opt / t_ssp_opt: the stepping QP's step and SSP time this tick (None when it did not
+    run), step_found / step_time_s its status and solve time; f_fix: the target frozen at
+    the fix margin; dsp_S / dsp_s: the scaler's state and scale; hold: (side, (x, y, yaw))
+    when a foot was taken as landed while still in the air: its leg reaches there.
+    """
+
+    swing_side: str | None
+    liftoff: Liftoff | None
+    f_des: np.ndarray | None
+    f_opt: np.ndarray | None
+    t_ssp_opt: float | None
+    step_found: bool
+    step_time_s: float
+    f_fix: np.ndarray | None
+    dsp_S: np.ndarray  # noqa: N815 (the paper's symbol)
+    dsp_s: float
+    hold: tuple[str, tuple[float, float, float]] | None
+
+
+def t_ssp_nominal_s(schedule: StepSchedule) -> float:
+    """The planned SSP duration: step 0's, which the stepping QP never touches."""
+    return schedule.step(0).t_ssp_s
+
+
+def t_dsp_nominal_s(schedule: StepSchedule) -> float:
+    """The planned double support: step 0's halves, which the scaler never touches."""
+    st = schedule.step(0)
+    return st.t_dsp_in_s + st.t_dsp_out_s
+
+
+class StepAdjuster:
+    """Owns the stepping QP (its warm-started solver), the DSP scaler, the swing's lift-off
+    and target, the freeze (F_fix, the latched problem and plan), and the landings."""
+
+    def __init__(
+        self, spec: MethodSpec, config: WalkingConfig, schedule: StepSchedule, omega_per_s: float
+    ) -> None:
+        self.spec = spec
+        self.config = cfg = config
+        self.schedule = schedule
+        self.stepping: SteppingQp | None = None
+        if spec.stepping is not None:
+            self.stepping = SteppingQp(spec.stepping, omega_per_s=omega_per_s)
+        self.scaler = DspScaler(cfg.dsp if cfg.dsp_scaler else DspScalerConfig(enabled=False))
+        self.liftoff: Liftoff | None = None
+        self._f_des: np.ndarray | None = None  # current swing target [m]
+        self._f_fix: np.ndarray | None = None
+        self._fix_problem: SteppingProblem | None = None
+        # (MPC's predicted CP samples, their t0, the QP's step on it at the freeze)
+        self._fix_plan: tuple[np.ndarray, float, np.ndarray | None] | None = None
+        self._landed_step = -1
+        self._late_landing: tuple[int, str] | None = None  # (step, side) landed in the air
+        self.landings: dict[int, np.ndarray] = {}
+
+    def update(
+        self,
+        meas: Measurement,
+        est: Estimate,
+        phase: Phase,
+        frame: SupportFrame,
+        bal: BalanceRef,
+        dt: float,
+    ) -> Adjustment:
+        cfg = self.config
+        sched = self.schedule
+        feet = est.feet
+        k = phase.k
+        t = meas.time_s
+        plan = bal.plan
+        in_ssp = phase.name == "ssp"
+        support = sched.step(k).support if 0 <= k < sched.n_steps else None
+        swing_side = None
+        f_opt = None
+        t_ssp_opt = None
+        hold = None
+        step_found, step_time = True, 0.0
+        if in_ssp and support is not None:
+            swing_side = "r" if support == "L" else "l"
+            if self.liftoff is None or self.liftoff.k != k:  # SSP just began: remember lift-off
+                self.liftoff = Liftoff(k, feet.xy(swing_side), feet.yaw(swing_side))
+                self._f_des = np.asarray(sched.landing_xy(k), dtype=float).copy()
+                self._f_fix = None
+                self._fix_problem = None
+                self._fix_plan = None
+            t_sw = phase.t_in_phase_s
+            t_ssp = phase.duration_s
+            frozen = t_sw >= t_ssp - cfg.fix_margin_s
+            adjustable = 1 <= k <= sched.n_steps - 2
+            f_des = self._f_des
+            assert f_des is not None
+            if self.stepping is not None and adjustable:
+                f_opt, t_ssp_opt, step_found, step_time = self._stepping_qp(
+                    k, est.cp_xy, t_sw, plan, swing_side, frozen, frame, feet, phase
+                )
+                if not frozen:
+                    f_des = self._f_des = f_opt
+                    # A step cannot end in the past: at least one more tick of swing.
+                    t_new = max(t_ssp_opt, t_sw + 2 * dt)
+                    # Re-timing the schedule costs ~20 µs; 0.1 ms changes are below a tick.
+                    if abs(t_new - t_ssp) > 1e-4:
+                        sched.set_current_ssp(k, t_new)
+            if frozen and self._f_fix is None:
+                self._f_fix = f_des.copy()
+                # the plan the "expected drift" follows
+                self._fix_plan = (plan.solution.cp_pred_xy, plan.t0_s, None)
+            # Eq. 8 counts F_opt − F_fix only inside the fix window (after the freeze), in
+            # the support frame (its gains and the outward rule are sagittal / lateral).
+            if frozen and f_opt is not None and self._f_fix is not None:
+                fr = self._fix_problem.frame if self._fix_problem is not None else frame
+                f_fix = self._f_fix
+                if cfg.dsp.error_reference == "plan":
+                    f_fix = f_fix + self._expected_drift(k, t, t_sw)
+                self.scaler.update(
+                    dt,
+                    True,
+                    fr.to_local(*f_opt.tolist()),
+                    fr.to_local(*f_fix.tolist()),
+                    fr.to_local(*sched.step(k).support_xy),
+                )
+            else:
+                self.scaler.update(dt, False, _ZERO2, _ZERO2)
+        else:
+            self.scaler.update(dt, False, _ZERO2, _ZERO2)
+            if phase.name == "dsp_out" and self._landed_step != k and 0 <= k:
+                hold = self._touchdown(meas, k, feet)
+        if self._late_landing is not None:
+            late_k, side = self._late_landing
+            # A late touchdown is reported where the foot came down (once it touches as a
+            # stance foot). (The plan keeps the target it was given at the scheduled
+            # touchdown, which the held leg reaches for; measured in Fig. 3(a): 1.6 cm apart.)
+            if side != swing_side and (meas.contact_left if side == "l" else meas.contact_right):
+                self.landings[late_k] = feet.xy(side)
+                self._late_landing = None
+        return Adjustment(
+            swing_side,
+            self.liftoff,
+            self._f_des,
+            f_opt,
+            t_ssp_opt,
+            step_found,
+            step_time,
+            self._f_fix,
+            self.scaler.S,
+            self.scaler.s,
+            hold,
+        )
+
+    def _touchdown(
+        self, meas: Measurement, k: int, feet: Feet
+    ) -> tuple[str, tuple[float, float, float]] | None:
+        """Touchdown: the landing is where the foot is; the next DSP may be scaled. A foot
+        still in the air (a long step at the leg's reach lands late) is taken at its target,
+        and its leg keeps reaching there (the stance hold, returned)."""
+        sched = self.schedule
+        hold = None
+        self._landed_step = k
+        side = "r" if sched.step(k).support == "L" else "l"
+        touching = meas.contact_left if side == "l" else meas.contact_right
+        if touching or self._f_des is None:
+            landed = feet.xy(side)
+        else:
+            landed = self._f_des.copy()
+            x, y = landed.tolist()
+            hold = (side, (x, y, float(sched.landing_yaw_rad(k))))
+            self._late_landing = (k, side)
+        self.landings[k] = landed
+        if k + 1 < sched.n_steps:
+            sched.set_landing(k, landed)
+        if self.config.dsp_scaler:
+            sched.set_next_dsp(k, self.scaler.t_dsp_scaled(t_dsp_nominal_s(sched)))
+        return hold
+
+    def _stepping_qp(
+        self,
+        k: int,
+        xi: np.ndarray,
+        t_sw: float,
+        plan: MpcPlan,
+        swing_side: str,
+        frozen: bool,
+        frame: SupportFrame,
+        feet: Feet,
+        phase: Phase,
+    ) -> tuple[np.ndarray, float, bool, float]:
+        """Eq. 7 for step k, built and solved in the support frame; the step in world xy."""
+        assert self.stepping is not None
+        if frozen and self._fix_problem is not None:
+            problem = self._fix_problem
+        else:
+            problem = self._stepping_problem(k, plan, swing_side, frame, feet, phase)
+            # After the freeze the QP only feeds the DSP scaler (eq. 8): its nominals and
+            # boxes are latched at the freeze, so F_opt − F_fix measures how far the CP has
+            # drifted since, not the MPC re-planning a step that can no longer move (ΔF₁
+            # and the predicted CP change every 20 ms and made F_opt jitter by ~1 cm).
+            if frozen:
+                self._fix_problem = problem
+        frame = problem.frame
+        xi_l = np.array(frame.to_local(*xi.tolist()))
+        u0 = np.array(frame.to_local(*self.schedule.step(k).support_xy))
+        t_nom = t_ssp_nominal_s(self.schedule)
+        f_nom, b_nom, f_lb, f_ub, b_lb, b_ub = (
+            problem.f_nom,
+            problem.b_nom,
+            problem.f_lb,
+            problem.f_ub,
+            problem.b_lb,
+            problem.b_ub,
+        )
+        sol = self.stepping.solve(xi_l, u0, t_sw, f_nom, t_nom, b_nom, f_lb, f_ub, b_lb, b_ub)
+        found, solve_time = sol.found, sol.solve_time_s
+        if not found:
+            # Under a large push the nominal offset (from the MPC, which plans ZMP motion the
+            # end-of-step model of eq. 3 does not know) can make eq. 7 infeasible. Dropping
+            # the box on b keeps the problem feasible (U and τ are still bounded) and still
+            # penalises b − b_nom; the failure stays counted in the telemetry.
+            relaxed = self.stepping.solve(
+                xi_l, u0, t_sw, f_nom, t_nom, b_nom, f_lb, f_ub, b_nom - 10.0, b_nom + 10.0
+            )
+            solve_time += relaxed.solve_time_s
+            if relaxed.found:
+                sol = relaxed
+        step_xy = np.array(frame.to_world(*sol.step_xy.tolist()))
+        return step_xy, sol.t_ssp_s, found, solve_time
+
+    def _expected_drift(self, k: int, t: float, t_sw: float) -> np.ndarray:
+        """How far the QP's step would have moved since the freeze had the CP followed the
+        MPC's plan made before it (world xy [m]; DspScalerConfig.error_reference 'plan').
+
+        Eq. 7 models the ZMP at the support foot's centre for the rest of the SSP; the MPC
+        plans it a centimetre or so off (it tracks the CP), so on an undisturbed step F^opt
+        drifts anyway (measured: 5.4 mm in every in-place step's fix window, 8-17 mm walking
+        at 0.2 m/s -- as much as Fig. 4(a)'s push gives, 16.6 mm). The scaler is to react to
+        a disturbance, so this planned part is taken out.
+        """
+        assert self._fix_plan is not None and self._fix_problem is not None
+        assert self.stepping is not None
+        samples, t0, at_freeze = self._fix_plan
+        j = (t - t0) / self.config.mpc_ts_s
+        j = min(max(j, 0.0), len(samples) - 1.0)
+        i = min(int(j), len(samples) - 2)
+        f = j - i
+        xi = samples[i] + f * (samples[i + 1] - samples[i])
+        pr = self._fix_problem
+        fr = pr.frame
+        sol = self.stepping.solve(
+            np.array(fr.to_local(*xi.tolist())),
+            np.array(fr.to_local(*self.schedule.step(k).support_xy)),
+            t_sw,
+            pr.f_nom,
+            t_ssp_nominal_s(self.schedule),
+            pr.b_nom,
+            pr.f_lb,
+            pr.f_ub,
+            pr.b_nom - 10.0,  # the expected step only needs the equality, not b's box
+            pr.b_nom + 10.0,
+        )
+        step = np.array(fr.to_world(*sol.step_xy.tolist()))
+        if at_freeze is None:
+            self._fix_plan = (samples, t0, step)
+            return np.zeros(2)
+        return step - at_freeze
+
+    def _stepping_problem(
+        self,
+        k: int,
+        plan: MpcPlan,
+        swing_side: str,
+        frame: SupportFrame,
+        feet: Feet,
+        phase: Phase,
+    ) -> SteppingProblem:
+        """Eq. 7's nominals and boxes for step k now, in the support ``frame``."""
+        sched = self.schedule
+        ts = self.config.mpc_ts_s
+        t_end = sched.t_ssp_end_s(k)
+        u0x, _ = frame.to_local(*sched.step(k).support_xy)
+        f_nom, b_nom = stepping_nominals(
+            self.spec,
+            frame.to_local(*sched.landing_xy(k)),
+            frame.to_local(*plan.solution.df_xy[0].tolist()),
+            frame.to_local(*sampled_at(plan.solution.cp_pred_xy, plan.t0_s, ts, t_end)),
+            frame.to_local(*sampled_at(plan.ref.cp_ref_xy, plan.t0_s, ts, t_end)),
+        )
+        anchor = frame.to_local(*swing_anchor(sched, k, feet.xy(swing_side), phase, self.liftoff))
+        (flx, fly), (fux, fuy), b_lb, b_ub = stepping_bounds(self.spec, f_nom, b_nom, anchor)
+        # Leg reach: the landing stays within max_step_x_m of the support foot (sagittal).
+        reach = self.config.max_step_x_m
+        flx, fux = reach_interval(0.5 * (flx + fux), 0.5 * (fux - flx), u0x, reach)
+        return SteppingProblem(
+            frame,
+            np.array(f_nom),
+            np.array(b_nom),
+            np.array((flx, fly)),
+            np.array((fux, fuy)),
+            np.array(b_lb),
+            np.array(b_ub),
+        )
