@@ -159,7 +159,9 @@ class StepSchedule:
         final_yaw_rad: yaw of the last landing [rad]; default: the last support's yaw.
 
     Change it through the setters (``set_current_ssp``, ``set_landing``, ``set_next_dsp``,
-    ``append_step``, ``truncate``) or by assigning Step fields; both are validated.
+    ``append_step``, ``truncate``) or by assigning Step fields; both are validated. Once a
+    ``WalkingController`` walks it, that controller is its only writer (who writes what:
+    controller/walking/controller.py); everyone else reads.
     """
 
     def __init__(
@@ -525,6 +527,10 @@ class VelocityPlanner:
     others), and the foot lands at the frame + R(yaw') (0, +-step_width/2). Landings are
     derived from the support they follow, so landings moved by the stepping controller carry
     forward. Zero command = walking in place at the nominal width.
+
+    A walk's planner belongs to its ``WalkingController``: the controller calls ``update``
+    (every ``mpc_every_ticks`` ticks, inside its tick) and passes ``set_command``/``stop`` on
+    (``command_walk``/``stop_walking``), so the schedule has one writer at a time.
 
     ``set_command`` and ``stop`` take effect at the next ``update``: the current step k and
     step k+1 (its support is the current swing's landing) are kept, everything after is

@@ -126,3 +126,48 @@ def test_whole_body_rate_is_validated():
         WalkingConfig(wholebody_every_ticks=3)
     with pytest.raises(ValueError, match=r"wholebody_every_ticks=0 is outside the allowed range"):
         WalkingConfig(wholebody_every_ticks=0)
+
+
+def test_the_controller_is_built_whole_from_the_initial_state():
+    """One-phase initialisation: ω, the MPC and the stepping QP exist before the first tick,
+    ω from the CoM height above the ankles in the state the session starts from."""
+    from app.session import Session
+    from controller.lipm import natural_frequency
+
+    s = Session(SessionConfig(scenario="walk-in-place", method="proposed"))
+    w = s.walker
+    assert w is not None and w.ticks == 0
+    assert w.mpc is not None and w.stepping is not None
+    c_z = float(s.robot.com()[2])
+    ankle_z = 0.5 * sum(s.robot.frame_pose(f"{f}_ankle").translation[2] for f in "lr")
+    assert w.omega == natural_frequency(c_z - ankle_z)
+
+
+def test_only_the_controller_updates_the_velocity_planner():
+    """One writer of the schedule: the session hands the planner to the controller, which
+    updates it every mpc_every_ticks ticks (and nobody else does); walk commands go through
+    the controller. A fixed schedule takes none."""
+    from app.session import Session
+
+    s = Session(SessionConfig(scenario="walk", method="proposed"))
+    w = s.walker
+    assert w is not None and w.planner is not None and not hasattr(s, "planner")
+    assert w.planner.schedule is s.schedule
+    calls: list[float] = []
+    update = w.planner.update
+    w.planner.update = lambda t: calls.append(t) or update(t)  # type: ignore[method-assign]
+    starts = []
+    for _ in range(2 * w.config.mpc_every_ticks + 1):
+        starts.append(s.time_s)
+        s.tick()
+    assert calls == starts[:: w.config.mpc_every_ticks]
+    w.command_walk(0.1, 0.0, 0.0)
+    assert w.planner.command == (0.1, 0.0, 0.0)
+    w.stop_walking()
+    with pytest.raises(RuntimeError, match="after stop"):
+        w.command_walk(0.1, 0.0, 0.0)
+
+    fixed = Session(SessionConfig(scenario="walk-in-place", method="proposed")).walker
+    assert fixed is not None and fixed.planner is None and fixed.walking_stopped
+    with pytest.raises(RuntimeError, match="needs a planner"):
+        fixed.command_walk(0.1, 0.0, 0.0)
