@@ -90,7 +90,7 @@ def df_bounds(
         planned_x, _ = frame.to_local(*schedule.landing_xy(kk))
         if j == 0:
             side = "l" if st.swing == "L" else "r"
-            anchor_x, _ = frame.to_local(*swing_anchor(schedule, kk, feet.xy(side), phase, liftoff))
+            anchor_x, _ = frame.to_local(*swing_anchor(schedule, kk, feet.xy[side], phase, liftoff))
         else:
             anchor_x = planned_x
         # Leg reach: a landing more than max_step_x_m from its support foot straightens

@@ -137,7 +137,8 @@ class WalkingController:
         est = self.estimator.update(meas)
         phase = sched.locate(t)
         k = phase.k
-        frame = support_frame(sched, k, est.feet)
+        step = sched.step(k) if 0 <= k < sched.n_steps else None
+        frame = support_frame(step, est.feet)
         bal = self.balance.update(
             t,
             est.cp_xy,
@@ -148,7 +149,7 @@ class WalkingController:
             n % cfg.mpc_every_ticks == 0,
             dt,
         )
-        adj = self.adjuster.update(meas, est, phase, frame, bal, dt)
+        adj = self.adjuster.update(meas, est, phase, step, frame, bal, dt)
         target_yaw = sched.landing_yaw_rad(k) if adj.swing_side is not None else 0.0
         legs = self.legs.update(
             meas, est, phase, bal, adj, float(target_yaw), n % cfg.velocity_ff_every_ticks == 0

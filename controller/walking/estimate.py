@@ -12,7 +12,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from controller.footsteps import StepSchedule
+from controller.footsteps import Step
 from controller.frames import SupportFrame, mean_yaw
 from controller.ik import Rot3, Vec3
 from controller.robot import Robot
@@ -21,20 +21,13 @@ from controller.walking.config import WalkingConfig
 
 
 class Feet(NamedTuple):
-    """Both soles as measured: centre on the ground xy [m] world (2,), yaw [rad] (atan2,
-    wraps at ±π), and the heading half-way between them [rad]."""
+    """Both soles as measured, by side 'l' / 'r': centre on the ground xy [m] world (2,),
+    yaw [rad] (atan2, wraps at ±π); and the heading half-way between them [rad]. (Dicts, not
+    methods: a lookup is a few times cheaper than a call, and there are ~10 a tick.)"""
 
-    l_xy: np.ndarray
-    r_xy: np.ndarray
-    l_yaw_rad: float
-    r_yaw_rad: float
+    xy: dict[str, np.ndarray]
+    yaw: dict[str, float]
     mid_yaw_rad: float
-
-    def xy(self, side: str) -> np.ndarray:
-        return self.l_xy if side == "l" else self.r_xy
-
-    def yaw(self, side: str) -> float:
-        return self.l_yaw_rad if side == "l" else self.r_yaw_rad
 
 
 class Estimate(NamedTuple):
@@ -63,11 +56,11 @@ class Estimate(NamedTuple):
     zmp_meas_xy: np.ndarray
 
 
-def support_frame(schedule: StepSchedule, k: int, feet: Feet) -> SupportFrame:
-    """Frame of the support foot of step k (its measured yaw); standing before the first step
-    or after the last one, the heading half-way between the feet."""
-    if 0 <= k < schedule.n_steps:
-        return SupportFrame(feet.l_yaw_rad if schedule.step(k).support == "L" else feet.r_yaw_rad)
+def support_frame(step: Step | None, feet: Feet) -> SupportFrame:
+    """Frame of the support foot of the current ``step`` (its measured yaw); standing before
+    the first step or after the last one (None), the heading half-way between the feet."""
+    if step is not None:
+        return SupportFrame(feet.yaw["l" if step.support == "L" else "r"])
     return SupportFrame(feet.mid_yaw_rad)
 
 
@@ -124,13 +117,13 @@ class Estimator:
 # A foot is planned by its sole centre on the ground (the ZMP reference sits there).
 def read_feet(robot: Robot) -> Feet:
     """Both soles' sites (the pose look-ups are ~4 µs each: read once per tick)."""
-    out = []
-    for frame in ("l_sole_site", "r_sole_site"):
+    xy, yaw = {}, {}
+    for side, frame in (("l", "l_sole_site"), ("r", "r_sole_site")):
         # One homogeneous matrix per foot: pinocchio's SE3 accessors cost ~2 µs each.
         (m00, _, _, x), (m10, _, _, y), _, _ = robot.frame_pose(frame).homogeneous.tolist()
-        out.append((np.array((x, y)), math.atan2(m10, m00)))
-    (l_xy, l_yaw), (r_xy, r_yaw) = out
-    return Feet(l_xy, r_xy, l_yaw, r_yaw, mean_yaw(l_yaw, r_yaw))
+        xy[side] = np.array((x, y))
+        yaw[side] = math.atan2(m10, m00)
+    return Feet(xy, yaw, mean_yaw(yaw["l"], yaw["r"]))
 
 
 def measured_zmp(robot: Robot, meas: Measurement) -> np.ndarray:

@@ -29,7 +29,7 @@ class LegRefs(NamedTuple):
 
 def pelvis_ahead(pos: Vec3, rot: Rot3, twist: tuple[float, ...], h_s: float) -> tuple[Vec3, Rot3]:
     """Pelvis pose h_s ahead, from its measured twist (pelvis-frame velocity)."""
-    vx, vy, vz, wx, wy, wz = (v * h_s for v in twist)
+    vx, vy, vz, wx, wy, wz = [v * h_s for v in twist]
     (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = rot
     new_pos = (
         pos[0] + r00 * vx + r01 * vy + r02 * vz,
@@ -141,8 +141,8 @@ class LegTargets:
                 # landing target) while it does not: an unloaded foot otherwise drifts
                 # with the leg, and nothing brings it back.
                 if meas.contact_left if side == "l" else meas.contact_right:
-                    sx, sy = feet.xy(side).tolist()
-                    syaw = feet.yaw(side)
+                    sx, sy = feet.xy[side].tolist()
+                    syaw = feet.yaw[side]
                     self._stance_hold[side] = (sx, sy, syaw)
                     ankle_p, ankle_r = ankle_pose_for_sole_floats(sx, sy, 0.0, syaw)
                     q_now = leg_ik_floats(side, pelvis_pos, pelvis_rot, ankle_p, ankle_r)
@@ -151,7 +151,7 @@ class LegTargets:
                         q_next = leg_ik_floats(side, ahead, pelvis_rot, ankle_p, ankle_r)
                 else:
                     sx, sy, syaw = self._stance_hold.get(
-                        side, (*feet.xy(side).tolist(), feet.yaw(side))
+                        side, (*feet.xy[side].tolist(), feet.yaw[side])
                     )
                     # A foot in the air is placed from the *measured* pelvis, as the swing
                     # foot is: a leg solved from the commanded (level) pelvis swings with

@@ -14,7 +14,7 @@ from typing import NamedTuple
 import numpy as np
 
 from controller.dsp_scaler import DspScaler, DspScalerConfig
-from controller.footsteps import Phase, StepSchedule
+from controller.footsteps import Phase, Step, StepSchedule
 from controller.frames import SupportFrame
 from controller.methods import MethodSpec, stepping_bounds, stepping_nominals
 from controller.stepping import SteppingQp
@@ -104,10 +104,13 @@ class StepAdjuster:
         meas: Measurement,
         est: Estimate,
         phase: Phase,
+        step: Step | None,
         frame: SupportFrame,
         bal: BalanceRef,
         dt: float,
     ) -> Adjustment:
+        """``step``: the current step (phase.k's, None outside the schedule), ``frame`` its
+        support frame."""
         cfg = self.config
         sched = self.schedule
         feet = est.feet
@@ -115,16 +118,16 @@ class StepAdjuster:
         t = meas.time_s
         plan = bal.plan
         in_ssp = phase.name == "ssp"
-        support = sched.step(k).support if 0 <= k < sched.n_steps else None
+        support = step.support if step is not None else None
         swing_side = None
         f_opt = None
         t_ssp_opt = None
         hold = None
         step_found, step_time = True, 0.0
-        if in_ssp and support is not None:
+        if in_ssp and step is not None:
             swing_side = "r" if support == "L" else "l"
             if self.liftoff is None or self.liftoff.k != k:  # SSP just began: remember lift-off
-                self.liftoff = Liftoff(k, feet.xy(swing_side), feet.yaw(swing_side))
+                self.liftoff = Liftoff(k, feet.xy[swing_side], feet.yaw[swing_side])
                 self._f_des = np.asarray(sched.landing_xy(k), dtype=float).copy()
                 self._f_fix = None
                 self._fix_problem = None
@@ -137,7 +140,7 @@ class StepAdjuster:
             assert f_des is not None
             if self.stepping is not None and adjustable:
                 f_opt, t_ssp_opt, step_found, step_time = self._stepping_qp(
-                    k, est.cp_xy, t_sw, plan, swing_side, frozen, frame, feet, phase
+                    step, est.cp_xy, t_sw, plan, swing_side, frozen, frame, feet, phase
                 )
                 if not frozen:
                     f_des = self._f_des = f_opt
@@ -156,27 +159,27 @@ class StepAdjuster:
                 fr = self._fix_problem.frame if self._fix_problem is not None else frame
                 f_fix = self._f_fix
                 if cfg.dsp.error_reference == "plan":
-                    f_fix = f_fix + self._expected_drift(k, t, t_sw)
+                    f_fix = f_fix + self._expected_drift(step, t, t_sw)
                 self.scaler.update(
                     dt,
                     True,
                     fr.to_local(*f_opt.tolist()),
                     fr.to_local(*f_fix.tolist()),
-                    fr.to_local(*sched.step(k).support_xy),
+                    fr.to_local(*step.support_xy),
                 )
             else:
                 self.scaler.update(dt, False, _ZERO2, _ZERO2)
         else:
             self.scaler.update(dt, False, _ZERO2, _ZERO2)
-            if phase.name == "dsp_out" and self._landed_step != k and 0 <= k:
-                hold = self._touchdown(meas, k, feet)
+            if phase.name == "dsp_out" and self._landed_step != k and step is not None:
+                hold = self._touchdown(meas, step, feet)
         if self._late_landing is not None:
             late_k, side = self._late_landing
             # A late touchdown is reported where the foot came down (once it touches as a
             # stance foot). (The plan keeps the target it was given at the scheduled
             # touchdown, which the held leg reaches for; measured in Fig. 3(a): 1.6 cm apart.)
             if side != swing_side and (meas.contact_left if side == "l" else meas.contact_right):
-                self.landings[late_k] = feet.xy(side)
+                self.landings[late_k] = feet.xy[side]
                 self._late_landing = None
         return Adjustment(
             swing_side,
@@ -193,18 +196,19 @@ class StepAdjuster:
         )
 
     def _touchdown(
-        self, meas: Measurement, k: int, feet: Feet
+        self, meas: Measurement, step: Step, feet: Feet
     ) -> tuple[str, tuple[float, float, float]] | None:
         """Touchdown: the landing is where the foot is; the next DSP may be scaled. A foot
         still in the air (a long step at the leg's reach lands late) is taken at its target,
         and its leg keeps reaching there (the stance hold, returned)."""
         sched = self.schedule
         hold = None
+        k = step.index
         self._landed_step = k
-        side = "r" if sched.step(k).support == "L" else "l"
+        side = "r" if step.support == "L" else "l"
         touching = meas.contact_left if side == "l" else meas.contact_right
         if touching or self._f_des is None:
-            landed = feet.xy(side)
+            landed = feet.xy[side]
         else:
             landed = self._f_des.copy()
             x, y = landed.tolist()
@@ -219,7 +223,7 @@ class StepAdjuster:
 
     def _stepping_qp(
         self,
-        k: int,
+        step: Step,
         xi: np.ndarray,
         t_sw: float,
         plan: MpcPlan,
@@ -229,12 +233,12 @@ class StepAdjuster:
         feet: Feet,
         phase: Phase,
     ) -> tuple[np.ndarray, float, bool, float]:
-        """Eq. 7 for step k, built and solved in the support frame; the step in world xy."""
+        """Eq. 7 for ``step``, built and solved in the support frame; the step in world xy."""
         assert self.stepping is not None
         if frozen and self._fix_problem is not None:
             problem = self._fix_problem
         else:
-            problem = self._stepping_problem(k, plan, swing_side, frame, feet, phase)
+            problem = self._stepping_problem(step, plan, swing_side, frame, feet, phase)
             # After the freeze the QP only feeds the DSP scaler (eq. 8): its nominals and
             # boxes are latched at the freeze, so F_opt − F_fix measures how far the CP has
             # drifted since, not the MPC re-planning a step that can no longer move (ΔF₁
@@ -243,7 +247,7 @@ class StepAdjuster:
                 self._fix_problem = problem
         frame = problem.frame
         xi_l = np.array(frame.to_local(*xi.tolist()))
-        u0 = np.array(frame.to_local(*self.schedule.step(k).support_xy))
+        u0 = np.array(frame.to_local(*step.support_xy))
         t_nom = t_ssp_nominal_s(self.schedule)
         f_nom, b_nom, f_lb, f_ub, b_lb, b_ub = (
             problem.f_nom,
@@ -269,7 +273,7 @@ class StepAdjuster:
         step_xy = np.array(frame.to_world(*sol.step_xy.tolist()))
         return step_xy, sol.t_ssp_s, found, solve_time
 
-    def _expected_drift(self, k: int, t: float, t_sw: float) -> np.ndarray:
+    def _expected_drift(self, step: Step, t: float, t_sw: float) -> np.ndarray:
         """How far the QP's step would have moved since the freeze had the CP followed the
         MPC's plan made before it (world xy [m]; DspScalerConfig.error_reference 'plan').
 
@@ -291,7 +295,7 @@ class StepAdjuster:
         fr = pr.frame
         sol = self.stepping.solve(
             np.array(fr.to_local(*xi.tolist())),
-            np.array(fr.to_local(*self.schedule.step(k).support_xy)),
+            np.array(fr.to_local(*step.support_xy)),
             t_sw,
             pr.f_nom,
             t_ssp_nominal_s(self.schedule),
@@ -301,26 +305,27 @@ class StepAdjuster:
             pr.b_nom - 10.0,  # the expected step only needs the equality, not b's box
             pr.b_nom + 10.0,
         )
-        step = np.array(fr.to_world(*sol.step_xy.tolist()))
+        expected = np.array(fr.to_world(*sol.step_xy.tolist()))
         if at_freeze is None:
-            self._fix_plan = (samples, t0, step)
+            self._fix_plan = (samples, t0, expected)
             return np.zeros(2)
-        return step - at_freeze
+        return expected - at_freeze
 
     def _stepping_problem(
         self,
-        k: int,
+        step: Step,
         plan: MpcPlan,
         swing_side: str,
         frame: SupportFrame,
         feet: Feet,
         phase: Phase,
     ) -> SteppingProblem:
-        """Eq. 7's nominals and boxes for step k now, in the support ``frame``."""
+        """Eq. 7's nominals and boxes for ``step`` now, in the support ``frame``."""
         sched = self.schedule
+        k = step.index
         ts = self.config.mpc_ts_s
         t_end = sched.t_ssp_end_s(k)
-        u0x, _ = frame.to_local(*sched.step(k).support_xy)
+        u0x, _ = frame.to_local(*step.support_xy)
         f_nom, b_nom = stepping_nominals(
             self.spec,
             frame.to_local(*sched.landing_xy(k)),
@@ -328,7 +333,7 @@ class StepAdjuster:
             frame.to_local(*sampled_at(plan.solution.cp_pred_xy, plan.t0_s, ts, t_end)),
             frame.to_local(*sampled_at(plan.ref.cp_ref_xy, plan.t0_s, ts, t_end)),
         )
-        anchor = frame.to_local(*swing_anchor(sched, k, feet.xy(swing_side), phase, self.liftoff))
+        anchor = frame.to_local(*swing_anchor(sched, k, feet.xy[swing_side], phase, self.liftoff))
         (flx, fly), (fux, fuy), b_lb, b_ub = stepping_bounds(self.spec, f_nom, b_nom, anchor)
         # Leg reach: the landing stays within max_step_x_m of the support foot (sagittal).
         reach = self.config.max_step_x_m
