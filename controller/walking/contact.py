@@ -118,8 +118,8 @@ class ContactFeedforward:
         fx, fy = w2 * (cx - px), w2 * (cy - py)
         px, py = px + cop_shift[0], py + cop_shift[1]
         if len(loaded) == 2:
-            lx, ly = feet.xy["l"].tolist()
-            rx, ry = feet.xy["r"].tolist()
+            lx, ly = feet.xy["l"]
+            rx, ry = feet.xy["r"]
             dx, dy = lx - rx, ly - ry
             share_l = ((px - rx) * dx + (py - ry) * dy) / max(dx * dx + dy * dy, 1e-9)
             share_l = min(1.0, max(0.0, share_l))
@@ -127,7 +127,7 @@ class ContactFeedforward:
             sy = share_l * ly + (1.0 - share_l) * ry
         else:
             share_l = 1.0 if loaded[0] == "l" else 0.0
-            sx, sy = feet.xy[loaded[0]].tolist()
+            sx, sy = feet.xy[loaded[0]]
         lo_x, hi_x = cfg.ankle_shift_x_m
         sag, lat = foot_frame.to_local(px - sx, py - sy)
         res_x, res_y = foot_frame.to_world(

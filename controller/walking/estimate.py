@@ -21,11 +21,11 @@ from controller.walking.config import WalkingConfig
 
 
 class Feet(NamedTuple):
-    """Both soles as measured, by side 'l' / 'r': centre on the ground xy [m] world (2,),
-    yaw [rad] (atan2, wraps at ±π); and the heading half-way between them [rad]. (Dicts, not
-    methods: a lookup is a few times cheaper than a call, and there are ~10 a tick.)"""
+    """Both soles as measured, by side 'l' / 'r': centre on the ground (x, y) [m] world, yaw
+    [rad] (atan2, wraps at ±π); and the heading half-way between them [rad]. (Dicts of plain
+    floats: a lookup is a few times cheaper than a call, an array's tolist() than unpacking.)"""
 
-    xy: dict[str, np.ndarray]
+    xy: dict[str, tuple[float, float]]
     yaw: dict[str, float]
     mid_yaw_rad: float
 
@@ -121,7 +121,7 @@ def read_feet(robot: Robot) -> Feet:
     for side, frame in (("l", "l_sole_site"), ("r", "r_sole_site")):
         # One homogeneous matrix per foot: pinocchio's SE3 accessors cost ~2 µs each.
         (m00, _, _, x), (m10, _, _, y), _, _ = robot.frame_pose(frame).homogeneous.tolist()
-        xy[side] = np.array((x, y))
+        xy[side] = (x, y)
         yaw[side] = math.atan2(m10, m00)
     return Feet(xy, yaw, mean_yaw(yaw["l"], yaw["r"]))
 

@@ -46,7 +46,7 @@ def reach_interval(
 def swing_anchor(
     schedule: StepSchedule,
     k: int,
-    foot_xy: np.ndarray,
+    foot_xy: tuple[float, float],
     phase: Phase,
     liftoff: Liftoff | None,
 ) -> tuple[float, float]:
@@ -60,7 +60,7 @@ def swing_anchor(
     centres the box on the plan and moves it with any adjustment the foot has made.
     """
     fx, fy = schedule.landing_xy(k)
-    nx, ny = foot_xy.tolist()
+    nx, ny = foot_xy
     if phase.k != k or phase.name == "dsp_out":
         return nx, ny
     if phase.name == "ssp" and liftoff is not None and liftoff.k == k:

@@ -141,7 +141,7 @@ class LegTargets:
                 # landing target) while it does not: an unloaded foot otherwise drifts
                 # with the leg, and nothing brings it back.
                 if meas.contact_left if side == "l" else meas.contact_right:
-                    sx, sy = feet.xy[side].tolist()
+                    sx, sy = feet.xy[side]
                     syaw = feet.yaw[side]
                     self._stance_hold[side] = (sx, sy, syaw)
                     ankle_p, ankle_r = ankle_pose_for_sole_floats(sx, sy, 0.0, syaw)
@@ -150,9 +150,7 @@ class LegTargets:
                         ahead = (pelvis_pos[0] + h * pvx, pelvis_pos[1] + h * pvy, pelvis_pos[2])
                         q_next = leg_ik_floats(side, ahead, pelvis_rot, ankle_p, ankle_r)
                 else:
-                    sx, sy, syaw = self._stance_hold.get(
-                        side, (*feet.xy[side].tolist(), feet.yaw[side])
-                    )
+                    sx, sy, syaw = self._stance_hold.get(side, (*feet.xy[side], feet.yaw[side]))
                     # A foot in the air is placed from the *measured* pelvis, as the swing
                     # foot is: a leg solved from the commanded (level) pelvis swings with
                     # the pelvis' real tilt. After a wide side step the pelvis rolls 2.6°,

@@ -127,7 +127,7 @@ class StepAdjuster:
         if in_ssp and step is not None:
             swing_side = "r" if support == "L" else "l"
             if self.liftoff is None or self.liftoff.k != k:  # SSP just began: remember lift-off
-                self.liftoff = Liftoff(k, feet.xy[swing_side], feet.yaw[swing_side])
+                self.liftoff = Liftoff(k, np.array(feet.xy[swing_side]), feet.yaw[swing_side])
                 self._f_des = np.asarray(sched.landing_xy(k), dtype=float).copy()
                 self._f_fix = None
                 self._fix_problem = None
@@ -179,7 +179,7 @@ class StepAdjuster:
             # stance foot). (The plan keeps the target it was given at the scheduled
             # touchdown, which the held leg reaches for; measured in Fig. 3(a): 1.6 cm apart.)
             if side != swing_side and (meas.contact_left if side == "l" else meas.contact_right):
-                self.landings[late_k] = feet.xy[side]
+                self.landings[late_k] = np.array(feet.xy[side])
                 self._late_landing = None
         return Adjustment(
             swing_side,
@@ -208,7 +208,7 @@ class StepAdjuster:
         side = "r" if step.support == "L" else "l"
         touching = meas.contact_left if side == "l" else meas.contact_right
         if touching or self._f_des is None:
-            landed = feet.xy[side]
+            landed = np.array(feet.xy[side])
         else:
             landed = self._f_des.copy()
             x, y = landed.tolist()
