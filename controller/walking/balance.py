@@ -33,6 +33,8 @@ class MpcPlan(NamedTuple):
     # (P₀, P₁), (ZMP ref 0, 1), (CP ref 0, 1) as (x0, y0, x1, y1) floats: what a tick
     # interpolates between
     first: tuple[tuple[float, float, float, float], ...]
+    # the ZMP box's half-extents along world x and y [m] (it lives in ``frame``)
+    zmp_box_world: tuple[float, float]
 
 
 class BalanceRef(NamedTuple):
@@ -214,4 +216,5 @@ class Balance:
             tuple(z[0].tolist()) + tuple(z[1].tolist()),
             tuple(r[0].tolist()) + tuple(r[1].tolist()),
         )
-        return MpcPlan(sol, ref, t, frame, first)  # type: ignore[arg-type]
+        box = frame.box_extent_world(cfg.zmp_half_x_m, cfg.zmp_half_y_m)
+        return MpcPlan(sol, ref, t, frame, first, box)  # type: ignore[arg-type]

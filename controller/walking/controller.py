@@ -162,7 +162,7 @@ class WalkingController:
         # The ZMP box lives in the support frame; the telemetry gives its world-axis extent.
         plan = bal.plan
         sol = plan.solution
-        hx, hy = plan.frame.box_extent_world(cfg.zmp_half_x_m, cfg.zmp_half_y_m)
+        hx, hy = plan.zmp_box_world
         zrx, zry = bal.zmp_ref_x, bal.zmp_ref_y
         self.telemetry = Telemetry(
             time_s=t,

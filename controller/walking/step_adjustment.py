@@ -64,11 +64,6 @@ class Adjustment(NamedTuple):
     hold: tuple[str, tuple[float, float, float]] | None
 
 
-def t_ssp_nominal_s(schedule: StepSchedule) -> float:
-    """The planned SSP duration: step 0's, which the stepping QP never touches."""
-    return schedule.step(0).t_ssp_s
-
-
 def t_dsp_nominal_s(schedule: StepSchedule) -> float:
     """The planned double support: step 0's halves, which the scaler never touches."""
     st = schedule.step(0)
@@ -98,6 +93,9 @@ class StepAdjuster:
         self._landed_step = -1
         self._late_landing: tuple[int, str] | None = None  # (step, side) landed in the air
         self.landings: dict[int, np.ndarray] = {}
+        # Step 0 stays in the schedule (a planner keeps at least it): its SSP is the nominal
+        # one, which the stepping QP never touches (it adjusts steps 1..n-2).
+        self._step0 = schedule.step(0)
 
     def update(
         self,
@@ -248,7 +246,7 @@ class StepAdjuster:
         frame = problem.frame
         xi_l = np.array(frame.to_local(*xi.tolist()))
         u0 = np.array(frame.to_local(*step.support_xy))
-        t_nom = t_ssp_nominal_s(self.schedule)
+        t_nom = self._step0.t_ssp_s  # the nominal SSP
         f_nom, b_nom, f_lb, f_ub, b_lb, b_ub = (
             problem.f_nom,
             problem.b_nom,
@@ -298,7 +296,7 @@ class StepAdjuster:
             np.array(fr.to_local(*step.support_xy)),
             t_sw,
             pr.f_nom,
-            t_ssp_nominal_s(self.schedule),
+            self._step0.t_ssp_s,  # the nominal SSP
             pr.b_nom,
             pr.f_lb,
             pr.f_ub,
