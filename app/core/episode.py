@@ -6,6 +6,8 @@ sweep workers all run the identical code.
 
 from __future__ import annotations
 
+import dataclasses
+import hashlib
 import math
 import time
 from dataclasses import asdict, dataclass, field
@@ -13,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from app.core.pushes import Push
 from app.core.session import SCENARIOS, ScenarioError, Session, SessionConfig
 from controller.frames import wrap_angle
 
@@ -61,6 +64,9 @@ class EpisodeResult:
     stepping_failures: int
     # Heading change of the pelvis over the episode, unwrapped [rad] (several turns > 2π)
     heading_turned_rad: float | None
+    # sha256 of the final MjData.qpos + qvel bytes: two runs that agree here ended in the
+    # same state bit for bit (a what-if's ghost against `pushlab run`, tests/test_whatif.py)
+    final_state_sha256: str
     timing: dict[str, float]
 
     def to_dict(self) -> dict[str, Any]:
@@ -173,17 +179,23 @@ class EpisodeRun:
         f = pushes[0].force_vector()
         return np.asarray(f / max(float(np.linalg.norm(f)), 1e-12))
 
-    def advance(self, until_s: float | None = None) -> None:
-        """Tick until the end (fall or duration), or until sim time >= `until_s` [s].
+    def advance(self, until_s: float | None = None, *, until_tick: int | None = None) -> None:
+        """Tick until the end (fall or duration), or until sim time >= `until_s` [s], or until
+        `until_tick` ticks have run in all.
 
         With `until_s` the last tick run is the last one that starts before `until_s`: a push
-        starting at `until_s` has not acted yet.
+        starting at `until_s` has not acted yet. `until_tick` is for replaying a live episode's
+        inputs at the ticks they came in (app/core/inputs.py).
         """
         session, sim, recorder = self.session, self.session.sim, self.recorder
         push_dir = self._push_dir()
         mpc_every = session.mpc_every_ticks  # the ticks the balance MPC solves on
         wall0 = time.perf_counter()
-        while not self.finished and (until_s is None or sim.time_s < until_s):
+        while (
+            not self.finished
+            and (until_s is None or sim.time_s < until_s)
+            and (until_tick is None or self.ticks_run < until_tick)
+        ):
             i = self.ticks_run
             t0 = time.perf_counter()
             session.tick()
@@ -252,6 +264,30 @@ class EpisodeRun:
         self.config = config
         self.n_ticks = n_ticks
 
+    def add_push(self, push: Push) -> None:
+        """A push that arrives while the episode runs (a live episode's, replayed by
+        app/core/inputs.py): from here on the run is the one of `config` plus `push`, as if
+        the push had been in its config from the start (it has not acted yet: refused if it
+        starts before the next tick). Pushes that ended are dropped from the simulation
+        first, as the live lab does (app/lab/loop.py), which does not change the force."""
+        if push.start_s <= self.session.last_tick_start_s:
+            raise ScenarioError(
+                f"push start_s={push.start_s} s would have acted on the tick at "
+                f"{self.session.last_tick_start_s} s already run; allowed: after it"
+            )
+        session = dataclasses.replace(
+            self.config.session, pushes=(*self.config.session.pushes, push)
+        )
+        self.config = dataclasses.replace(self.config, session=session)
+        if self.push_start_s is None:
+            self.push_start_s = push.start_s
+            if self.session.sim.time_s >= push.start_s and self.pelvis_at_push is None:
+                # A full run took the displacement reference after the tick that reached the
+                # push's start, i.e. in the state we stand in now (a push starting 'now').
+                self.pelvis_at_push = self.session.sim.pelvis_position()
+        self.session.sim.forget_finished_pushes()
+        self.session.add_push(push)
+
     def final_qpos_qvel(self) -> tuple[bytes, bytes]:
         """The simulation's generalized position and velocity now, as raw float64 bytes."""
         data = self.session.sim.data
@@ -299,5 +335,6 @@ class EpisodeRun:
             mpc_failure_statuses=dict(self.mpc_failure_statuses),
             stepping_failures=self.stepping_failures,
             heading_turned_rad=self.turned_rad if session.walker is not None else None,
+            final_state_sha256=hashlib.sha256(b"".join(self.final_qpos_qvel())).hexdigest(),
             timing=timing,
         )

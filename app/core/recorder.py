@@ -249,6 +249,12 @@ def _sample(tel: Telemetry) -> tuple[float, ...]:
     )  # fmt: skip
 
 
+def telemetry_row(tel: Telemetry) -> tuple[float, ...]:
+    """One recorder sample of `tel` (what `log_tick` buffers), for a run recorded elsewhere:
+    a what-if's ghost samples in its own process and is logged with `log_ghost`."""
+    return _sample(tel)
+
+
 def to_block(samples: Sequence[tuple[float, ...]]) -> Block:
     """Samples → (n, len(_ROW)) float64 with ±inf → NaN; rows without a finite time dropped."""
     block = np.array(samples, dtype=np.float64).reshape(len(samples), len(_ROW))
@@ -493,18 +499,53 @@ class EpisodeRecorder:
         park_stream(self._rec)
         del self._rec
 
-    def _send_block(self, block: Block) -> None:
+    def _send_block(self, block: Block, prefix: str = "") -> None:
         if len(block) == 0:
             return
         times = [rr.TimeColumn(TIMELINE, duration=block[:, 0])]
         for s in SERIES:
             self._rec.send_columns(
-                s.path, indexes=times, columns=rr.Scalars.columns(scalars=s.values(block))
+                prefix + s.path,
+                indexes=times,
+                columns=rr.Scalars.columns(scalars=s.values(block)),
             )
         zeros = np.zeros(len(block))
         for path, cx, cy, _ in POINTS:
             xyz = np.column_stack((block[:, _C[cx]], block[:, _C[cy]], zeros))
-            self._rec.send_columns(path, indexes=times, columns=rr.Points3D.columns(positions=xyz))
+            self._rec.send_columns(
+                prefix + path, indexes=times, columns=rr.Points3D.columns(positions=xyz)
+            )
+
+    def log_ghost(
+        self,
+        name: str,
+        samples: Sequence[tuple[float, ...]],
+        steps_report: Sequence[Mapping[str, Any]],
+        summary: str,
+    ) -> None:
+        """A what-if's other run (app/lab/whatif.py) beside this episode's: the same series,
+        points and footsteps under `ghost/<name>/` (`ghost/<name>/plots/cp/x/measured`, ...),
+        its styles named after it, and `summary` as an event at its first sample. One
+        `send_columns` per series, once per ghost; never raises."""
+        if self._closed or not samples:
+            return
+        prefix = f"ghost/{name}/"
+        block = to_block(samples)
+
+        def log() -> None:
+            for s in SERIES:
+                self._rec.log(
+                    prefix + s.path,
+                    rr.SeriesLines(colors=[s.color], names=[f"{s.name} ({name})"]),
+                    static=True,
+                )
+            self._send_block(block, prefix)
+            for key, solid in (("planned_xy", False), ("landed_xy", True)):
+                kind = "landed" if solid else "planned"
+                self._log_feet(prefix + f"world/footsteps/{kind}", steps_report, key, solid)
+
+        if self._safe(log) and len(block):
+            self.log_event(float(block[0, 0]), "whatif", f"{name}: {summary}")
 
     def _watch_solvers(self, tel: Telemetry) -> None:
         """A solver failure becomes an event when it starts, not on every failing sample."""

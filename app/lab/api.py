@@ -35,11 +35,16 @@ from app.lab.assets import STATIC_DIR
 from app.lab.commands import (
     SPEED_MAX,
     SPEED_MIN,
+    CompareCommand,
+    CompareWith,
     ConfigCommand,
     LabError,
+    NotFound,
+    PaperCommand,
     PlayCommand,
     PushCommand,
     RateLimited,
+    ReplayCommand,
     ResetCommand,
     SpeedCommand,
     Ticket,
@@ -63,6 +68,42 @@ REFUSAL_DELAY_S = 0.1
 EARLY_REFUSAL_ROUTES = {("POST", "/api/push"): "push", ("POST", "/api/reset"): "reset"}
 
 
+class CompareWithRequest(BaseModel):
+    """The other controller of a what-if or replay, relative to the live one (fields left
+    out: as live)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    method: str | None = Field(None, description="one of GET /api/config 'methods'")
+    dsp_scaler: StrictBool | None = None
+    flip_dsp_scaler: StrictBool = Field(False, description="the live DSP scaler setting, inverted")
+    overrides: list[str] | None = Field(
+        None, description='`--set` texts, e.g. ["cp_mpc.w_f=0.001"]; [] none; left out: as live'
+    )
+
+    def command(self) -> CompareWith:
+        overrides = None if self.overrides is None else tuple(self.overrides)
+        return CompareWith(self.method, self.dsp_scaler, self.flip_dsp_scaler, overrides)
+
+
+CompareField = Field(
+    None,
+    description="a what-if: the same push on another controller too, in a second process — "
+    "a method name, 'dsp-flipped', either with '+section.field=value' overrides, or an object",
+)
+
+
+def _compare(value: str | CompareWithRequest | None) -> CompareWith | None:
+    if value is None:
+        return None
+    cw = CompareWith.text(value) if isinstance(value, str) else value.command()
+    try:
+        cw.validate()
+    except LabError as exc:
+        raise HTTPException(status_code=422, detail=str(exc)) from exc
+    return cw
+
+
 class PushRequest(BaseModel):
     """A push on the pelvis; direction θ as in the paper: force = F (sin θ, −cos θ, 0)."""
 
@@ -77,6 +118,26 @@ class PushRequest(BaseModel):
         "now", description="'now', or 'ssp': when remaining_fraction of the next SSP is left"
     )
     remaining_fraction: float = Field(0.7, gt=0.0, le=1.0, description="for timing='ssp'")
+    compare_with: str | CompareWithRequest | None = CompareField
+
+
+class ReplayRequest(BaseModel):
+    """Push {id} again from its pre-push state: another controller, and optionally another
+    force, direction or duration (the same start)."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+    compare_with: str | CompareWithRequest | None = CompareField
+    force_n: float | None = Field(None, ge=0.0, le=MAX_FORCE_N)
+    direction_deg: float | None = Field(None, ge=-360.0, le=720.0)
+    duration_s: float | None = Field(None, gt=0.0, le=MAX_DURATION_S)
+
+
+class PaperRequest(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    figure: Literal["3a", "4a"] = "3a"
+    compare_with: str | CompareWithRequest | None = CompareField
 
 
 class WalkingRequest(BaseModel):
@@ -104,6 +165,11 @@ class ConfigRequest(BaseModel):
         "they replace the current ones as a whole ([] clears them); see GET /api/config",
     )
     walking: WalkingRequest | None = None
+    compare_with: str | CompareWithRequest | None = Field(
+        None,
+        description="the UI's 'compare with': its history is kept warm for what-ifs; 'none' "
+        "clears it",
+    )
     speed: float | None = Field(None, ge=SPEED_MIN, le=SPEED_MAX)
     playing: StrictBool | None = None
 
@@ -120,7 +186,8 @@ def _wait(ticket: Ticket, timeout_s: float = 3.0) -> dict[str, Any]:
     if not ticket.wait(timeout_s):
         return {"queued": True, "applied": False}
     if ticket.error is not None:
-        raise HTTPException(status_code=409, detail=ticket.error)
+        status = 404 if ticket.error_kind is NotFound else 409
+        raise HTTPException(status_code=status, detail=ticket.error)
     return {"queued": True, "applied": True, **ticket.result}
 
 
@@ -225,9 +292,44 @@ def create_app(lab: Lab, viser_url: str | None = None, static_dir: Path = STATIC
     def post_push(req: PushRequest) -> dict[str, Any]:
         """Queue a push; answers once the loop has scheduled it (with its start time)."""
         cmd = PushCommand(
-            req.force_n, req.direction_deg, req.duration_s, req.timing, req.remaining_fraction
+            req.force_n,
+            req.direction_deg,
+            req.duration_s,
+            req.timing,
+            req.remaining_fraction,
+            _compare(req.compare_with),
         )
         return _wait(_submit(lab, cmd))
+
+    @app.post("/api/pushes/{push_id}/replay", status_code=202)
+    def post_replay(push_id: int, req: ReplayRequest | None = None) -> dict[str, Any]:
+        """Run push {push_id} of this episode again from its pre-push state with other
+        settings, as a ghost beside the live robot (which it never touches); 404 for a push
+        that is not in this episode. The ghost: `whatif` in GET /api/state,
+        GET /api/whatif/{id}."""
+        req = req or ReplayRequest()
+        cw = _compare(req.compare_with) or CompareWith()
+        cmd = ReplayCommand(push_id, cw, req.force_n, req.direction_deg, req.duration_s)
+        return _wait(_submit(lab, cmd))
+
+    @app.get("/api/whatif/{ghost_id}")
+    def get_whatif(ghost_id: int) -> dict[str, Any]:
+        """One what-if or replay: its state, outcome and result (the EpisodeResult of the
+        ghost run, as `pushlab run` reports it) and both traces from the push on."""
+        ghost = lab.whatif.get(ghost_id)
+        if ghost is None:
+            raise HTTPException(status_code=404, detail=f"no what-if with id={ghost_id}")
+        out = ghost.to_dict()
+        out["result"] = ghost.result
+        out["trace"] = ghost.trace()
+        out["live_trace"] = lab.push_trace(ghost.job.push_id)
+        return _json_safe(out)
+
+    @app.post("/api/paper", status_code=202)
+    def post_paper(req: PaperRequest) -> dict[str, Any]:
+        """Paper mode: a new episode that runs Fig. 3(a) or 4(a) as `pushlab run --scenario
+        paper-fig3a|paper-fig4a` does, with a ghost (4(a): the DSP scaler off by default)."""
+        return _wait(_submit(lab, PaperCommand(req.figure, _compare(req.compare_with))))
 
     @app.get("/api/config")
     def get_config() -> dict[str, Any]:
@@ -264,6 +366,10 @@ def create_app(lab: Lab, viser_url: str | None = None, static_dir: Path = STATIC
             out["speed"] = _wait(_submit(lab, SpeedCommand(req.speed)))
         if req.playing is not None:
             out["playing"] = _wait(_submit(lab, PlayCommand(req.playing)))
+        if req.compare_with is not None:
+            none = req.compare_with == "none"
+            cmd_cw = CompareCommand(None if none else _compare(req.compare_with))
+            out["compare_with"] = _wait(_submit(lab, cmd_cw))
         if (
             req.method is not None
             or req.dsp_scaler is not None

@@ -9,6 +9,7 @@ beside the commands they bound.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import threading
 import time
@@ -29,6 +30,10 @@ class LabError(ValueError):
     """A refused lab command; the message names the value and what is allowed."""
 
 
+class NotFound(LabError):
+    """A command about something that does not exist (a push id not in this episode): 404."""
+
+
 class RateLimited(LabError):
     """A command beyond the lab's documented rate (LabConfig.max_*_per_s) or with the queue
     full: try again after `retry_after_s` (HTTP 429 with Retry-After)."""
@@ -40,6 +45,120 @@ class RateLimited(LabError):
 
 # --- commands (frozen: built in any thread, applied in the loop thread) -----------------------
 @dataclass(frozen=True)
+class CompareWith:
+    """The other controller of a what-if or a replay, relative to the live one: `method`
+    (None: the live method), `dsp_scaler` (None: as live; `flip_dsp_scaler` inverts it),
+    `overrides` ("section.field=value" texts as `--set` takes them; None: the live ones, []:
+    none). `text` parses the short forms the UI and `POST /api/push` take: a method name,
+    "dsp-flipped", or either with "+" and overrides ("krause+stepping.w_step=300")."""
+
+    method: str | None = None
+    dsp_scaler: bool | None = None
+    flip_dsp_scaler: bool = False
+    overrides: tuple[str, ...] | None = None
+
+    @staticmethod
+    def text(value: str) -> CompareWith:
+        head, *sets = [part.strip() for part in str(value).split("+")]
+        overrides = tuple(sets) if sets else None
+        if head in ("dsp-flipped", "flip-dsp"):
+            return CompareWith(flip_dsp_scaler=True, overrides=overrides)
+        if head in ("", "same"):
+            return CompareWith(overrides=overrides)
+        return CompareWith(method=head, overrides=overrides)
+
+    def validate(self) -> None:
+        if self.method is not None and self.method not in method_names():
+            raise LabError(
+                f"compare_with method={self.method!r} is unknown; valid methods: "
+                f"{', '.join(method_names())} (or 'dsp-flipped')"
+            )
+        if self.flip_dsp_scaler and self.dsp_scaler is not None:
+            raise LabError("compare_with: give dsp_scaler or flip_dsp_scaler, not both")
+        if self.overrides is not None:
+            try:
+                SessionConfig(overrides=parse_overrides(self.overrides))
+            except ValueError as e:
+                raise LabError(f"compare_with overrides: {e}") from None
+
+    def variant(self, base: SessionConfig) -> SessionConfig:
+        """`base` (the live episode's config) with this controller; validated."""
+        dsp = base.dsp_scaler if self.dsp_scaler is None else self.dsp_scaler
+        if self.flip_dsp_scaler:
+            dsp = not base.dsp_scaler
+        overrides = base.overrides if self.overrides is None else parse_overrides(self.overrides)
+        return dataclasses.replace(
+            base,
+            method=self.method or base.method,
+            dsp_scaler=dsp,
+            overrides=overrides,
+        )
+
+
+def variant_label(config: SessionConfig) -> str:
+    """How the UI names a controller setting: 'krause', 'proposed + DSP scaler', '... w_f=…'."""
+    text = config.method + (" + DSP scaler" if config.dsp_scaler else "")
+    if config.overrides:
+        text += " " + " ".join(f"{k}={v}" for k, v in config.overrides)
+    return text
+
+
+@dataclass(frozen=True)
+class ReplayCommand:
+    """Run push `push_id` of this episode again from its pre-push state with `compare_with`'s
+    controller, and optionally another force, direction or duration (same start): a ghost
+    beside the live robot, which it never touches."""
+
+    push_id: int
+    compare_with: CompareWith = CompareWith()
+    force_n: float | None = None
+    direction_deg: float | None = None
+    duration_s: float | None = None
+
+    def validate(self) -> None:
+        if not isinstance(self.push_id, int) or isinstance(self.push_id, bool):
+            raise LabError(f"push_id={self.push_id!r} is not a push id (an integer)")
+        self.compare_with.validate()
+        Push(
+            self.force_n if self.force_n is not None else 0.0,
+            self.direction_deg if self.direction_deg is not None else 0.0,
+            0.0,
+            self.duration_s if self.duration_s is not None else PAPER_PUSH_DURATION_S,
+        )
+
+
+@dataclass(frozen=True)
+class CompareCommand:
+    """The UI's "compare with" choice (None: no what-if): the lab keeps that controller's
+    history of the episode warm in the worker, so a push's ghost starts at once."""
+
+    compare_with: CompareWith | None = None
+
+    def validate(self) -> None:
+        if self.compare_with is not None:
+            self.compare_with.validate()
+
+
+@dataclass(frozen=True)
+class PaperCommand:
+    """Paper mode: a new episode that runs the paper's Fig. 3(a) or 4(a) as `pushlab run
+    --scenario paper-fig3a|paper-fig4a` does (the proposed method; 4(a) with the DSP scaler),
+    with a ghost of `compare_with` (default: 3(a) none, 4(a) the DSP scaler off)."""
+
+    figure: Literal["3a", "4a"] = "3a"
+    compare_with: CompareWith | None = None
+
+    def validate(self) -> None:
+        if self.figure not in PAPER_FIGURES:
+            raise LabError(f"figure={self.figure!r} is unknown; allowed: 3a, 4a")
+        if self.compare_with is not None:
+            self.compare_with.validate()
+
+
+PAPER_FIGURES = {"3a": "paper-fig3a", "4a": "paper-fig4a"}
+
+
+@dataclass(frozen=True)
 class PushCommand:
     """A push on the pelvis. timing 'now' starts it at the next tick; 'ssp' starts it when
     `remaining_fraction` of the next single support (the current one if still ahead) is left."""
@@ -49,9 +168,12 @@ class PushCommand:
     duration_s: float = PAPER_PUSH_DURATION_S
     timing: Literal["now", "ssp"] = "now"
     remaining_fraction: float = 0.7
+    compare_with: CompareWith | None = None  # a what-if: the same push on this controller too
 
     def validate(self) -> None:
         Push(self.force_n, self.direction_deg, 0.0, self.duration_s)  # raises PushError
+        if self.compare_with is not None:
+            self.compare_with.validate()
         if self.timing not in ("now", "ssp"):
             raise LabError(f"timing={self.timing!r} is unknown; allowed: 'now', 'ssp'")
         f = float(self.remaining_fraction)
@@ -156,6 +278,9 @@ Command = (
     | PlayCommand
     | StepCommand
     | SpeedCommand
+    | ReplayCommand
+    | CompareCommand
+    | PaperCommand
 )
 
 
@@ -166,6 +291,7 @@ class Ticket:
         self.command = command
         self.submitted_wall_s = time.perf_counter()
         self.error: str | None = None
+        self.error_kind: type[Exception] | None = None  # the refusal's class (NotFound: 404)
         self.result: dict[str, Any] = {}
         self._done = threading.Event()
 
@@ -188,9 +314,9 @@ RATE_KINDS = {
 
 def rate_kind(command: Command) -> str:
     """Which rate limit a command counts against (a key of RATE_KINDS)."""
-    if isinstance(command, PushCommand):
+    if isinstance(command, PushCommand | ReplayCommand):
         return "push"
-    if isinstance(command, ResetCommand) or (
+    if isinstance(command, ResetCommand | PaperCommand) or (
         isinstance(command, ConfigCommand) and command.apply == "now"
     ):
         return "reset"

@@ -55,3 +55,11 @@ class LabConfig:
     max_queued_commands: int = 200
     # /api/state lists this many pushes (the newest) and counts the rest.
     pushes_listed: int = 20
+    # What-ifs and replays (app/lab/whatif.py): a second process, started with the loop when
+    # `whatif_warm` (`pushlab serve` does: the first ghost then starts in ~0.1 s instead of
+    # ~2 s), else on the first what-if; it runs at this nice level, so the live loop keeps
+    # the cores it needs (measured in `pushlab bench --lab --whatif`); the newest
+    # `whatif_keep` ghosts are kept (with their frames, ~0.3 MB each).
+    whatif_warm: bool = False
+    whatif_nice: int = 10
+    whatif_keep: int = 8

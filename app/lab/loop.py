@@ -22,6 +22,7 @@ those. What became of each push: app/lab/push_log.py. Each episode is recorded t
 from __future__ import annotations
 
 import collections
+import dataclasses
 import gc
 import logging
 import threading
@@ -31,16 +32,24 @@ from typing import Any
 
 import numpy as np
 
+from app.core.episode import SETTLE_S
+from app.core.inputs import Input, PushInput, WalkInput
 from app.core.pushes import Push, PushError
-from app.core.session import Session, SessionConfig
+from app.core.session import Session, SessionConfig, scenario_pushes
 from app.lab import malloc
 from app.lab.commands import (
+    PAPER_FIGURES,
     Command,
+    CompareCommand,
+    CompareWith,
     ConfigCommand,
     LabError,
+    NotFound,
+    PaperCommand,
     PlayCommand,
     PushCommand,
     RateLimited,
+    ReplayCommand,
     ResetCommand,
     SpeedCommand,
     StepCommand,
@@ -48,15 +57,18 @@ from app.lab.commands import (
     WalkCommand,
     rate_kind,
     rate_message,
+    variant_label,
 )
 from app.lab.config import LabConfig
-from app.lab.plots import PlotRing
-from app.lab.push_log import OPEN_OUTCOMES, PushRecord
+from app.lab.plots import PaperRing, PlotRing, ghost_row
+from app.lab.push_log import OPEN_OUTCOMES, PUSH_SETTLE_S, PushRecord
 from app.lab.rate_limit import TokenBucket
 from app.lab.recording import EpisodeRecording, RecorderFactory, make_recorder
 from app.lab.recordings import list_recordings, recording_file
 from app.lab.scene import support_polygon_xy
 from app.lab.snapshot import LabSnapshot, LoopStats, markers, settings_json
+from app.lab.whatif import GHOST_LINGER_S, GhostRun, WhatIfPool
+from app.lab.whatif_worker import state_sha
 from controller.methods import method_names
 from controller.telemetry import Telemetry
 
@@ -141,6 +153,16 @@ class Lab:
         self._seq = 0
         self._last_step_index = -1
         self._planned_landing: tuple[int, tuple[float, float]] | None = None
+        # What-ifs (app/lab/whatif.py): this episode's inputs, the UI's "compare with", the
+        # ghost runs to start once the commands being drained are all applied, paper mode.
+        self._whatif = WhatIfPool(cfg.whatif_nice, cfg.whatif_keep)
+        self._inputs: list[Input] = []
+        self._compare: CompareWith | None = None
+        self._ghost_jobs: list[dict[str, Any]] = []
+        self._tick_sent_wall_s = 0.0
+        self._paper_next: tuple[str, CompareWith | None] | None = None
+        self.paper: str | None = None  # the paper figure this episode runs ("3a", "4a")
+        self._paper_ring = PaperRing()
         self.session: Session = self._new_session()
         self.snapshot: LabSnapshot = self._make_snapshot()
 
@@ -176,6 +198,8 @@ class Lab:
     def start(self) -> None:
         if self._thread is not None:
             return
+        if self.config.whatif_warm:
+            self._whatif.start()
         self._thread = threading.Thread(target=self._run, name="pushlab-lab-loop", daemon=True)
         self._thread.start()
 
@@ -194,11 +218,26 @@ class Lab:
                 log.error("the lab loop did not stop within %g s; not closing under it", timeout_s)
                 return
             self._thread = None
+        self._whatif.stop()
         self._close_recording("shutdown")
 
     @property
     def alive(self) -> bool:
         return self._thread is not None and self._thread.is_alive()
+
+    @property
+    def whatif(self) -> WhatIfPool:
+        """The what-if worker and its ghosts (read-only for the UI and the API)."""
+        return self._whatif
+
+    def push_trace(self, push_id: int) -> list[tuple[float, ...]]:
+        """The live run's trace of push `push_id` (TRACE_COLUMNS rows; [] if not listed)."""
+        rec = next((r for r in self._pushes if r.id == push_id), None)
+        return [] if rec is None else list(rec.trace)
+
+    def paper_ring(self) -> dict[str, np.ndarray]:
+        """Paper mode's traces of this episode (app/lab/plots.py `PaperRing.read`)."""
+        return self._paper_ring.read()
 
     def ring(self) -> dict[str, np.ndarray]:
         """The plot history of this episode, oldest first (app/lab/plots.py `PlotRing.read`)."""
@@ -328,6 +367,14 @@ class Lab:
                 # The landing as planned when the step began, before the stepping QP moves it.
                 self._planned_landing = (k, sched.landing_xy(k))
         self._update_push_outcome(tel)
+        if self._pushes:
+            rec = self._pushes[-1]
+            if rec.episode == self._episode and (
+                rec.outcome in OPEN_OUTCOMES or rec.ghost_ids and len(rec.trace) < 400
+            ):
+                rec.trace.append(ghost_row(self.session.ticks, tel))
+        if self.paper is not None:
+            self._paper_ring.add(tel, self.session.sim)
 
     def _log_step(self, k: int, dsp_s: float) -> None:
         sched = getattr(self.session, "schedule", None)
@@ -348,10 +395,18 @@ class Lab:
             planned_landing=self._planned_landing,
         )
         if event is not None:
+            rec = self._pushes[-1]
+            if rec.outcome == "fell":
+                rec.fell_at_s = self.session.sim.fell_at_s
             self._event("push", event)
 
     def _housekeeping(self, now: float) -> None:
         self._check_recording(now)
+        if self._whatif.started:
+            if now - self._tick_sent_wall_s >= 0.05:  # the worker follows at 20 Hz
+                self._tick_sent_wall_s = now
+                self._whatif.live_tick(self._episode, self.session.ticks)
+            self._log_finished_ghosts()
         if self._fall_wall_s is not None and now - self._fall_wall_s >= self.config.fall_reset_s:
             self._reset("auto reset after a fall")
 
@@ -370,10 +425,19 @@ class Lab:
             except (PushError, LabError, ValueError, RuntimeError) as exc:
                 log.warning("command %s refused: %s", ticket.command, exc)
                 error = str(exc)
+                ticket.error_kind = type(exc)
             except Exception as exc:  # noqa: BLE001
                 log.exception("command %s failed", ticket.command)
                 error = f"{type(exc).__name__}: {exc}"
             done.append((ticket, error, result))
+        # Ghosts go to the worker once every command of this drain is applied and logged: an
+        # input applied on the same tick after the push must reach the worker before the fork.
+        self._start_ghosts()
+        for _, _, result in done:
+            pushed = result.get("push")
+            if pushed is not None:  # the answer to a what-if names its ghost
+                rec = next((r for r in self._pushes if r.id == pushed["id"]), None)
+                pushed["ghosts"] = [] if rec is None else list(rec.ghost_ids)
         # Publish first, so a reader right after `ticket.wait()` sees the command's effect.
         self.snapshot = self._make_snapshot()
         for ticket, error, result in done:
@@ -401,7 +465,23 @@ class Lab:
             self._event("config", f"pending until the next reset: {self._pending}")
             return {"applied": "at next reset", "pending": settings_json(self._pending)}
         if isinstance(cmd, WalkCommand):
-            return self._apply_walk(cmd)
+            tick = self.session.ticks
+            out = self._apply_walk(cmd)
+            if not out.get("restarted"):  # a restart begins a new episode: not an input
+                vel = (cmd.vx_mps, cmd.vy_mps, cmd.yaw_rate_radps)
+                self._log_input(WalkInput(tick, cmd.mode, vel))
+            return out
+        if isinstance(cmd, ReplayCommand):
+            return self._apply_replay(cmd)
+        if isinstance(cmd, CompareCommand):
+            self._compare = cmd.compare_with
+            self._follow()
+            label = None if cmd.compare_with is None else self._variant(cmd.compare_with)[1]
+            return {"compare_with": label}
+        if isinstance(cmd, PaperCommand):
+            self._paper_next = (cmd.figure, cmd.compare_with)
+            self._reset(f"paper mode: Fig. {cmd.figure}")
+            return {"paper": cmd.figure, "episode": self._episode}
         if isinstance(cmd, ResetCommand):
             self._reset(cmd.reason)
             return {"episode": self._episode}
@@ -440,12 +520,149 @@ class Lab:
             ticket.submitted_wall_s,
         )
         self._pushes.append(rec)
+        rec.episode, rec.tick = self._episode, session.ticks
+        rec.state_sha = state_sha(session.sim.data)
         self._event(
             "push",
             f"push {rec.id}: {push.force_n:g} N at {push.direction_deg:g} deg for "
             f"{push.duration_s:g} s from t={start:.3f} s ({push.impulse_ns:g} N s)",
         )
+        self._log_input(PushInput(session.ticks, push, rec.id))
+        if cmd.compare_with is not None:
+            self._ghost_jobs.append({"rec": rec, "compare": cmd.compare_with, "kind": "what-if"})
         return {"push": rec.to_dict()}
+
+    # -- what-ifs and replays (app/lab/whatif.py) ------------------------------------------
+    def _log_input(self, inp: Input) -> None:
+        self._inputs.append(inp)
+        self._whatif.add_inputs(self._episode, [inp])
+
+    def _variant(
+        self, compare: CompareWith, base: SessionConfig | None = None
+    ) -> tuple[SessionConfig, str]:
+        try:
+            variant = compare.variant(base or self.session.config)
+        except ValueError as exc:
+            raise LabError(f"compare_with: {exc}") from None
+        return variant, variant_label(variant)
+
+    def _follow(self, base: SessionConfig | None = None) -> None:
+        """Keep the "compare with" controller's history of this episode warm in the worker."""
+        if self._compare is None:
+            if self._whatif.started:
+                self._whatif.follow(self._episode, [])
+            return
+        variant, _ = self._variant(self._compare, base)
+        self._whatif.follow(self._episode, [variant])
+
+    def _start_ghost(
+        self,
+        rec: PushRecord,
+        compare: CompareWith,
+        kind: str,
+        push: Push | None = None,
+    ) -> GhostRun:
+        variant, label = self._variant(compare)
+        own_push = push is not None and push != rec.push
+        push = push or rec.push
+        end_s = push.end_s + PUSH_SETTLE_S + 0.05
+        if self.paper is not None and rec.tick == 0:
+            # The paper's run lasts as `pushlab run --scenario paper-fig…` does.
+            end_s = max(self.session.walk_end_s(), push.end_s) + SETTLE_S
+        same_settings = variant == self.session.config and not own_push
+        ghost = self._whatif.submit(
+            label,
+            settings_json(
+                {
+                    "method": variant.method,
+                    "dsp_scaler": variant.dsp_scaler,
+                    "t_dsp_s": variant.t_dsp_s,
+                    "overrides": variant.overrides,
+                }
+            ),
+            episode=self._episode,
+            variant=variant,
+            fork_tick=rec.tick,
+            push=push,
+            push_id=rec.id,
+            end_s=end_s,
+            kind=kind,
+            extra_push=own_push,
+            live_sha=rec.state_sha if same_settings else None,
+        )
+        rec.ghost_ids.append(ghost.id)
+        self._event("whatif", f"{kind} {ghost.id} of push {rec.id} on {label}")
+        return ghost
+
+    def _start_ghosts(self) -> None:
+        jobs, self._ghost_jobs = self._ghost_jobs, []
+        for job in jobs:
+            try:
+                self._start_ghost(**job)
+            except Exception as exc:  # noqa: BLE001 - a what-if never stops the live loop
+                log.exception("what-if of push %d not started", job["rec"].id)
+                self._event("error", f"what-if of push {job['rec'].id} not started: {exc}")
+
+    def _apply_replay(self, cmd: ReplayCommand) -> dict[str, Any]:
+        rec = next(
+            (r for r in self._pushes if r.id == cmd.push_id and r.episode == self._episode), None
+        )
+        if rec is None:
+            ids = [r.id for r in self._pushes if r.episode == self._episode]
+            raise NotFound(
+                f"push_id={cmd.push_id} is not a push of this episode (episode "
+                f"{self._episode}); its pushes: {ids or 'none yet'}"
+            )
+        p = rec.push
+        push = Push(
+            p.force_n if cmd.force_n is None else cmd.force_n,
+            p.direction_deg if cmd.direction_deg is None else cmd.direction_deg,
+            p.start_s,
+            p.duration_s if cmd.duration_s is None else cmd.duration_s,
+        )
+        ghost = self._start_ghost(rec, cmd.compare_with, "replay", push)
+        return {"ghost": ghost.to_dict()}
+
+    def _log_finished_ghosts(self) -> None:
+        """A finished ghost of this episode goes into its .rrd under ghost/<id>-<label>/."""
+        recorder = self._recording.recorder
+        for g in self._whatif.ghosts():
+            if g.logged or not g.finished:
+                continue
+            g.logged = True
+            if g.job.episode != self._episode:
+                continue
+            out = g.outcome or {}
+            text = (
+                f"push {g.job.push_id} {g.job.kind} on {g.label}: "
+                + (f"failed: {g.error}" if g.error else str(out.get("outcome")))
+            )
+            self._event("whatif", text)
+            log_ghost = getattr(recorder, "log_ghost", None)
+            if log_ghost is not None and g.samples:
+                name = f"{g.id}-{g.label.replace(' ', '_').replace('/', '_')}"
+                log_ghost(name, g.samples, g.steps, text)
+
+    def _ghost_view(self, t: float) -> tuple[dict[str, Any] | None, Any]:
+        """The ghost to show now (the newest of this episode) as a dict, and its frame."""
+        ghosts = [g for g in self._whatif.ghosts() if g.job.episode == self._episode]
+        if not ghosts:
+            return None, None
+        g = ghosts[-1]
+        info = g.to_dict()
+        rec = next((r for r in self._pushes if r.id == g.job.push_id), None)
+        info["live"] = None if rec is None else rec.to_dict()
+        span = g.span_s()
+        frame = None
+        if span is not None:
+            if g.display_offset_s is None:
+                # A what-if runs beside the live robot's own time; a replay from now on.
+                g.display_offset_s = 0.0 if g.job.kind == "what-if" else t - span[0]
+            shown = t - g.display_offset_s
+            if shown <= span[1] + GHOST_LINGER_S:
+                frame = g.frame_at(shown)
+            info["shown_at_s"] = shown
+        return info, frame
 
     def _ssp_time(self, t: float, remaining: float) -> float:
         sched = getattr(self.session, "schedule", None)
@@ -488,6 +705,13 @@ class Lab:
 
     # -- episodes ----------------------------------------------------------------------------
     def _session_config(self) -> SessionConfig:
+        if self._paper_next is not None:
+            # As `pushlab run --scenario paper-fig3a|paper-fig4a` builds it (app/cli/run.py).
+            scenario = PAPER_FIGURES[self._paper_next[0]]
+            paper = SessionConfig(
+                scenario=scenario, method="proposed", dsp_scaler=self._paper_next[0] == "4a"
+            )
+            return dataclasses.replace(paper, pushes=scenario_pushes(scenario, paper))
         walk = self._walk if self._walk.mode != "stop" else WalkCommand()
         moving = walk.mode == "velocity"
         return SessionConfig(
@@ -518,6 +742,15 @@ class Lab:
             }
             session = Session(self._session_config())
         self._episode += 1
+        self.paper, paper_compare = self._paper_next or (None, None)
+        self._paper_next = None
+        self._paper_ring.clear()
+        self._inputs = []
+        self._whatif.new_episode(self._episode, session.config)
+        if self.paper is not None:
+            self._paper_episode(session, paper_compare)
+        elif self._compare is not None:
+            self._follow(session.config)
         self._pushes_in_episode = 0
         self._fall_wall_s = None
         self._last_step_index = -1
@@ -536,6 +769,21 @@ class Lab:
         self.session = self._new_session()
         log.info("heap settled in %.0f ms", 1e3 * settle_heap())
         self.snapshot = self._make_snapshot()
+
+    def _paper_episode(self, session: Session, compare: CompareWith | None) -> None:
+        """The paper's push as this episode's first push record, and its ghost: by default
+        Fig. 4(a) against the DSP scaler off (the paper: "the robot could not maintain the
+        balance when the DSP scaler is not used")."""
+        push = session.config.pushes[0]
+        self._push_seq += 1
+        self._pushes_in_episode += 1
+        rec = PushRecord(self._push_seq, push, "paper", "ssp", time.perf_counter())
+        rec.episode, rec.tick, rec.state_sha = self._episode, 0, state_sha(session.sim.data)
+        self._pushes.append(rec)
+        if compare is None and self.paper == "4a":
+            compare = CompareWith(flip_dsp_scaler=True)
+        if compare is not None:
+            self._ghost_jobs.append({"rec": rec, "compare": compare, "kind": "what-if"})
 
     # -- recording (app/lab/recording.py) -----------------------------------------------------
     def _open_recording(self, part: int = 1) -> None:
@@ -617,6 +865,7 @@ class Lab:
         ticks = np.array(stats.tick_s) if stats.tick_s else np.zeros(1)
         self._seq += 1
         last_push = self._pushes[-1].to_dict() if self._pushes else None
+        ghost_info, ghost_frame = self._ghost_view(t)
         info: dict[str, Any] = {
             "seq": self._seq,
             "episode": self._episode,
@@ -673,6 +922,17 @@ class Lab:
             "last_error": self.last_error,
             "events": list(self._events)[-10:],
             "loop_alive": True,
+            "paper": self.paper,
+            "whatif": {
+                "compare_with": (
+                    None if self._compare is None else self._variant(self._compare)[1]
+                ),
+                "current": ghost_info,
+                "ghosts": [
+                    g.to_dict() for g in self._whatif.ghosts() if g.job.episode == self._episode
+                ],
+                "worker": self._whatif.status(),
+            },
         }
         return LabSnapshot(
             seq=self._seq,
@@ -684,6 +944,7 @@ class Lab:
             push_point=data.xipos[sim.pelvis_id].copy(),
             pelvis=pelvis,
             info=info,
+            ghost=ghost_frame,
         )
 
     def state(self) -> dict[str, Any]:

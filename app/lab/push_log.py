@@ -7,7 +7,7 @@ never changes it.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -41,6 +41,19 @@ class PushRecord:
     max_cp_error_m: float = 0.0
     max_step_shift_m: float = 0.0  # largest move of a landing away from its plan [m]
     recovered_at_s: float | None = None
+    # The shortest double support of the steps that ended between the push's start and its
+    # outcome [s] (the DSP scaler shortens it; the nominal otherwise).
+    min_dsp_s: float | None = None
+    fell_at_s: float | None = None
+    # Where it came in (the loop sets these): the episode, the tick it was applied before,
+    # sha256 of the live qpos + qvel then (a replay with the live settings must start from
+    # exactly those bytes), its what-if / replay ghosts, and its trace (TRACE_COLUMNS rows at
+    # 100 Hz until its outcome) for the plots that overlay a ghost.
+    episode: int = 0
+    tick: int = 0
+    state_sha: str | None = None
+    ghost_ids: list[int] = field(default_factory=list)
+    trace: list[tuple[float, ...]] = field(default_factory=list, repr=False)
     _last_step: int | None = None
 
     def to_dict(self) -> dict[str, Any]:
@@ -58,7 +71,11 @@ class PushRecord:
             "steps_taken": self.steps_taken,
             "max_cp_error_m": self.max_cp_error_m,
             "max_step_shift_m": self.max_step_shift_m,
+            "min_dsp_s": self.min_dsp_s,
+            "fell_at_s": self.fell_at_s,
             "step_index_at_start": self.step_index_at_start,
+            "tick": self.tick,
+            "ghosts": list(self.ghost_ids),
             "support_at_start": self.support_at_start,
             "latency_ms": latency,
         }
@@ -85,12 +102,17 @@ class PushRecord:
                 self.support_at_start = schedule.step(tel.step_index).support
         if fallen:
             self.outcome = "fell"
+            self.fell_at_s = t
             return f"push {self.id}: fell"
         err = float(np.hypot(*(tel.cp_xy - tel.cp_ref_xy)))
         self.max_cp_error_m = max(self.max_cp_error_m, err)
         if tel.step_index != self._last_step:
             if self.recovered_at_s is None:
                 self.steps_taken += 1
+            if schedule is not None and self._last_step is not None:
+                dsp = _dsp_after_s(schedule, self._last_step)
+                if dsp is not None:
+                    self.min_dsp_s = dsp if self.min_dsp_s is None else min(self.min_dsp_s, dsp)
             self._last_step = tel.step_index
         if tel.phase == "ssp" and tel.f_des_xy is not None and planned_landing is not None:
             k_planned, xy = planned_landing
@@ -106,3 +128,12 @@ class PushRecord:
                 self.outcome = "recovered"
                 return f"push {self.id}: recovered, {self.steps_taken} step(s) taken"
         return None
+
+
+def _dsp_after_s(schedule: StepSchedule, k: int) -> float | None:
+    """The double support between step k and k + 1 [s] (its two halves), None off the plan."""
+    if not (0 <= k < schedule.n_steps):
+        return None
+    st = schedule.step(k)
+    nxt = schedule.step(k + 1) if k + 1 < schedule.n_steps else None
+    return float(st.t_dsp_out_s + (nxt.t_dsp_in_s if nxt is not None else st.t_dsp_out_s))

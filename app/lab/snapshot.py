@@ -24,7 +24,8 @@ class LabSnapshot:
 
     geom_xpos (ngeom, 3) [m] and geom_xmat (ngeom, 9) in world; markers: name -> (x, y, z) or
     None; support_xy (K, 2) hull of the feet in contact; push_force: world force [N] acting
-    now (or None) applied at push_point; info: JSON-able state (GET /api/state)."""
+    now (or None) applied at push_point; info: JSON-able state (GET /api/state); ghost: the
+    frame of the what-if or replay on show, in sync with the live time (None: none)."""
 
     seq: int
     geom_xpos: np.ndarray
@@ -35,6 +36,7 @@ class LabSnapshot:
     push_point: np.ndarray
     pelvis: np.ndarray
     info: dict[str, Any]
+    ghost: Any = None  # the what-if ghost's frame to draw (app/lab/whatif.py GhostFrame)
 
 
 @dataclass

@@ -1,0 +1,214 @@
+"""What-ifs and replays (app/lab/whatif.py, app/lab/whatif_worker.py, app/core/inputs.py):
+real MuJoCo in a real second process, no mocks.
+
+- A what-if's ghost is `pushlab run` of the other method with the same push and pre-push
+  history, bit for bit (report and final state); with the live settings it is the live robot.
+- A replay re-runs an earlier push from its pre-push state, the live robot untouched.
+- Bad input is refused naming the value and the allowed set; a crashing ghost or worker is
+  reported and the live loop walks on.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from app.batch.fork_at_push import run_full
+from app.core.episode import EpisodeConfig, EpisodeRun
+from app.core.inputs import History, PushInput
+from app.core.pushes import Push
+from app.core.session import Session, SessionConfig
+from app.lab.commands import CompareWith, LabError, PlayCommand, PushCommand, ReplayCommand
+from app.lab.loop import Lab
+from app.lab.whatif_worker import FAULT_ENV
+from tests.helpers import ROOT, unlimited, wait_for
+
+
+def _report(result: dict) -> dict:
+    return {k: v for k, v in result.items() if k != "timing"}
+
+
+# --- fast: the pieces --------------------------------------------------------------------------
+
+
+def test_compare_with_parses_the_short_forms_and_builds_the_variant() -> None:
+    base = SessionConfig(scenario="walk", method="proposed", dsp_scaler=False)
+    assert CompareWith.text("krause").variant(base).method == "krause"
+    flipped = CompareWith.text("dsp-flipped").variant(base)
+    assert (flipped.method, flipped.dsp_scaler) == ("proposed", True)
+    cw = CompareWith.text("zmp-mpc+stepping.w_step=300")
+    v = cw.variant(base)
+    assert v.method == "zmp-mpc" and v.overrides == (("stepping.w_step", 300.0),)
+    assert CompareWith().variant(base) == base  # the live settings: a self-check
+
+
+def test_compare_with_refuses_unknown_methods_and_overrides_by_name() -> None:
+    with pytest.raises(LabError, match=r"method='kraus' is unknown; valid methods: .*krause"):
+        CompareWith.text("kraus").validate()
+    with pytest.raises(LabError, match=r"compare_with overrides: .*nonsense"):
+        CompareWith.text("krause+stepping.nonsense=1").validate()
+    with pytest.raises(LabError, match=r"unknown; valid methods"):
+        PushCommand(100.0, 90.0, compare_with=CompareWith(method="nope")).validate()
+    with pytest.raises(LabError, match=r"push_id=.* is not a push id"):
+        ReplayCommand("3").validate()  # type: ignore[arg-type]
+
+
+def test_a_history_replaying_a_push_input_is_the_full_run_bit_for_bit() -> None:
+    """A push that came in at tick 200 (0.1 s), replayed: the run of the config with the push
+    from the start (as `pushlab run` and the sweep run it)."""
+    base = SessionConfig(scenario="walk", method="proposed")
+    push = Push(400.0, 90.0, 0.1 + 1e-9, 0.1)
+    history = History(base, [PushInput(200, push, 1)])
+    history.advance_to(200)
+    history.apply_due()
+    run = history.run
+    run.n_ticks = 800
+    run.advance()
+    full = run_full(
+        EpisodeConfig(session=SessionConfig(scenario="walk", pushes=(push,)), duration_s=0.4)
+    )
+    assert run.result().final_state_sha256 == full.result.final_state_sha256
+    assert _report(run.result().to_dict()) == _report(full.result.to_dict())
+    assert run.final_qpos_qvel() == (full.qpos, full.qvel)
+
+
+def test_a_push_arriving_after_its_start_is_refused() -> None:
+    run = EpisodeRun(
+        EpisodeConfig(session=SessionConfig(), duration_s=1.0), Session(SessionConfig())
+    )
+    run.advance(until_tick=10)
+    with pytest.raises(ValueError, match="would have acted on the tick"):
+        run.add_push(Push(10.0, 0.0, 0.001, 0.1))
+
+
+# --- slow: the live lab and its worker ------------------------------------------------------
+
+
+@pytest.fixture
+def lab(tmp_path):
+    lab = Lab(unlimited(recordings_dir=str(tmp_path), whatif_warm=True, whatif_nice=0))
+    lab.start()
+    lab.submit(PlayCommand(False)).wait()
+    yield lab
+    lab.stop()
+
+
+def _step(lab: Lab, seconds: float) -> None:
+    from app.lab.drive import run_paused
+
+    run_paused(lab, seconds)
+
+
+def _ghost_done(lab: Lab, ghost_id: int, timeout_s: float = 120.0):
+    ghost = wait_for(lambda: (g := lab.whatif.get(ghost_id)) and g.finished and g, timeout_s)
+    return ghost
+
+
+@pytest.mark.slow
+def test_whatif_ghost_is_pushlab_run_of_the_other_method_bit_for_bit(lab, tmp_path) -> None:
+    _step(lab, 2.6)
+    ticket = lab.submit(PushCommand(180.0, 270.0, compare_with=CompareWith(method="krause")))
+    assert ticket.wait(10) and ticket.error is None
+    push = ticket.result["push"]
+    ghost_id = push["ghosts"][0]
+    ghost = _ghost_done(lab, ghost_id)
+    assert ghost.status == "done", ghost.error
+    info = ghost.to_dict()
+    assert info["label"] == "krause" and info["same_as_live"] is None
+    # The same push, method and pre-push history, headless, through the CLI.
+    end_s = push["start_s"] + push["duration_s"] + 2.05
+    out = tmp_path / "run.json"
+    cmd = [
+        sys.executable, "-m", "app.cli", "run", "--scenario", "walk", "--method", "krause",
+        "--push-force", repr(push["force_n"]), "--push-direction", repr(push["direction_deg"]),
+        "--push-start", repr(push["start_s"]), "--push-duration", repr(push["duration_s"]),
+        "--duration", repr(end_s), "--json", str(out),
+    ]  # fmt: skip
+    proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert proc.returncode in (0, 1), proc.stderr
+    headless = json.loads(out.read_text())
+    assert ghost.result is not None
+    assert _report(ghost.result) == _report(headless)
+    assert ghost.result["final_state_sha256"] == headless["final_state_sha256"]
+    # ...and the outcome the panel shows is the ghost's own (same definitions as the live).
+    assert ghost.outcome is not None and ghost.outcome["outcome"] in ("recovered", "fell")
+
+
+@pytest.mark.slow
+def test_whatif_and_replay_with_the_live_settings_start_from_the_live_bytes(lab) -> None:
+    """The live method as the "other" controller: the worker's history of the episode is the
+    live run (same_as_live); a replay of that push with krause and another force runs from
+    the saved pre-push state while the live robot walks on untouched."""
+    _step(lab, 2.2)
+    t1 = lab.submit(PushCommand(120.0, 90.0, compare_with=CompareWith()))
+    assert t1.wait(10) and t1.error is None
+    first = _ghost_done(lab, t1.result["push"]["ghosts"][0])
+    assert first.status == "done" and first.same_as_live is True, first.to_dict()
+    # Live to the ghost's end: the same final state, bit for bit.
+    end_tick = first.result["timing"]["ticks"]
+    _step(lab, (end_tick - lab.session.ticks) * lab.session.sim.dt_s)
+    assert lab.session.ticks == end_tick
+    qpos, qvel = lab.session.sim.data.qpos.tobytes(), lab.session.sim.data.qvel.tobytes()
+    assert (first.final_qpos, first.final_qvel) == (qpos, qvel)
+
+    push_id = t1.result["push"]["id"]
+    before = lab.session.ticks
+    t2 = lab.submit(ReplayCommand(push_id, CompareWith(method="krause"), force_n=150.0))
+    assert t2.wait(10) and t2.error is None, t2.error
+    replay = _ghost_done(lab, t2.result["ghost"]["id"])
+    assert replay.status == "done", replay.error
+    assert replay.to_dict()["kind"] == "replay" and replay.job.push.force_n == 150.0
+    assert replay.job.push.start_s == first.job.push.start_s
+    assert lab.session.ticks == before  # paused: the live robot did not move meanwhile
+    state = lab.state()
+    assert {g["id"] for g in state["whatif"]["ghosts"]} >= {first.id, replay.id}
+
+    t3 = lab.submit(ReplayCommand(999))
+    assert t3.wait(10)
+    assert t3.error is not None and "push_id=999 is not a push of this episode" in t3.error
+    assert f"[{push_id}]" in t3.error
+
+
+@pytest.mark.slow
+def test_a_crashing_ghost_is_reported_and_the_live_loop_walks_on(tmp_path, monkeypatch) -> None:
+    monkeypatch.setenv(FAULT_ENV, "child-raise")
+    lab = Lab(unlimited(recordings_dir=str(tmp_path), whatif_warm=True, whatif_nice=0))
+    lab.start()
+    try:
+        wait_for(lambda: lab.whatif.ready.is_set(), 60)
+        wait_for(lambda: lab.state()["step_index"] >= 0, 30)
+        t = lab.submit(PushCommand(100.0, 90.0, compare_with=CompareWith(method="krause")))
+        assert t.wait(10) and t.error is None
+        ghost = _ghost_done(lab, t.result["push"]["ghosts"][0])
+        assert ghost.status == "failed" and "injected what-if fault" in (ghost.error or "")
+        time0 = lab.state()["time_s"]
+        wait_for(lambda: lab.state()["time_s"] > time0 + 0.5, 20)
+        assert lab.alive and lab.last_error is None
+        assert lab.state()["whatif"]["current"]["error"] == ghost.error
+    finally:
+        lab.stop()
+
+
+@pytest.mark.slow
+def test_a_dead_worker_is_reported_restarted_and_the_live_loop_walks_on(
+    tmp_path, monkeypatch
+) -> None:
+    monkeypatch.setenv(FAULT_ENV, "worker-exit")
+    lab = Lab(unlimited(recordings_dir=str(tmp_path), whatif_warm=True, whatif_nice=0))
+    lab.start()
+    try:
+        wait_for(lambda: lab.whatif.ready.is_set(), 60)
+        pid = lab.whatif.worker_pid
+        t = lab.submit(PushCommand(100.0, 90.0, compare_with=CompareWith(method="krause")))
+        assert t.wait(10) and t.error is None
+        ghost = _ghost_done(lab, t.result["push"]["ghosts"][0], 30)
+        assert ghost.status == "failed" and "died (exit code 3)" in (ghost.error or "")
+        wait_for(lambda: lab.whatif.restarts == 1 and lab.whatif.worker_pid != pid, 30)
+        time0 = lab.state()["time_s"]
+        wait_for(lambda: lab.state()["time_s"] > time0 + 0.5, 20)
+        assert lab.alive and lab.last_error is None
+    finally:
+        lab.stop()
