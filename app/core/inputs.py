@@ -113,7 +113,5 @@ class History:
         budget_end = tick if max_ticks is None else min(tick, self.ticks + max_ticks)
         while self.ticks < budget_end and not self.run.finished:
             self.apply_due()
-            nxt = (
-                self.inputs[self._next].tick if self._next < len(self.inputs) else budget_end
-            )
+            nxt = self.inputs[self._next].tick if self._next < len(self.inputs) else budget_end
             self.run.advance(until_tick=min(budget_end, max(nxt, self.ticks + 1)))

@@ -633,9 +633,8 @@ class Lab:
             if g.job.episode != self._episode:
                 continue
             out = g.outcome or {}
-            text = (
-                f"push {g.job.push_id} {g.job.kind} on {g.label}: "
-                + (f"failed: {g.error}" if g.error else str(out.get("outcome")))
+            text = f"push {g.job.push_id} {g.job.kind} on {g.label}: " + (
+                f"failed: {g.error}" if g.error else str(out.get("outcome"))
             )
             self._event("whatif", text)
             log_ghost = getattr(recorder, "log_ghost", None)
