@@ -95,9 +95,12 @@ class CompareWith:
         )
 
 
-def variant_label(config: SessionConfig) -> str:
-    """How the UI names a controller setting: 'krause', 'proposed + DSP scaler', '... w_f=…'."""
+def variant_label(config: SessionConfig, live: SessionConfig | None = None) -> str:
+    """How the UI names a controller setting: 'krause', 'proposed + DSP scaler', '... w_f=…';
+    'proposed, DSP scaler off' where the live one has it on."""
     text = config.method + (" + DSP scaler" if config.dsp_scaler else "")
+    if live is not None and live.dsp_scaler and not config.dsp_scaler:
+        text += ", DSP scaler off"
     if config.overrides:
         text += " " + " ".join(f"{k}={v}" for k, v in config.overrides)
     return text

@@ -56,10 +56,12 @@ class LabConfig:
     # /api/state lists this many pushes (the newest) and counts the rest.
     pushes_listed: int = 20
     # What-ifs and replays (app/lab/whatif.py): a second process, started with the loop when
-    # `whatif_warm` (`pushlab serve` does: the first ghost then starts in ~0.1 s instead of
-    # ~2 s), else on the first what-if; it runs at this nice level, so the live loop keeps
-    # the cores it needs (measured in `pushlab bench --lab --whatif`); the newest
-    # `whatif_keep` ghosts are kept (with their frames, ~0.3 MB each).
+    # `whatif_warm` (`pushlab serve` does), else on the first what-if. It runs at this nice
+    # level (its ghost runs 5 more), so the live loop keeps the cores it needs; too nice, and
+    # on a machine busy with other work it cannot keep its history level with the live
+    # robot (at nice 10 with a load of 10 on 2 cores it fell ~10 s behind: the first ghost
+    # frame came 9-13 s after the push). The newest `whatif_keep` ghosts are kept (with
+    # their frames, ~0.3 MB each).
     whatif_warm: bool = False
-    whatif_nice: int = 10
+    whatif_nice: int = 5
     whatif_keep: int = 8

@@ -544,7 +544,7 @@ class Lab:
             variant = compare.variant(base or self.session.config)
         except ValueError as exc:
             raise LabError(f"compare_with: {exc}") from None
-        return variant, variant_label(variant)
+        return variant, variant_label(variant, base or self.session.config)
 
     def _follow(self, base: SessionConfig | None = None) -> None:
         """Keep the "compare with" controller's history of this episode warm in the worker."""
@@ -655,8 +655,11 @@ class Lab:
         frame = None
         if span is not None:
             if g.display_offset_s is None:
-                # A what-if runs beside the live robot's own time; a replay from now on.
-                g.display_offset_s = 0.0 if g.job.kind == "what-if" else t - span[0]
+                # A what-if is shown at the live robot's own time; a replay from now on, and
+                # so is a what-if that came in late (its worker was starved): delayed, whole.
+                ahead = g.job.kind == "what-if" and span[1] >= t
+                g.display_offset_s = 0.0 if ahead else t - span[0]
+            info["shown_behind_live_s"] = g.display_offset_s
             shown = t - g.display_offset_s
             if shown <= span[1] + GHOST_LINGER_S:
                 frame = g.frame_at(shown)
@@ -877,6 +880,12 @@ class Lab:
             "tick_us_p50": float(np.percentile(ticks, 50) * 1e6),
             "dropped_sim_s": stats.dropped_sim_s,
             "settings": settings_json(self._settings),
+            # what this episode runs (paper mode runs its own, whatever the settings say)
+            "episode_settings": {
+                "scenario": session.config.scenario,
+                "method": session.config.method,
+                "dsp_scaler": session.config.dsp_scaler,
+            },
             "pending": settings_json(self._pending),
             "walking": {
                 "mode": self._walk.mode,

@@ -39,6 +39,8 @@ from app.lab.commands import (
 from app.lab.loop import Lab
 from app.lab.scene import closed_loop_segments, robot_geom_batches, unit_mesh
 from app.lab.snapshot import LabSnapshot
+from app.lab.ui_paper import PaperUi
+from app.lab.ui_whatif import WhatIfUi
 from controller.footsteps import StepLimits
 from controller.methods import method_names, method_spec
 
@@ -69,7 +71,9 @@ LEGEND = (
     "**Scene**: CP measured <span style='color:#dc1e1e'>●</span> / reference "
     "<span style='color:#ff9696'>●</span>; ZMP desired <span style='color:#14aa3c'>●</span> / "
     "measured <span style='color:#1e5ae6'>●</span>; support polygon (blue line); next footstep "
-    "planned (grey) / adjusted (yellow) / frozen (orange); push (red arrow)."
+    "planned (grey) / adjusted (yellow) / frozen (orange); push (red arrow). A what-if's "
+    "**ghost** is the translucent violet robot, its CP, ZMP and footstep the same colours, "
+    "translucent."
 )
 
 
@@ -94,6 +98,8 @@ class LabUi:
         self._last_recordings = 0.0
         self._status_cache: dict[str, str] = {}
         self._geoms = robot_geom_batches(lab.session.sim.model)
+        self.whatif = WhatIfUi(self.server, lab, self._geoms, self._submit, self._set_md)
+        self.paper = PaperUi(self.server, lab, self._submit, self._set_md, self.whatif)
         self._build_scene()
         self._build_gui()
 
@@ -213,6 +219,7 @@ class LabUi:
             scene.add_label(
                 f"/convention/label_{deg}", f"push θ={deg}°", position=(tip[0], tip[1], tip[2])
             )
+        self.whatif.build_scene()
 
     def _draw(self, snap: LabSnapshot) -> None:
         poses = self._geoms.poses(snap.geom_xpos, snap.geom_xmat)
@@ -251,6 +258,7 @@ class LabUi:
             elif self.arrow.visible:
                 self.arrow.visible = False
             self._draw_preview(snap)
+            self.whatif.draw(snap)
 
     def _draw_preview(self, snap: LabSnapshot) -> None:
         d = push_direction_xy(float(self.direction.value))
@@ -308,9 +316,11 @@ class LabUi:
             self.remaining = gui.add_slider(
                 "SSP remaining (fraction)", 0.05, 1.0, 0.05, PushCommand.remaining_fraction
             )
+            self.whatif.build_controls()
             self.impulse = gui.add_markdown("")
             self.push_button = gui.add_button("Push", color="red")
             self.last_push = gui.add_markdown("Last push: none yet")
+            self.whatif.build_results()
         for h in (self.force, self.duration):
             h.on_update(lambda e: self._update_impulse())
         self._update_impulse()
@@ -385,6 +395,9 @@ class LabUi:
         with tabs.add_tab("Plots"):
             self.plots = self._build_plots()
 
+        with tabs.add_tab("Paper"):
+            self.paper.build()
+
         with tabs.add_tab("Recording"):
             self.recording_md = gui.add_markdown("")
         gui.add_markdown(LEGEND)
@@ -445,6 +458,7 @@ class LabUi:
                 duration_s=float(self.duration.value),
                 timing=timing,
                 remaining_fraction=float(self.remaining.value),
+                compare_with=self.whatif.compare_with(),
             )
         )
 
@@ -531,6 +545,8 @@ class LabUi:
         if self.fall_reset.visible != bool(info["fallen"]):
             self.fall_reset.visible = bool(info["fallen"])
         self._set_md(self.last_push, _push_text(info["last_push"]))
+        self.whatif.update(info)
+        self.paper.update(info)
         pending = info["pending"]
         note = (
             "A switch defines a new episode: *now* restarts with a fresh robot standing (2 s, "

@@ -75,6 +75,7 @@ class GhostRun:
         self.final_qpos: bytes | None = None
         self.final_qvel: bytes | None = None
         self.computed_s = 0.0  # sim time reached
+        self.history_s = 0.0  # while catching up: how far the pre-push history has got
         self.logged = False  # written to the episode's .rrd
         self.display_offset_s: float | None = None  # replay: live time - ghost time
         self._t: list[float] = []
@@ -124,6 +125,8 @@ class GhostRun:
         with self._lock:
             if self.status in ("queued", "catching up"):
                 self.status = str(info["state"])
+            if "history_s" in info:
+                self.history_s = float(info["history_s"])
             if "same_as_live" in info:
                 self.same_as_live = info["same_as_live"]
                 self.state_sha = info["state_sha"]
@@ -168,6 +171,7 @@ class GhostRun:
                 "survived": None if res is None else res["survived"],
                 "fell_at_s": None if res is None else res["fell_at_s"],
                 "computed_until_s": self.computed_s,
+                "history_s": self.history_s,
                 "first_frame_ms": first,
                 "same_as_live": self.same_as_live,
                 "state_sha": self.state_sha,

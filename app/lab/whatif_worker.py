@@ -50,6 +50,7 @@ SAMPLE_EVERY_TICKS = 10  # 200 Hz: the recorder's rate
 SEND_EVERY_TICKS = 100  # the child sends a batch every 50 ms of sim time
 FOLLOW_CHUNK_TICKS = 100  # the worker checks its pipes at least every 100 ticks
 MAX_HISTORIES = 4  # ~10 MB each
+CHILD_EXTRA_NICE = 5  # a ghost run is this much nicer than the worker that follows the lab
 
 log = logging.getLogger(__name__)
 
@@ -212,6 +213,7 @@ class Worker:
         self.pending: list[tuple[Job, Any]] = []
         self.children: dict[int, _Child] = {}
         self.running = True
+        self._progress_wall_s = 0.0
 
     def send(self, *msg: Any) -> None:
         self.results.send(msg)
@@ -276,7 +278,8 @@ class Worker:
         except Exception as exc:  # noqa: BLE001 - a bad variant fails this job only
             self.send("error", job.job_id, f"{type(exc).__name__}: {exc}")
             return
-        self.send("status", job.job_id, {"state": "catching up", "history_tick": h.ticks})
+        info = {"state": "catching up", "history_s": h.run.session.sim.time_s}
+        self.send("status", job.job_id, info)
         self.pending.append((job, h))
 
     # -- work ------------------------------------------------------------------------------
@@ -285,6 +288,11 @@ class Worker:
         for i, (job, h) in enumerate(self.pending):
             if h.ticks < job.fork_tick and not h.fallen:
                 h.advance_to(job.fork_tick, FOLLOW_CHUNK_TICKS)
+                now = time.perf_counter()
+                if now - self._progress_wall_s >= 0.5:  # the panel says how far it got
+                    self._progress_wall_s = now
+                    info = {"state": "catching up", "history_s": h.run.session.sim.time_s}
+                    self.send("status", job.job_id, info)
                 return True
             del self.pending[i]
             self.fork(job, h)
@@ -334,6 +342,9 @@ class Worker:
             try:
                 os.close(read_fd)
                 signal.signal(signal.SIGINT, signal.SIG_DFL)
+                # The ghost may run ahead of the live robot; the history that keeps the next
+                # what-if warm, and the live loop, come first.
+                os.nice(CHILD_EXTRA_NICE)
                 run_ghost(h, job, write_fd, self.fault)
                 code = 0
             except BaseException as exc:  # noqa: BLE001 - report everything
