@@ -24,7 +24,9 @@ from app.core.session import Session, SessionConfig
 from app.lab.commands import CompareWith, LabError, PlayCommand, PushCommand, ReplayCommand
 from app.lab.loop import Lab
 from app.lab.whatif_worker import FAULT_ENV
-from tests.helpers import ROOT, unlimited, wait_for
+from tests.helpers import ROOT, free_port, unlimited, wait_for
+from tests.test_api import call
+from tests.test_recorder import _entities, _series, _verify
 
 
 def _report(result: dict) -> dict:
@@ -84,6 +86,63 @@ def test_a_push_arriving_after_its_start_is_refused() -> None:
         run.add_push(Push(10.0, 0.0, 0.001, 0.1))
 
 
+@pytest.fixture(scope="module")
+def api(tmp_path_factory):
+    """The REST API on a real uvicorn (the worker is never needed: every request is bad)."""
+    import threading
+
+    import uvicorn
+
+    from app.lab.api import create_app
+
+    lab = Lab(unlimited(recordings_dir=str(tmp_path_factory.mktemp("rec")), record=False))
+    lab.start()
+    port = free_port()
+    srv = uvicorn.Server(
+        uvicorn.Config(create_app(lab), host="127.0.0.1", port=port, log_level="warning")
+    )
+    thread = threading.Thread(target=srv.run, daemon=True)
+    thread.start()
+    wait_for(lambda: srv.started, 20)
+    yield f"http://127.0.0.1:{port}", lab
+    srv.should_exit = True
+    thread.join(10)
+    lab.stop()
+
+
+@pytest.mark.parametrize(
+    ("body", "words"),
+    [
+        ({"force_n": 50, "compare_with": "kraus"}, "method='kraus' is unknown; valid methods"),
+        (
+            {"force_n": 50, "compare_with": {"method": "krause", "overrides": ["stepping.x=1"]}},
+            "compare_with overrides",
+        ),
+        ({"force_n": 50, "compare_with": {"metod": "krause"}}, "metod"),
+        ({"force_n": 50, "compare_with": "fixed+cp_mpc.w_f=-1"}, "w_f"),
+    ],
+)
+def test_api_refuses_a_bad_compare_with_naming_it(api, body, words) -> None:
+    base, lab = api
+    status, out = call(base, "POST", "/api/push", body)
+    assert status == 422 and words in json.dumps(out, ensure_ascii=False), out
+    assert not lab.whatif.started  # nothing reached the worker
+
+
+def test_api_replay_of_an_unknown_push_is_a_404_listing_the_episodes_pushes(api) -> None:
+    base, _ = api
+    status, out = call(base, "POST", "/api/pushes/4242/replay", {"compare_with": "krause"})
+    assert status == 404 and "push_id=4242 is not a push of this episode" in out["detail"]
+    status, out = call(base, "POST", "/api/pushes/1/replay", {"compare_with": "nope"})
+    assert status == 422 and "valid methods" in out["detail"]
+    status, out = call(base, "GET", "/api/whatif/77")
+    assert status == 404 and "no what-if with id=77" in out["detail"]
+    status, out = call(base, "POST", "/api/paper", {"figure": "5b"})
+    assert status == 422 and "figure" in json.dumps(out)
+    status, state = call(base, "GET", "/api/state")
+    assert status == 200 and state["loop_alive"] and state["whatif"]["current"] is None
+
+
 # --- slow: the live lab and its worker ------------------------------------------------------
 
 
@@ -135,6 +194,16 @@ def test_whatif_ghost_is_pushlab_run_of_the_other_method_bit_for_bit(lab, tmp_pa
     assert ghost.result["final_state_sha256"] == headless["final_state_sha256"]
     # ...and the outcome the panel shows is the ghost's own (same definitions as the live).
     assert ghost.outcome is not None and ghost.outcome["outcome"] in ("recovered", "fell")
+    # The episode's .rrd holds both runs, the ghost under its own entity path.
+    wait_for(lambda: ghost.logged, 10)
+    path = lab.recording_path
+    lab.stop()
+    _verify(path)
+    entity = f"ghost/{ghost.id}-krause/plots/cp/x/measured"
+    assert "/plots/cp/x/measured" in _entities(path) and "/" + entity in _entities(path)
+    t, cp_x = _series(path, entity)
+    assert t[0] >= push["start_s"] - 1e-3 and t[-1] <= end_s + 1e-3
+    assert cp_x[:5].tolist() == [row[1] for row in ghost.samples[:5]]
 
 
 @pytest.mark.slow
