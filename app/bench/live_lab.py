@@ -32,6 +32,12 @@ process and in the server alike):
   against the system clock once and reported). Beside it: the lab's own `latency_ms` (from the
   command's submission inside the server to the end of the first tick that applied the force),
   the time the page took from the click event to its click handler, and the polling gap.
+* With what-ifs (`--whatif krause`): the GUI's "Compare with" is set (a click in the page, as a
+  user) and the lab reset, so the worker's history of the other controller starts with the
+  episode; every push (GUI and API) then also runs on that controller. Time to the ghost's
+  first frame (observed): from the click / POST to the first /api/state reply whose what-if
+  of that push has a first frame; beside it the server's own `first_frame_ms` (from the push
+  applied in the loop to the ghost's first frame received from the worker).
 """
 
 from __future__ import annotations
@@ -206,6 +212,9 @@ class _PushResult:
         None  # gap between the last /api/state read without it and the first with
     )
     page_ms: float | None = None  # GUI: click event created -> the page's click handler ran
+    ghost_seen_ms: float | None = None  # click / request -> /api/state shows its first frame
+    ghost_first_ms: float | None = None  # the server's first_frame_ms
+    ghost: str = ""  # the ghost's label and outcome
     outcome: str = "?"
     note: str = ""
 
@@ -214,10 +223,13 @@ class _PushWatcher:
     """Polls GET /api/state back to back until the newest push (id > `after_id`, from `source`)
     is acting; started before the click/request so the first reply showing it is caught."""
 
-    def __init__(self, http: _Http, after_id: int, source: str) -> None:
+    def __init__(self, http: _Http, after_id: int, source: str, ghost: bool = False) -> None:
         self.http = http
         self.after_id = after_id
         self.source = source
+        self.ghost = ghost  # then also wait for the what-if's first ghost frame
+        self.ghost_w_s: float | None = None
+        self.ghost_info: dict[str, Any] | None = None
         self.seen_w_s: float | None = None
         self.before_w_s: float | None = None  # the last reply without the push
         self.push_id: int | None = None
@@ -234,7 +246,12 @@ class _PushWatcher:
                 continue
             t = time.perf_counter()
             p = st.get("last_push")
-            if (
+            if self.seen_w_s is not None:
+                cur = (st.get("whatif") or {}).get("current") or {}
+                if cur.get("push_id") == self.push_id and cur.get("first_frame_ms") is not None:
+                    self.ghost_w_s, self.ghost_info = t, cur
+                    return
+            elif (
                 p is not None
                 and int(p["id"]) > self.after_id
                 and p["source"] == self.source
@@ -242,8 +259,10 @@ class _PushWatcher:
             ):
                 self.seen_w_s = t
                 self.push_id = int(p["id"])
-                return
-            self.before_w_s = t
+                if not self.ghost:
+                    return
+            else:
+                self.before_w_s = t
             time.sleep(WATCH_PERIOD_S)
 
     def join(self) -> None:
@@ -265,11 +284,19 @@ def _lab_latency_ms(http: _Http, push_id: int, timeout_s: float = 2.0) -> float 
     return None
 
 
-def _push_api(http: _Http) -> _PushResult:
+def _ghost_result(res: _PushResult, watcher: _PushWatcher, t0: float) -> None:
+    if watcher.ghost_w_s is not None and watcher.ghost_info is not None:
+        res.ghost_seen_ms = 1e3 * (watcher.ghost_w_s - t0)
+        res.ghost_first_ms = float(watcher.ghost_info["first_frame_ms"])
+        res.ghost = str(watcher.ghost_info["label"])
+
+
+def _push_api(http: _Http, whatif: str | None = None) -> _PushResult:
     res = _PushResult("api")
-    watcher = _PushWatcher(http, _last_push_id(http), "api")
+    watcher = _PushWatcher(http, _last_push_id(http), "api", ghost=whatif is not None)
     t0 = time.perf_counter()
-    reply = http.call("POST", "/api/push", PUSH)
+    body = PUSH if whatif is None else {**PUSH, "compare_with": whatif}
+    reply = http.call("POST", "/api/push", body)
     res.call_ms = 1e3 * (time.perf_counter() - t0)
     watcher.join()
     if watcher.seen_w_s is None:
@@ -277,6 +304,7 @@ def _push_api(http: _Http) -> _PushResult:
     else:
         res.seen_ms = 1e3 * (watcher.seen_w_s - t0)
         res.res_ms = 1e3 * (watcher.seen_w_s - max(watcher.before_w_s or t0, t0))
+    _ghost_result(res, watcher, t0)
     push = reply.get("push") or {}
     res.push_id = watcher.push_id if watcher.push_id is not None else push.get("id")
     if res.push_id is not None:
@@ -312,7 +340,7 @@ def _browser_clock_check_ms(page: Any, tries: int = 5) -> tuple[float, float]:
     return best
 
 
-def _push_gui(http: _Http, page: Any) -> _PushResult:
+def _push_gui(http: _Http, page: Any, whatif: str | None = None) -> _PushResult:
     """A mouse click on the Push button at its box, as a user's (page.mouse.click: no
     Playwright actionability waits, which take seconds on a software-rendered page)."""
     res = _PushResult("gui")
@@ -322,7 +350,7 @@ def _push_gui(http: _Http, page: Any) -> _PushResult:
         return res
     x, y = box["x"] + 0.5 * box["width"], box["y"] + 0.5 * box["height"]
     n_clicks = int(page.evaluate("() => window.__pushlabClicks.length"))
-    watcher = _PushWatcher(http, _last_push_id(http), "gui")
+    watcher = _PushWatcher(http, _last_push_id(http), "gui", ghost=whatif is not None)
     t0 = time.perf_counter()
     page.mouse.click(x, y)
     res.call_ms = 1e3 * (time.perf_counter() - t0)
@@ -341,6 +369,7 @@ def _push_gui(http: _Http, page: Any) -> _PushResult:
     else:
         res.seen_ms = 1e3 * (watcher.seen_w_s - click_w_s)
         res.res_ms = 1e3 * (watcher.seen_w_s - max(watcher.before_w_s or t0, t0))
+    _ghost_result(res, watcher, click_w_s)
     res.push_id = watcher.push_id
     if res.push_id is not None:
         res.lab_ms = _lab_latency_ms(http, res.push_id)
@@ -444,8 +473,30 @@ def _stop_server(proc: subprocess.Popen[bytes]) -> tuple[int | None, float]:
     return rc, time.perf_counter() - t0
 
 
-def run_lab_bench(seconds: float = 60.0) -> str:
-    """Run the live lab for `seconds` of wall time with one browser connected; the report."""
+def _set_compare_with(http: _Http, page: Any, whatif: str) -> None:
+    """The GUI's "Compare with" (a user's clicks) or, without a browser, PUT /api/config;
+    then a reset, so the worker's history of that controller starts with the episode."""
+    from app.lab.ui_whatif import FLIPPED
+
+    if page is not None:
+        page.get_by_role("combobox", name="Compare with").click()
+        option = FLIPPED if whatif == "dsp-flipped" else whatif
+        page.get_by_role("option", name=option, exact=True).click()
+    else:
+        http.call("PUT", "/api/config", {"compare_with": whatif})
+    deadline = time.perf_counter() + 30.0
+    while (http.state()["whatif"] or {}).get("compare_with") is None:
+        if time.perf_counter() > deadline:
+            raise RuntimeError(f"'Compare with' did not become {whatif!r} within 30 s")
+        time.sleep(0.1)
+    http.call("POST", "/api/reset")
+    _wait_walking(http)
+    time.sleep(2.0)
+
+
+def run_lab_bench(seconds: float = 60.0, whatif: str | None = None) -> str:
+    """Run the live lab for `seconds` of wall time with one browser connected; the report.
+    `whatif`: every push also a what-if on this controller ("krause", "dsp-flipped", ...)."""
     if not seconds > 0:
         raise ValueError(f"seconds={seconds} must be > 0")
     tmp = Path(tempfile.mkdtemp(prefix="pushlab-lab-bench-"))
@@ -489,6 +540,8 @@ def run_lab_bench(seconds: float = 60.0) -> str:
                 )
                 time.sleep(2.0)  # let the page's first frames settle
                 clock_check = _browser_clock_check_ms(page)
+            if whatif is not None:
+                _set_compare_with(http, page, whatif)
 
             speed = float(http.state()["speed"])
             sampler = _Sampler(http, speed, seconds)
@@ -502,16 +555,24 @@ def run_lab_bench(seconds: float = 60.0) -> str:
                 if max(at, time.perf_counter()) > t_start + seconds - 2.0:
                     break  # too late in the window (the sampler stops at its end regardless)
                 time.sleep(max(0.0, at - time.perf_counter()))
-                pushes.append(_push_gui(http, page) if source == "gui" else _push_api(http))
+                pushes.append(
+                    _push_gui(http, page, whatif) if source == "gui" else _push_api(http, whatif)
+                )
             sampler.join()
             cpu1 = os.times()
             wall_window_s = sampler.ended_s - sampler.started_s
             own_cpu = (cpu1.user + cpu1.system - cpu0.user - cpu0.system) / wall_window_s
             final = http.state()
             outcomes = {int(p["id"]): str(p["outcome"]) for p in final.get("pushes", [])}
+            ghosts = {int(g["push_id"]): g for g in (final.get("whatif") or {}).get("ghosts", [])}
             for r in pushes:
                 if r.push_id is not None:
                     r.outcome = outcomes.get(r.push_id, "?")
+                    g = ghosts.get(r.push_id)
+                    if g is not None:
+                        got = (g.get("outcome") or {}).get("outcome") or g["status"]
+                        error = f" ({g['error']})" if g["error"] else ""
+                        r.ghost = f"{g['label']}: {got}{error}"
             page_alive = page is not None and not page.is_closed()
             if page_alive:
                 page_alive = int(page.locator("canvas").count()) > 0
@@ -543,6 +604,7 @@ def run_lab_bench(seconds: float = 60.0) -> str:
         recordings=recordings,
         n_log_errors=n_errors,
         load=(load0, load1),
+        whatif=whatif,
     )
     shutil.rmtree(tmp, ignore_errors=True)
     return report
@@ -567,6 +629,7 @@ def _report(
     recordings: list[Path],
     n_log_errors: int,
     load: tuple[float, float],
+    whatif: str | None = None,
 ) -> str:
     speed = sampler.speed
     segs = _segments(sampler.probes)
@@ -609,6 +672,10 @@ def _report(
         tgt = f"<= {TARGET_PUSH_MS:g}"
         rows.append((f"push latency {label} -> state, p50 [ms]", _pct(seen, 50), tgt, 50.0))
         rows.append((f"push latency {label} -> state, max [ms]", _pct(seen, 100), tgt, 50.0))
+        if whatif is not None:
+            ghost = lat(source, "ghost_seen_ms")
+            rows.append((f"{label} -> ghost's first frame, p50 [ms]", _pct(ghost, 50), "-", None))
+            rows.append((f"{label} -> ghost's first frame, max [ms]", _pct(ghost, 100), "-", None))
 
     def fmt(v: float, width: int) -> str:
         return f"{'n/a':>{width}}" if not np.isfinite(v) else f"{v:>{width}.3g}"
@@ -619,6 +686,12 @@ def _report(
         f"(asked {seconds:g} s), speed x{speed:g}, {os.cpu_count()} CPUs, "
         f"load average {load[0]:.2f} -> {load[1]:.2f}",
         f"browser: {browser_note}",
+        "what-ifs: "
+        + (
+            f"every push also on {whatif!r} (the GUI's 'Compare with', set before the window)"
+            if whatif is not None
+            else "none"
+        ),
         "",
         f"{'metric':<{w0}}{'measured':>10}{'target':>10}{'measured/target':>17}",
     ]
@@ -661,7 +734,7 @@ def _report(
         f"pushes ({PUSH['force_n']:g} N at {PUSH['direction_deg']:g} deg for "
         f"{PUSH['duration_s']:g} s, timing now; the GUI's defaults):",
         f"  {'#':>3} {'source':<7}{'seen':>8}{'res':>7}{'in page':>9}{'lab':>8}{'call':>8}"
-        "  outcome",
+        f"{'ghost':>8}{'(lab)':>8}  outcome",
     ]
 
     def ms(v: float | None, width: int) -> str:
@@ -671,12 +744,14 @@ def _report(
         lines.append(
             f"  {r.push_id if r.push_id is not None else '?':>3} {r.source:<7}"
             f"{ms(r.seen_ms, 8)}{ms(r.res_ms, 7)}{ms(r.page_ms, 9)}{ms(r.lab_ms, 8)}"
-            f"{ms(r.call_ms, 8)}  {r.outcome}{'  (' + r.note + ')' if r.note else ''}"
+            f"{ms(r.call_ms, 8)}{ms(r.ghost_seen_ms, 8)}{ms(r.ghost_first_ms, 8)}  {r.outcome}"
+            f"{'; ghost ' + r.ghost if r.ghost else ''}{'  (' + r.note + ')' if r.note else ''}"
         )
     lines += [
         "  [ms] seen: click event / POST sent -> first /api/state with it acting; res: gap to "
         "the read before (the resolution); in page: click event -> the page's click handler; "
-        "lab: the lab's latency_ms; call: mouse.click() call / POST round trip",
+        "lab: the lab's latency_ms; call: mouse.click() call / POST round trip; ghost: click / "
+        "POST -> /api/state shows the what-if's first frame; (lab): the server's first_frame_ms",
         "",
         f"browser still connected at the end: {'yes' if page_alive else 'no'}; "
         f"episodes: {state0.get('episode')} at start -> {final.get('episode')} at the end",

@@ -8,7 +8,11 @@ from typing import Any
 
 from app.bench.soak import add_soak_args
 from app.bench.ticks import run_bench
-from app.cli.args import default_arg
+from app.cli.args import default_arg, method_name
+
+
+def method_name_or_flipped(name: str) -> str:
+    return name if name == "dsp-flipped" else method_name(name)
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
@@ -20,7 +24,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
     if args.lab:
         from app.bench.live_lab import run_lab_bench
 
-        print(run_lab_bench(seconds=args.lab_seconds))
+        print(run_lab_bench(seconds=args.lab_seconds, whatif=args.whatif))
         return 0
     if args.sweep:
         from app.bench.sweep_throughput import run_sweep_bench
@@ -53,6 +57,14 @@ def add_bench_parser(sub: Any) -> None:
         type=float,
         default=lab_s,
         help=f"--lab: wall seconds measured (default {lab_s:g})",
+    )
+    bench.add_argument(
+        "--whatif",
+        metavar="METHOD",
+        type=method_name_or_flipped,
+        help="--lab: every push also a what-if on this controller (a method, or dsp-flipped), "
+        "chosen in the GUI's 'Compare with': the real-time factor and lag with it, and the time "
+        "from the Push click / POST to the ghost's first frame",
     )
     bench.add_argument(
         "--sweep",

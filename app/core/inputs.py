@@ -26,6 +26,7 @@ from app.core.session import ScenarioError, Session, SessionConfig
 
 # A history follows a live episode for as long as it lasts: the longest EpisodeConfig allows.
 HISTORY_DURATION_S = 3600.0
+TIMING_KEEP = 20_000  # per-tick timing samples a history keeps (10 s at 2 kHz)
 
 
 @dataclass(frozen=True)
@@ -115,3 +116,14 @@ class History:
             self.apply_due()
             nxt = self.inputs[self._next].tick if self._next < len(self.inputs) else budget_end
             self.run.advance(until_tick=min(budget_end, max(nxt, self.ticks + 1)))
+        self._trim_timing()
+
+    def _trim_timing(self) -> None:
+        """Keep the last TIMING_KEEP entries of the run's per-tick timing lists: a history
+        follows a live episode that may last hours (2 kHz: 7.2 million ticks an hour, ~0.2
+        GB as Python floats), and they only feed the report's `timing` (wall-clock) fields."""
+        run = self.run
+        for name in ("tick_s", "mpc_times_s", "step_times_s"):
+            values = getattr(run, name)
+            if len(values) > 2 * TIMING_KEEP:
+                del values[:-TIMING_KEEP]

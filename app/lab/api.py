@@ -307,7 +307,7 @@ def create_app(lab: Lab, viser_url: str | None = None, static_dir: Path = STATIC
         settings, as a ghost beside the live robot (which it never touches); 404 for a push
         that is not in this episode. The ghost: `whatif` in GET /api/state,
         GET /api/whatif/{id}."""
-        req = req or ReplayRequest()
+        req = req or ReplayRequest.model_validate({})
         cw = _compare(req.compare_with) or CompareWith()
         cmd = ReplayCommand(push_id, cw, req.force_n, req.direction_deg, req.duration_s)
         return _wait(_submit(lab, cmd))

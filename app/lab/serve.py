@@ -56,6 +56,7 @@ def serve(config: ServeConfig, announce: Any = None) -> int:
             recordings_dir=config.recordings_dir,
             max_recordings=config.max_recordings,
             max_recordings_mb=config.max_recordings_mb,
+            whatif_warm=True,  # the what-if worker ready before the first push
         )
     )
     ui: LabUi | None = None

@@ -184,6 +184,8 @@ class WhatIfUi:
         self.show = gui.add_checkbox("Show the ghost", initial_value=True)
         self.beside = gui.add_checkbox("Ghost beside (else overlaid)", initial_value=False)
         self.outcome = gui.add_markdown("")
+        # Typed Any: mypy reads viser's `value` as read-only; assigning it syncs the clients.
+        self.replay_pick: Any
         with gui.add_folder("Replay an earlier push"):
             self.replay_pick = gui.add_dropdown("Push", ("none yet",))
             self.replay_button = gui.add_button("Replay with the 'compare with' controller")
