@@ -281,3 +281,36 @@ def test_a_dead_worker_is_reported_restarted_and_the_live_loop_walks_on(
         assert lab.alive and lab.last_error is None
     finally:
         lab.stop()
+
+
+@pytest.mark.slow
+def test_paper_mode_runs_fig4a_as_pushlab_run_does_with_the_scaler_off_ghost(lab, tmp_path):
+    """Paper mode's episode is `pushlab run --scenario paper-fig4a --dsp-scaler on`, and its
+    default ghost `... --dsp-scaler off`, both bit for bit."""
+    from app.lab.commands import PaperCommand
+
+    t = lab.submit(PaperCommand("4a"))
+    assert t.wait(10) and t.error is None
+    ghost = _ghost_done(lab, lab.state()["whatif"]["current"]["id"], 240)
+    assert ghost.status == "done" and ghost.label == "proposed, DSP scaler off", ghost.error
+    end_tick = ghost.result["timing"]["ticks"]
+    _step(lab, (end_tick - lab.session.ticks) * lab.session.sim.dt_s)
+    assert lab.session.ticks == end_tick and lab.state()["paper"] == "4a"
+    live = lab.session.sim.data.qpos.tobytes() + lab.session.sim.data.qvel.tobytes()
+    reports = {}
+    for scaler in ("on", "off"):
+        out = tmp_path / f"{scaler}.json"
+        cmd = [sys.executable, "-m", "app.cli", "run", "--scenario", "paper-fig4a"]
+        cmd += ["--dsp-scaler", scaler, "--json", str(out)]
+        proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
+        assert proc.returncode in (0, 1), proc.stderr
+        reports[scaler] = json.loads(out.read_text())
+    assert _report(ghost.result) == _report(reports["off"])
+    import hashlib
+
+    assert hashlib.sha256(live).hexdigest() == reports["on"]["final_state_sha256"]
+    assert lab.session.steps_report() == reports["on"]["steps"]
+    push = next(p for p in lab.state()["pushes"] if p["source"] == "paper")
+    assert push["start_s"] == reports["on"]["push"]["start_s"]
+    # The DSP the scaler shortened (the paper: 0.14 s) against the nominal without it.
+    assert push["min_dsp_s"] < 0.2 and ghost.outcome["min_dsp_s"] == pytest.approx(0.3)
