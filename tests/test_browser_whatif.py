@@ -136,7 +136,7 @@ def test_paper_mode_runs_fig4a_with_its_numbers(lab_stack, browser_context):  # 
         "method": "proposed",
         "dsp_scaler": True,
     }
-    assert s["whatif"]["current"]["label"] == "proposed"  # the DSP scaler off
+    assert s["whatif"]["current"]["label"] == "proposed, DSP scaler off"
     # Past the push and the shortened double support (t ≈ 6.4 s).
     wait_for(lambda: get_json(api + "/api/state")["time_s"] > 7.2, 60)
     wait_for(lambda: page.get_by_text("52 % less than the nominal").count() >= 1, 20)

@@ -89,12 +89,13 @@ class CompareWithRequest(BaseModel):
 CompareField = Field(
     None,
     description="a what-if: the same push on another controller too, in a second process — "
-    "a method name, 'dsp-flipped', either with '+section.field=value' overrides, or an object",
+    "a method name, 'dsp-flipped', either with '+section.field=value' overrides, or an object; "
+    "'none': no what-if",
 )
 
 
 def _compare(value: str | CompareWithRequest | None) -> CompareWith | None:
-    if value is None:
+    if value is None or value == "none":
         return None
     cw = CompareWith.text(value) if isinstance(value, str) else value.command()
     try:

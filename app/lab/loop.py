@@ -74,6 +74,9 @@ from controller.telemetry import Telemetry
 
 log = logging.getLogger(__name__)
 
+# Pushes whose live trace (the what-if plots' live line) is kept: ~250 rows of 8 floats each.
+TRACES_KEPT = 5
+
 
 def settle_heap() -> float:
     """Collect once, then freeze what survives (gc.freeze): the cyclic GC's full passes then
@@ -158,6 +161,7 @@ class Lab:
         self._whatif = WhatIfPool(cfg.whatif_nice, cfg.whatif_keep)
         self._inputs: list[Input] = []
         self._compare: CompareWith | None = None
+        self._compare_label: str | None = None  # its name in /api/state and the UI
         self._ghost_jobs: list[dict[str, Any]] = []
         self._tick_sent_wall_s = 0.0
         self._paper_next: tuple[str, CompareWith | None] | None = None
@@ -476,8 +480,7 @@ class Lab:
         if isinstance(cmd, CompareCommand):
             self._compare = cmd.compare_with
             self._follow()
-            label = None if cmd.compare_with is None else self._variant(cmd.compare_with)[1]
-            return {"compare_with": label}
+            return {"compare_with": self._compare_label}
         if isinstance(cmd, PaperCommand):
             self._paper_next = (cmd.figure, cmd.compare_with)
             self._reset(f"paper mode: Fig. {cmd.figure}")
@@ -512,6 +515,8 @@ class Lab:
         self._pushes_in_episode += 1
         if self._pushes and self._pushes[-1].outcome in OPEN_OUTCOMES:
             self._pushes[-1].outcome = "superseded"
+        for old in list(self._pushes)[:-TRACES_KEPT]:
+            old.trace.clear()  # the plots overlay the newest pushes only
         rec = PushRecord(
             self._push_seq,
             push,
@@ -548,6 +553,9 @@ class Lab:
 
     def _follow(self, base: SessionConfig | None = None) -> None:
         """Keep the "compare with" controller's history of this episode warm in the worker."""
+        self._compare_label = (
+            None if self._compare is None else self._variant(self._compare, base)[1]
+        )
         if self._compare is None:
             if self._whatif.started:
                 self._whatif.follow(self._episode, [])
@@ -932,9 +940,7 @@ class Lab:
             "loop_alive": True,
             "paper": self.paper,
             "whatif": {
-                "compare_with": (
-                    None if self._compare is None else self._variant(self._compare)[1]
-                ),
+                "compare_with": self._compare_label,
                 "current": ghost_info,
                 "ghosts": [
                     g.to_dict() for g in self._whatif.ghosts() if g.job.episode == self._episode
