@@ -391,7 +391,9 @@ def _pct(a: list[float], q: float) -> float:
     return float(np.percentile(np.asarray(a), q)) if a else float("nan")
 
 
-def _start_server(tmp: Path, api_port: int, viser_port: int) -> subprocess.Popen[bytes]:
+def _start_server(
+    tmp: Path, api_port: int, viser_port: int, whatif_nice: int | None = None
+) -> subprocess.Popen[bytes]:
     home = tmp / "home"
     env = dict(os.environ)
     env["HOME"] = str(home)
@@ -410,6 +412,8 @@ def _start_server(tmp: Path, api_port: int, viser_port: int) -> subprocess.Popen
         "--recordings",
         str(tmp / "recordings"),
     ]
+    if whatif_nice is not None:
+        cmd += ["--whatif-nice", str(whatif_nice)]
     return subprocess.Popen(
         cmd,
         cwd=tmp,
@@ -494,7 +498,9 @@ def _set_compare_with(http: _Http, page: Any, whatif: str) -> None:
     time.sleep(2.0)
 
 
-def run_lab_bench(seconds: float = 60.0, whatif: str | None = None) -> str:
+def run_lab_bench(
+    seconds: float = 60.0, whatif: str | None = None, whatif_nice: int | None = None
+) -> str:
     """Run the live lab for `seconds` of wall time with one browser connected; the report.
     `whatif`: every push also a what-if on this controller ("krause", "dsp-flipped", ...)."""
     if not seconds > 0:
@@ -504,7 +510,7 @@ def run_lab_bench(seconds: float = 60.0, whatif: str | None = None) -> str:
     http = _Http(f"http://127.0.0.1:{api_port}")
     browser_problem = _browser_problem()
     load0 = os.getloadavg()[0]
-    proc = _start_server(tmp, api_port, viser_port)
+    proc = _start_server(tmp, api_port, viser_port, whatif_nice)
     rc: int | None = None
     shutdown_s = float("nan")
     pushes: list[_PushResult] = []
@@ -605,6 +611,7 @@ def run_lab_bench(seconds: float = 60.0, whatif: str | None = None) -> str:
         n_log_errors=n_errors,
         load=(load0, load1),
         whatif=whatif,
+        whatif_nice=whatif_nice,
     )
     shutil.rmtree(tmp, ignore_errors=True)
     return report
@@ -630,6 +637,7 @@ def _report(
     n_log_errors: int,
     load: tuple[float, float],
     whatif: str | None = None,
+    whatif_nice: int | None = None,
 ) -> str:
     speed = sampler.speed
     segs = _segments(sampler.probes)
@@ -688,7 +696,8 @@ def _report(
         f"browser: {browser_note}",
         "what-ifs: "
         + (
-            f"every push also on {whatif!r} (the GUI's 'Compare with', set before the window)"
+            f"every push also on {whatif!r} (the GUI's 'Compare with', set before the window), "
+            f"worker nice {'default' if whatif_nice is None else whatif_nice}"
             if whatif is not None
             else "none"
         ),

@@ -24,7 +24,11 @@ def cmd_bench(args: argparse.Namespace) -> int:
     if args.lab:
         from app.bench.live_lab import run_lab_bench
 
-        print(run_lab_bench(seconds=args.lab_seconds, whatif=args.whatif))
+        print(
+            run_lab_bench(
+                seconds=args.lab_seconds, whatif=args.whatif, whatif_nice=args.whatif_nice
+            )
+        )
         return 0
     if args.sweep:
         from app.bench.sweep_throughput import run_sweep_bench
@@ -65,6 +69,13 @@ def add_bench_parser(sub: Any) -> None:
         help="--lab: every push also a what-if on this controller (a method, or dsp-flipped), "
         "chosen in the GUI's 'Compare with': the real-time factor and lag with it, and the time "
         "from the Push click / POST to the ghost's first frame",
+    )
+    bench.add_argument(
+        "--whatif-nice",
+        type=int,
+        default=None,
+        metavar="N",
+        help="--lab --whatif: `pushlab serve --whatif-nice N` (default: serve's)",
     )
     bench.add_argument(
         "--sweep",

@@ -51,6 +51,15 @@ def add_serve_parser(subparsers: Any) -> None:
         help=f"retention: and at most this many MB of them (default {d['max_recordings_mb']:g})",
     )
     p.add_argument("--method", default=d["method"], help="controller method at start")
+    p.add_argument(
+        "--whatif-nice",
+        type=int,
+        default=d["whatif_nice"],
+        metavar="N",
+        help="nice level of the what-if worker (its ghost runs +5): higher keeps more of the "
+        f"CPU for the live loop, lower lets ghosts keep up on a busy machine "
+        f"(default {d['whatif_nice']})",
+    )
     p.set_defaults(func=cmd_serve)
 
 
@@ -63,5 +72,6 @@ def cmd_serve(args: argparse.Namespace) -> int:
         method=args.method,
         max_recordings=args.keep_recordings,
         max_recordings_mb=args.recordings_max_mb,
+        whatif_nice=args.whatif_nice,
     )
     return lab_serve.serve(config, announce=lambda text: print(text, flush=True))

@@ -33,6 +33,7 @@ class ServeConfig:
     t_dsp_s: float = LabConfig.t_dsp_s
     max_recordings: int = LabConfig.max_recordings  # retention: the newest N lab recordings
     max_recordings_mb: float = LabConfig.max_recordings_mb  # ... holding at most this much
+    whatif_nice: int = LabConfig.whatif_nice  # the what-if worker's nice level
 
 
 def serve(config: ServeConfig, announce: Any = None) -> int:
@@ -57,6 +58,7 @@ def serve(config: ServeConfig, announce: Any = None) -> int:
             max_recordings=config.max_recordings,
             max_recordings_mb=config.max_recordings_mb,
             whatif_warm=True,  # the what-if worker ready before the first push
+            whatif_nice=config.whatif_nice,
         )
     )
     ui: LabUi | None = None
