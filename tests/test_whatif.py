@@ -210,8 +210,14 @@ def test_whatif_ghost_is_pushlab_run_of_the_other_method_bit_for_bit(lab, tmp_pa
 def test_whatif_and_replay_with_the_live_settings_start_from_the_live_bytes(lab) -> None:
     """The live method as the "other" controller: the worker's history of the episode is the
     live run (same_as_live); a replay of that push with krause and another force runs from
-    the saved pre-push state while the live robot walks on untouched."""
-    _step(lab, 2.2)
+    the saved pre-push state while the live robot walks on untouched. A walking command
+    before the push is one of the episode's inputs, replayed on its tick."""
+    from app.lab.commands import WalkCommand
+
+    _step(lab, 1.5)
+    walk = lab.submit(WalkCommand("velocity", 0.1, 0.02, 0.1))
+    assert walk.wait(10) and walk.error is None and "restarted" not in walk.result
+    _step(lab, 1.3)
     t1 = lab.submit(PushCommand(120.0, 90.0, compare_with=CompareWith()))
     assert t1.wait(10) and t1.error is None
     first = _ghost_done(lab, t1.result["push"]["ghosts"][0])

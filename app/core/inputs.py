@@ -55,12 +55,13 @@ def apply_input(run: EpisodeRun, inp: Input) -> None:
         run.add_push(inp.push)
         return
     planner = run.session.planner
+    if inp.mode == "stop":
+        if planner is not None:  # without a planner (a paper episode) the live lab ignores it
+            planner.stop()
+        return
     if planner is None:
         raise ScenarioError(f"walking input {inp!r} needs a 'walk' episode (velocity planner)")
-    if inp.mode == "stop":
-        planner.stop()
-    else:
-        planner.set_command(*(inp.velocity if inp.mode == "velocity" else (0.0, 0.0, 0.0)))
+    planner.set_command(*(inp.velocity if inp.mode == "velocity" else (0.0, 0.0, 0.0)))
 
 
 class History:

@@ -56,12 +56,14 @@ class LabConfig:
     # /api/state lists this many pushes (the newest) and counts the rest.
     pushes_listed: int = 20
     # What-ifs and replays (app/lab/whatif.py): a second process, started with the loop when
-    # `whatif_warm` (`pushlab serve` does), else on the first what-if. It runs at this nice
-    # level (its ghost runs 5 more), so the live loop keeps the cores it needs; too nice, and
-    # on a machine busy with other work it cannot keep its history level with the live
-    # robot (at nice 10 with a load of 10 on 2 cores it fell ~10 s behind: the first ghost
-    # frame came 9-13 s after the push). The newest `whatif_keep` ghosts are kept (with
-    # their frames, ~0.3 MB each).
+    # `whatif_warm` (`pushlab serve` does), else on the first what-if. It replays the episode
+    # on the other controller as the live loop runs (~0.45 of a core at x1, as much as the
+    # live simulation), at this nice level (its ghost runs 5 more), so that the live loop
+    # comes first when the cores are short. Measured with `pushlab bench --lab --whatif
+    # krause` on the shared 2 cores (other work: load average 4-10), real-time factor / time
+    # from Push to the ghost's first frame p50: no what-if 0.98; nice 10: 0.93 / 3.6 s;
+    # nice 5: 0.90 / 7.9 s; nice 0: 0.76 / 4.6 s (the load moved between the runs). The
+    # newest `whatif_keep` ghosts are kept (with their frames, ~0.3 MB each).
     whatif_warm: bool = False
-    whatif_nice: int = 5
+    whatif_nice: int = 10
     whatif_keep: int = 8
