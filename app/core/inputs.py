@@ -54,14 +54,16 @@ def apply_input(run: EpisodeRun, inp: Input) -> None:
     if isinstance(inp, PushInput):
         run.add_push(inp.push)
         return
-    planner = run.session.planner
-    if inp.mode == "stop":
-        if planner is not None:  # without a planner (a paper episode) the live lab ignores it
-            planner.stop()
-        return
-    if planner is None:
+    # The controller is the schedule's one writer: walking commands go through it.
+    walker = run.session.walker
+    if walker is None or walker.planner is None:
+        if inp.mode == "stop":  # without a planner (a paper episode) the live lab ignores it
+            return
         raise ScenarioError(f"walking input {inp!r} needs a 'walk' episode (velocity planner)")
-    planner.set_command(*(inp.velocity if inp.mode == "velocity" else (0.0, 0.0, 0.0)))
+    if inp.mode == "stop":
+        walker.stop_walking()
+        return
+    walker.command_walk(*(inp.velocity if inp.mode == "velocity" else (0.0, 0.0, 0.0)))
 
 
 class History:
