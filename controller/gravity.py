@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from controller.lipm import GRAVITY_MPS2
 from controller.robot import Robot
 
 
@@ -34,7 +35,7 @@ def contact_gravity_torque(
     if not frames:
         return g[6:].copy()
     jac = np.vstack([robot.frame_jacobian(f) for f in frames])  # (6k, 39)
-    weight = robot.mass_kg * 9.81
+    weight = robot.mass_kg * GRAVITY_MPS2
     lam_nom = np.zeros(jac.shape[0])
     for i, share in enumerate(shares):
         lam_nom[6 * i + 2] = share * weight

@@ -14,22 +14,10 @@ import numpy as np
 import pinocchio as pin
 
 from controller.assets import ROBOT_XML
+from controller.lipm import GRAVITY_MPS2
 
 LEG_JOINTS = ("hip_yaw", "hip_roll", "hip_pitch", "knee", "ankle_pitch", "ankle_roll")
 SIDES = ("l", "r")
-
-
-def quat_to_rotation(wxyz: np.ndarray) -> np.ndarray:
-    """Rotation matrix of a unit quaternion (w, x, y, z); plain numpy, ~3x faster than a
-    pinocchio Quaternion round trip in the 2 kHz loop."""
-    w, x, y, z = wxyz
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
 
 
 class Robot:
@@ -115,7 +103,7 @@ class Robot:
         m g·J_com,z (equal to :meth:`gravity`'s joint rows to rounding), from the joint
         Jacobians the update already holds — ~2 µs instead of an RNEA pass's ~5 µs."""
         jcom = pin.jacobianCenterOfMass(self.model, self.data, False)
-        return (self.mass_kg * 9.81) * jcom[2, 6:]
+        return (self.mass_kg * GRAVITY_MPS2) * jcom[2, 6:]
 
     def frame_jacobian(self, name: str) -> np.ndarray:
         """6x39 Jacobian of a frame, world-aligned at the frame origin (linear; angular)."""

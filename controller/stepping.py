@@ -241,10 +241,6 @@ class SteppingQp:
         self._tau_max = math.exp(self.omega * cfg.t_ssp_max_s)
         self._piqp = _PiqpStepping(self._weights) if backend == "piqp" else None
 
-    def tau_of(self, t_ssp_s: float) -> float:
-        """tau = e^{omega T_ssp}."""
-        return float(np.exp(self.omega * t_ssp_s))
-
     def solve(
         self,
         xi_xy: FloatArray,

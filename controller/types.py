@@ -13,8 +13,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-N_JOINTS = 33
-
 
 @dataclass
 class Measurement:

@@ -15,11 +15,11 @@ import numpy as np
 
 from controller.frames import SupportFrame
 from controller.gravity import contact_wrench_torque, foot_wrench
+from controller.lipm import GRAVITY_MPS2
 from controller.robot import Robot
 from controller.walking.config import WalkingConfig
 from controller.walking.estimate import Feet
 
-GRAVITY = 9.81
 _SOLE_FRAME = {"l": "l_sole_site", "r": "r_sole_site"}
 
 
@@ -62,7 +62,7 @@ class ContactFeedforward:
         )  # the sole's axes, for its CoP limits
         if self._alpha_ldot > 0.0:
             self._filter_angular_momentum_rate(swing_side)
-        mg = self.robot.mass_kg * GRAVITY
+        mg = self.robot.mass_kg * GRAVITY_MPS2
         ldx, ldy = self._ldot_f
         sag, lat = foot_frame.to_local(-ldy / mg, ldx / mg)
         if cfg.angular_momentum_axes == "sagittal":
@@ -133,7 +133,7 @@ class ContactFeedforward:
         res_x, res_y = foot_frame.to_world(
             min(hi_x, max(lo_x, sag)), min(cfg.ankle_shift_y_m, max(-cfg.ankle_shift_y_m, lat))
         )
-        fz = mass * GRAVITY
+        fz = mass * GRAVITY_MPS2
         frames, wrenches = [], []
         for side in loaded:
             sh = share_l if side == "l" else 1.0 - share_l
