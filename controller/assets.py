@@ -47,6 +47,15 @@ def _sole_half_xy_m(root: ET.Element) -> tuple[float, float]:
     return x, y
 
 
+def _site_pos_m(root: ET.Element, name: str) -> tuple[float, float, float]:
+    """A site's position in its body's frame [m] (the ankle-roll link for the feet's sites)."""
+    site = root.find(f".//site[@name='{name}']")
+    if site is None:
+        raise ValueError(f"{ROBOT_XML} has no site {name!r}")
+    x, y, z = (float(v) for v in site.get("pos", "0 0 0").split())
+    return x, y, z
+
+
 _ROOT = _robot_xml()
 # The numbers that are the model's, read from it (one source of truth):
 # - the control period [s]: one control tick per MuJoCo step, at the model's timestep (2 kHz);
@@ -54,3 +63,7 @@ _option = _ROOT.find("option")
 CONTROL_DT_S = float(_option.get("timestep", "nan") if _option is not None else "nan")
 # - the sole box's half length and half width [m] (sole centre based; both soles alike).
 SOLE_HALF_XY_M = _sole_half_xy_m(_ROOT)
+# - the sole centre on the ground and the foot F/T sensor, in the ankle frame [m] (left; the
+#   right foot mirrors it).
+SOLE_IN_ANKLE_M = _site_pos_m(_ROOT, "l_sole_site")
+FOOT_FT_IN_ANKLE_M = _site_pos_m(_ROOT, "l_foot_ft")

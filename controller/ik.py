@@ -14,13 +14,16 @@ from typing import cast
 
 import numpy as np
 
+from controller.assets import SOLE_IN_ANKLE_M
+
 THIGH_M = 0.35
 SHANK_M = 0.35
 # Hip point in the pelvis frame, per side.
-# Hip point in the pelvis frame, per side; sole centre (on the ground) in the ankle frame (the
-# ankle is 0.1585 m above the sole). Plain floats: the hot path reads them every tick.
+# Hip point in the pelvis frame, per side; sole centre (on the ground) in the ankle frame, read
+# from the model (the ankle is 0.1585 m above the sole). Plain floats: the hot path reads them
+# every tick.
 _HIP_OFFSET_TUPLE = {"l": (0.11, 0.1025, -0.1025), "r": (0.11, -0.1025, -0.1025)}
-_SOLE_TUPLE = (0.03, 0.0, -0.1585)
+_SOLE_TUPLE = SOLE_IN_ANKLE_M
 
 
 Vec3 = tuple[float, float, float]

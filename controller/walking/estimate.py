@@ -12,6 +12,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from controller.assets import FOOT_FT_IN_ANKLE_M, SOLE_IN_ANKLE_M
 from controller.footsteps import Step
 from controller.frames import SupportFrame, mean_yaw
 from controller.ik import Rot3, Vec3
@@ -128,7 +129,7 @@ def read_feet(robot: Robot) -> Feet:
 
 def measured_zmp(robot: Robot, meas: Measurement) -> np.ndarray:
     """ZMP [m] from the ankle force/torque sensors (sole plane 0.0685 m below them)."""
-    d = 0.1585 - 0.09
+    d = FOOT_FT_IN_ANKLE_M[2] - SOLE_IN_ANKLE_M[2]  # the sensor's height above the sole
     num = np.zeros(2)
     fz_sum = 0.0
     for side, w, touching in (
@@ -140,7 +141,7 @@ def measured_zmp(robot: Robot, meas: Measurement) -> np.ndarray:
         px = -(w[4] + d * w[0]) / w[2]
         py = (w[3] - d * w[1]) / w[2]
         pose = robot.frame_pose(f"{side}_foot")
-        site = pose.translation + pose.rotation @ np.array([0.0, 0.0, -0.09])
+        site = pose.translation + pose.rotation @ np.array(FOOT_FT_IN_ANKLE_M)
         p_world = site[:2] + (pose.rotation @ np.array([px, py, 0.0]))[:2]
         num += w[2] * p_world
         fz_sum += w[2]
