@@ -56,6 +56,28 @@ def _site_pos_m(root: ET.Element, name: str) -> tuple[float, float, float]:
     return x, y, z
 
 
+def _body_pos_m(root: ET.Element, name: str) -> tuple[float, float, float]:
+    """A body's position in its parent's frame [m]."""
+    body = root.find(f".//body[@name='{name}']")
+    if body is None:
+        raise ValueError(f"{ROBOT_XML} has no body {name!r}")
+    x, y, z = (float(v) for v in body.get("pos", "0 0 0").split())
+    return x, y, z
+
+
+def _leg_lengths_m(root: ET.Element) -> tuple[float, float]:
+    """Thigh and shank [m]: hip point to knee, knee to ankle point. The leg IK's closed form
+    needs the hip's three axes and the ankle's two to intersect (their links at the origin of
+    the one before): refused otherwise, by name."""
+    for side in "lr":
+        for link in ("hip_roll_link", "thigh", "ankle_roll_link", "foot"):
+            if _body_pos_m(root, f"{side}_{link}") != (0.0, 0.0, 0.0):
+                raise ValueError(f"{ROBOT_XML}: body {side}_{link} is not at its parent's origin")
+    _, _, knee_z = _body_pos_m(root, "l_shank")
+    _, _, ankle_z = _body_pos_m(root, "l_ankle_pitch_link")
+    return -knee_z, -ankle_z
+
+
 _ROOT = _robot_xml()
 # The numbers that are the model's, read from it (one source of truth):
 # - the control period [s]: one control tick per MuJoCo step, at the model's timestep (2 kHz);
@@ -67,3 +89,6 @@ SOLE_HALF_XY_M = _sole_half_xy_m(_ROOT)
 #   right foot mirrors it).
 SOLE_IN_ANKLE_M = _site_pos_m(_ROOT, "l_sole_site")
 FOOT_FT_IN_ANKLE_M = _site_pos_m(_ROOT, "l_foot_ft")
+# - the legs: the hip point in the pelvis frame per side, thigh and shank lengths [m].
+HIP_IN_PELVIS_M = {s: _body_pos_m(_ROOT, f"{s}_hip_yaw_link") for s in ("l", "r")}
+THIGH_M, SHANK_M = _leg_lengths_m(_ROOT)

@@ -1,7 +1,7 @@
 """Analytic 6-DOF leg inverse kinematics for TOCABI's legs.
 
 Hip yaw (z), roll (x) and pitch (y) intersect at the hip point; knee (y); ankle pitch (y) and
-roll (x) intersect at the ankle point. Thigh and shank are both 0.35 m (the model's numbers).
+roll (x) intersect at the ankle point. Thigh and shank are both 0.35 m (read from the model).
 The closed form is the classic one for this joint order (Kajita et al., *Introduction to
 Humanoid Robotics*, the `IK_leg` of the HRP family), in plain floats: ~10 µs per leg, exact to
 rounding on reachable targets; an unreachable target is clamped to the straight leg.
@@ -14,15 +14,12 @@ from typing import cast
 
 import numpy as np
 
-from controller.assets import SOLE_IN_ANKLE_M
+from controller.assets import HIP_IN_PELVIS_M, SHANK_M, SOLE_IN_ANKLE_M, THIGH_M
 
-THIGH_M = 0.35
-SHANK_M = 0.35
-# Hip point in the pelvis frame, per side.
-# Hip point in the pelvis frame, per side; sole centre (on the ground) in the ankle frame, read
-# from the model (the ankle is 0.1585 m above the sole). Plain floats: the hot path reads them
-# every tick.
-_HIP_OFFSET_TUPLE = {"l": (0.11, 0.1025, -0.1025), "r": (0.11, -0.1025, -0.1025)}
+# Hip point in the pelvis frame, per side; sole centre (on the ground) in the ankle frame; the
+# thigh and shank: all read from the model (controller/assets.py; the ankle is 0.1585 m above
+# the sole, the legs 0.35 + 0.35 m). Plain floats: the hot path reads them every tick.
+_HIP_OFFSET_TUPLE = HIP_IN_PELVIS_M
 _SOLE_TUPLE = SOLE_IN_ANKLE_M
 
 

@@ -70,3 +70,22 @@ def test_unreachable_target_gives_a_straight_leg_not_nan():
     q = leg_ik("l", np.array([0, 0, 1.5]), np.eye(3), np.array([0.11, 0.1025, 0.0]), np.eye(3))
     assert np.isfinite(q).all()
     assert q[3] == pytest.approx(0.0, abs=1e-3)
+
+
+@pytest.mark.parametrize("side", ["l", "r"])
+def test_leg_geometry_read_from_the_model_matches_pinocchios_joint_placements(robot, side):
+    """controller/assets.py parses tocabi.xml itself; pinocchio's MJCF parser is the
+    independent reading: the hip point, the knee 0.35 m below it, the ankle 0.35 m below that,
+    the sole centre 0.1585 m below the ankle."""
+    from controller.assets import HIP_IN_PELVIS_M, SHANK_M, SOLE_IN_ANKLE_M, THIGH_M
+
+    m = robot.model
+
+    def placement(joint: str) -> np.ndarray:
+        return m.jointPlacements[m.getJointId(f"{side}_{joint}")].translation
+
+    np.testing.assert_allclose(placement("hip_yaw"), HIP_IN_PELVIS_M[side], atol=1e-12)
+    np.testing.assert_allclose(placement("knee"), (0.0, 0.0, -THIGH_M), atol=1e-12)
+    np.testing.assert_allclose(placement("ankle_pitch"), (0.0, 0.0, -SHANK_M), atol=1e-12)
+    sole = m.frames[m.getFrameId(f"{side}_sole_site")].placement.translation
+    np.testing.assert_allclose(sole, SOLE_IN_ANKLE_M, atol=1e-12)
