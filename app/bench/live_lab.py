@@ -62,6 +62,7 @@ from typing import Any
 import numpy as np
 
 from app.bench.browser import CHROMIUM, launch_chromium
+from app.bench.server_proc import log_tail, start_server
 
 TARGET_RTF = 0.99
 TARGET_LAG_P99_MS = 20.0
@@ -414,23 +415,11 @@ def _start_server(
     ]
     if whatif_nice is not None:
         cmd += ["--whatif-nice", str(whatif_nice)]
-    return subprocess.Popen(
-        cmd,
-        cwd=tmp,
-        env=env,
-        stdin=subprocess.DEVNULL,
-        stdout=(tmp / "serve.out").open("wb"),
-        stderr=(tmp / "serve.err").open("wb"),
-    )
+    return start_server(cmd, tmp, env)
 
 
 def _log_tail(tmp: Path, n: int = 20) -> str:
-    lines: list[str] = []
-    for name in ("serve.out", "serve.err"):
-        path = tmp / name
-        if path.exists():
-            lines += path.read_text(errors="replace").splitlines()
-    return "\n".join(lines[-n:])
+    return log_tail(tmp, n)
 
 
 def _wait_ready(proc: subprocess.Popen[bytes], http: _Http, tmp: Path) -> dict[str, Any]:

@@ -44,6 +44,7 @@ from typing import Any
 import numpy as np
 
 from app.bench.process_stats import MEMORY_KINDS, process_sample, resident_by_kind
+from app.bench.server_proc import log_tail, start_server
 from app.bench.soak_stats import fit_slope_hac, slope_report
 from app.bench.soak_user import ApiClient, SoakUser, UserLog
 
@@ -138,23 +139,11 @@ def _start_server(
         env["PYTHONPATH"] = str(Path(cfg.server_src).resolve())
     else:  # an older tree may not know the flag
         cmd += ["--keep-recordings", str(cfg.keep_recordings)]
-    return subprocess.Popen(
-        cmd,
-        cwd=tmp,
-        env=env,
-        stdin=subprocess.DEVNULL,
-        stdout=(tmp / "serve.out").open("wb"),
-        stderr=(tmp / "serve.err").open("wb"),
-    )
+    return start_server(cmd, tmp, env)
 
 
 def _log_tail(tmp: Path, n: int = 15) -> str:
-    lines: list[str] = []
-    for name in ("serve.out", "serve.err"):
-        path = tmp / name
-        if path.exists():
-            lines += path.read_text(errors="replace").splitlines()
-    return "\n".join(lines[-n:])
+    return log_tail(tmp, n)
 
 
 def _wait_ready(proc: subprocess.Popen[bytes], client: ApiClient, tmp: Path) -> None:

@@ -14,6 +14,7 @@ from typing import Any
 
 from app.core.overrides import SECTIONS
 from app.core.pushes import PAPER_PUSH_DURATION_S, Push, PushError
+from app.core.session import SessionConfig
 from controller.methods import method_names
 
 # A push from the CLI without a direction is the paper's from behind (toward +x).
@@ -75,6 +76,24 @@ def add_set_argument(parser: argparse.ArgumentParser) -> None:
         metavar="SECTION.FIELD=VALUE",
         help="override a controller setting (repeatable), e.g. cp_mpc.w_f=0.001; sections: "
         + ", ".join(SECTIONS),
+    )
+
+
+def add_episode_dsp_args(p: argparse.ArgumentParser) -> None:
+    """One episode's --dsp-scaler and --t-dsp, defaults from SessionConfig (`run`, `compare`;
+    `sweep` takes lists of both)."""
+    p.add_argument(
+        "--dsp-scaler",
+        type=on_off,
+        default=default_of(SessionConfig, "dsp_scaler"),
+        metavar="on|off",
+        help="DSP scaler (eq. 8)",
+    )
+    p.add_argument(
+        "--t-dsp",
+        type=float,
+        default=default_of(SessionConfig, "t_dsp_s"),
+        help="nominal double support [s]",
     )
 
 

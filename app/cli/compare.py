@@ -10,9 +10,8 @@ from typing import Any
 from app.batch.bisection import CAP_N
 from app.batch.compare import PUSH_DURATION_S, CompareJob, format_table, run_compare
 from app.batch.sweep import SweepConfig
-from app.cli.args import add_set_argument, add_walk_args, default_of, on_off
+from app.cli.args import add_episode_dsp_args, add_set_argument, add_walk_args, default_of
 from app.core.overrides import parse_overrides
-from app.core.session import SessionConfig
 from controller.footsteps import StepLimits
 from controller.methods import method_names, method_spec
 
@@ -85,18 +84,7 @@ def add_compare_parser(sub: Any) -> None:
         default=CAP_N,
         help="upper end of the search [N]",
     )
-    p.add_argument(
-        "--dsp-scaler",
-        type=on_off,
-        default=default_of(SessionConfig, "dsp_scaler"),
-        metavar="on|off",
-    )
-    p.add_argument(
-        "--t-dsp",
-        type=float,
-        default=default_of(SessionConfig, "t_dsp_s"),
-        help="nominal double support [s]",
-    )
+    add_episode_dsp_args(p)
     p.add_argument(
         "--scenario",
         default="walk-in-place",

@@ -9,11 +9,11 @@ from pathlib import Path
 from typing import Any
 
 from app.cli.args import (
+    add_episode_dsp_args,
     add_push_args,
     add_set_argument,
     add_walk_args,
     default_of,
-    on_off,
     push_from,
 )
 from app.core.episode import EpisodeConfig, run_episode
@@ -59,19 +59,7 @@ def add_run_parser(sub: Any) -> None:
         default=default_of(SessionConfig, "method"),
         help="controller method (see README)",
     )
-    run.add_argument(
-        "--dsp-scaler",
-        type=on_off,
-        default=default_of(SessionConfig, "dsp_scaler"),
-        metavar="on|off",
-        help="DSP scaler (eq. 8)",
-    )
-    run.add_argument(
-        "--t-dsp",
-        type=float,
-        default=default_of(SessionConfig, "t_dsp_s"),
-        help="nominal double support [s]",
-    )
+    add_episode_dsp_args(run)
     hz = default_of(SessionConfig, "wholebody_hz")
     run.add_argument(
         "--wholebody-hz",
