@@ -122,7 +122,7 @@ def test_whatif_with_krause_then_a_replay_with_another_method(lab_stack, browser
 
 
 def test_paper_mode_runs_fig4a_with_its_numbers(lab_stack, browser_context):  # noqa: F811
-    api = lab_stack["api"]
+    api, ui = lab_stack["api"], lab_stack["ui"]
     page = browser_context.new_page()
     page.goto(lab_stack["viser"])
     page.wait_for_selector("canvas", timeout=30000)
@@ -139,9 +139,18 @@ def test_paper_mode_runs_fig4a_with_its_numbers(lab_stack, browser_context):  # 
     assert s["whatif"]["current"]["label"] == "proposed, DSP scaler off"
     # Past the push and the shortened double support (t ≈ 6.4 s).
     wait_for(lambda: get_json(api + "/api/state")["time_s"] > 7.2, 60)
-    wait_for(lambda: page.get_by_text("52 % less than the nominal").count() >= 1, 20)
+    try:
+        wait_for(lambda: page.get_by_text("52 % less than the nominal").count() >= 1, 20)
+    except AssertionError as exc:
+        # Once in four full runs (never alone) the text did not come: say whose side it is.
+        raise AssertionError(
+            f"{exc}; the server's Paper numbers: {ui.paper.numbers.content!r}; "
+            f"UI update errors: {ui.update_errors}"
+        ) from None
     time.sleep(1.5)
     page.screenshot(path=str(SCREENSHOT_DIR / "paper-fig4a.png"))
     push = next(p for p in get_json(api + "/api/state")["pushes"] if p["source"] == "paper")
     assert push["min_dsp_s"] is not None and push["min_dsp_s"] < 0.2
+    # No part of the panel failed to update in this module's episodes (each would be logged).
+    assert ui.update_errors == {}
     page.close()

@@ -97,6 +97,7 @@ class LabUi:
         self._last_status = 0.0
         self._last_recordings = 0.0
         self._status_cache: dict[str, str] = {}
+        self.update_errors: dict[str, int] = {}  # "part: error" -> times (see _guarded)
         self._geoms = robot_geom_batches(lab.session.sim.model)
         self.whatif = WhatIfUi(self.server, lab, self._geoms, self._submit, self._set_md)
         self.paper = PaperUi(self.server, lab, self._submit, self._set_md, self.whatif)
@@ -500,11 +501,13 @@ class LabUi:
                 now = time.perf_counter()
                 if now - self._last_status >= 1.0 / STATUS_HZ:
                     self._last_status = now
-                    self._update_status(snap.info)
-                    self._update_plots()
+                    self._guarded("status", self._update_status, snap.info)
+                    self._guarded("what-if panel", self.whatif.update, snap.info)
+                    self._guarded("paper panel", self.paper.update, snap.info)
+                    self._guarded("plots", self._update_plots)
                 if now - self._last_recordings >= 2.0:
                     self._last_recordings = now
-                    self._update_recordings(snap.info)
+                    self._guarded("recordings", self._update_recordings, snap.info)
             except Exception:  # noqa: BLE001 — a drawing glitch must not stop the UI
                 log.exception("UI update failed")
             next_t += period
@@ -513,6 +516,19 @@ class LabUi:
                 next_t = time.perf_counter()
                 delay = 0.0
             self._stop.wait(delay)
+
+    def _guarded(self, part: str, update: Any, *args: Any) -> None:
+        """One part of the panel's update: a failure there is counted in `update_errors` and
+        logged with its traceback the first time it happens, and the other parts update on
+        (one panel's bad row must not freeze the status line or the paper's numbers)."""
+        try:
+            update(*args)
+        except Exception as exc:  # noqa: BLE001
+            key = f"{part}: {type(exc).__name__}: {exc}"
+            seen = self.update_errors.get(key, 0)
+            self.update_errors[key] = seen + 1
+            if not seen:
+                log.exception("UI update of the %s failed", part)
 
     def _set_md(self, handle: Any, text: str) -> None:
         key = str(id(handle))
@@ -545,8 +561,6 @@ class LabUi:
         if self.fall_reset.visible != bool(info["fallen"]):
             self.fall_reset.visible = bool(info["fallen"])
         self._set_md(self.last_push, _push_text(info["last_push"]))
-        self.whatif.update(info)
-        self.paper.update(info)
         pending = info["pending"]
         note = (
             "A switch defines a new episode: *now* restarts with a fresh robot standing (2 s, "
