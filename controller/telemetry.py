@@ -44,6 +44,8 @@ class Telemetry:
     stepping_solve_time_s: float = 0.0
     mpc_status: str = ""  # the solver's status name (or the fallback's reason)
     support_yaw_rad: float = 0.0  # heading of the support frame the boxes live in
+    # the bounds the MPC's and the stepping QP's solutions sit on (controller/walking/limits.py)
+    limits: tuple[str, ...] = ()
 
     @property
     def in_ssp(self) -> bool:

@@ -74,6 +74,14 @@ def test_local_pool_bisects_every_direction_and_rechecks_below(local_run) -> Non
             assert min(f for f in failed if f > d["force_n"]) - d["force_n"] <= TINY.resolution_n
         assert d["non_monotonic"] == any(f < d["force_n"] for f in failed)
         assert d["impulse_ns"] == pytest.approx(d["force_n"] * 0.2)  # 0.2 s pushes
+        # The bracketing trials carry their limit logs: the episode's own, and a push that
+        # felled the robot used up at least the ankle (P₀ on its box) before it fell.
+        at = {e["force_n"]: e["limits_bound_s"] for e in eps}
+        assert d["limits_bound_s_at_answer"] == at.get(d["force_n"], {})
+        fall = d["limits_bound_s_first_fall_above"]
+        if not d["at_cap"]:
+            assert fall == at[min(f for f in failed if f > d["force_n"])]
+            assert fall.get("zmp_x", 0.0) + fall.get("zmp_y", 0.0) > 0.0, fall
     # Three directions 120° apart: a triangle of three sectors ½ r_i r_j sin 120° (closed
     # form, not app/batch/polygons.py).
     (area,) = res["areas"]

@@ -61,6 +61,19 @@ def test_paper_fig3a_push_is_survived_by_stepping_back(fig3a):
 
 
 @pytest.mark.slow
+def test_fig3a_logs_which_limits_bind_after_the_push(fig3a):
+    """The per-trial limit log (controller/walking/limits.py) on the paper's push: the ankle
+    strategy is used up (P₀ on its x box) and the landing sits on the stepping QP's ±5 cm box,
+    while ΔF₁ never reaches its bounds. Measured on main 2026-12-17: zmp_x 0.280 s, step_x
+    0.174 s, step_y 0.106 s, nothing else."""
+    bound = fig3a.limits_bound_s
+    assert set(bound) == {"zmp_x", "step_x", "step_y"}, bound
+    assert bound["zmp_x"] == pytest.approx(0.280, abs=0.02)
+    assert bound["step_x"] == pytest.approx(0.174, abs=0.02)
+    assert bound["step_y"] == pytest.approx(0.106, abs=0.02)
+
+
+@pytest.mark.slow
 def test_lateral_push_at_half_ssp_is_survived():
     base = SessionConfig(method="proposed")
     trial = PushTrial(base, direction_deg=0.0, remaining_fraction=0.5, force_n=100.0)

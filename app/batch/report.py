@@ -19,7 +19,11 @@ def write_outputs(result: SweepResult, out_dir: Path) -> list[Path]:
     with paths[1].open("w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=list(result.episodes[0]) if result.episodes else [])
         writer.writeheader()
-        writer.writerows(result.episodes)
+        # A dict column (the limits bound) as compact JSON: one cell, readable back.
+        writer.writerows(
+            {k: json.dumps(v, sort_keys=True) if isinstance(v, dict) else v for k, v in e.items()}
+            for e in result.episodes
+        )
     for r in result.config.remaining_fractions:
         case = case_label(r)
         polys: dict[str, tuple[list[float], list[float]]] = {}

@@ -302,6 +302,8 @@ def _assemble(
                 "impulse_ns": force * cfg.push_duration_s,
                 "survived": out.survived,
                 "fell_at_s": out.fell_at_s,
+                # which bounds the solutions sat on after the push, for how long [s]
+                "limits_bound_s": out.limits_bound_s,
             }
         )
     directions = []
@@ -311,6 +313,10 @@ def _assemble(
         fell_below = sorted(f for f, ok in tried if not ok and f < answer)
         first_fall = min((f for f, ok in tried if not ok), default=math.inf)
         safe = max((f for f, ok in tried if ok and f < first_fall), default=0.0)
+        # The two trials that bracket the answer: what bound in the strongest push endured
+        # and in the weakest one that felled the robot (docs/fidelity.md reads these).
+        fall_above = min((f for f, ok in tried if not ok and f > answer), default=None)
+        limits_at = {f: known[used[(cell, f)]].limits_bound_s for f, _ in tried}
         directions.append(
             {
                 "variant": labels[cell.variant],
@@ -323,6 +329,10 @@ def _assemble(
                 "fell_below_answer_n": fell_below,
                 # Largest survived push weaker than every fall seen: the cautious reading.
                 "monotone_impulse_ns": safe * cfg.push_duration_s,
+                "limits_bound_s_at_answer": limits_at.get(answer, {}),
+                "limits_bound_s_first_fall_above": (
+                    None if fall_above is None else limits_at[fall_above]
+                ),
             }
         )
     areas, comparisons = _areas(cfg, labels, directions)

@@ -95,13 +95,22 @@ class TrialOutcome:
     state_sha256: str = ""
     forked: bool = False
     history_built: bool = False
+    # sim time [s] each limit bound from the push on (EpisodeResult.limits_bound_s; {} in
+    # cache lines written before it was logged)
+    limits_bound_s: dict[str, float] = dataclasses.field(default_factory=dict)
 
 
 def _outcome(out: EpisodeOutput, t0: float) -> TrialOutcome:
     r = out.result
     wall = time.perf_counter() - t0
     return TrialOutcome(
-        r.survived, r.fell_at_s, wall, out.state_sha256(), out.forked, out.history_built
+        r.survived,
+        r.fell_at_s,
+        wall,
+        out.state_sha256(),
+        out.forked,
+        out.history_built,
+        dict(r.limits_bound_s),
     )
 
 
@@ -136,6 +145,7 @@ class TrialCache:
                         rec.get("state_sha256", ""),
                         rec.get("forked", False),
                         rec.get("history_built", False),
+                        dict(rec.get("limits_bound_s") or {}),
                     )
                 except (json.JSONDecodeError, KeyError, TypeError):
                     log.warning("%s:%d: unreadable cache line skipped", path, n)

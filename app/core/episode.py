@@ -62,6 +62,9 @@ class EpisodeResult:
     # MPC failures by the solver's status (or the fallback's reason), e.g. {"PIQP_MAX_ITER": 1}
     mpc_failure_statuses: dict[str, int]
     stepping_failures: int
+    # Sim time [s] from the first push on that each limit bound the MPC's or the stepping QP's
+    # solution (controller/walking/limits.py names them), e.g. {"zmp_x": 0.12, "step_x": 0.3}
+    limits_bound_s: dict[str, float]
     # Heading change of the pelvis over the episode, unwrapped [rad] (several turns > 2π)
     heading_turned_rad: float | None
     # sha256 of the final MjData.qpos + qvel bytes: two runs that agree here ended in the
@@ -160,6 +163,7 @@ class EpisodeRun:
         self._yaw_last = session.sim.pelvis_yaw_rad()
         self.turned_rad = 0.0
         self.stepping_failures = 0
+        self.limits_bound_s: dict[str, float] = {}
         self.mpc_times_s: list[float] = []
         self.step_times_s: list[float] = []
         self.tick_s: list[float] = []
@@ -228,6 +232,10 @@ class EpisodeRun:
                 if push_dir is not None:
                     disp = float((sim.pelvis_position() - self.pelvis_at_push) @ push_dir)
                     self.peak_m = max(self.peak_m, disp)
+                if tel is not None and tel.limits:
+                    bound = self.limits_bound_s
+                    for name in tel.limits:
+                        bound[name] = bound.get(name, 0.0) + sim.dt_s
             if sim.fallen:
                 if recorder is not None:
                     recorder.log_event(sim.time_s, "fall", sim.fall_reason or "fell")
@@ -334,6 +342,7 @@ class EpisodeRun:
             mpc_failures=self.mpc_failures,
             mpc_failure_statuses=dict(self.mpc_failure_statuses),
             stepping_failures=self.stepping_failures,
+            limits_bound_s={k: round(v, 6) for k, v in sorted(self.limits_bound_s.items())},
             heading_turned_rad=self.turned_rad if session.walker is not None else None,
             final_state_sha256=hashlib.sha256(b"".join(self.final_qpos_qvel())).hexdigest(),
             timing=timing,

@@ -20,6 +20,7 @@ from controller.pattern import PatternSamples, sample_references
 from controller.walking.config import WalkingConfig
 from controller.walking.estimate import Feet
 from controller.walking.landing import Liftoff, reach_interval, swing_anchor
+from controller.walking.limits import on_box
 
 
 class MpcPlan(NamedTuple):
@@ -35,6 +36,8 @@ class MpcPlan(NamedTuple):
     first: tuple[tuple[float, float, float, float], ...]
     # the ZMP box's half-extents along world x and y [m] (it lives in ``frame``)
     zmp_box_world: tuple[float, float]
+    # the bounds this solve's P₀ and ΔF₁ sit on (controller/walking/limits.py)
+    limits: tuple[str, ...] = ()
 
 
 class BalanceRef(NamedTuple):
@@ -203,6 +206,7 @@ class Balance:
         )
         if not sol.found:  # counted by status; the lab and the reports show it
             self.failure_counts[sol.status] = self.failure_counts.get(sol.status, 0) + 1
+        limits = _mpc_limits(cfg, sched, k, frame, sol, zmp_ref_l[0], half, df_lb, df_ub)
         sol = sol._replace(
             zmp_xy=frame.rows_to_world(sol.zmp_xy),
             df_xy=frame.rows_to_world(sol.df_xy),
@@ -217,4 +221,30 @@ class Balance:
             tuple(r[0].tolist()) + tuple(r[1].tolist()),
         )
         box = frame.box_extent_world(cfg.zmp_half_x_m, cfg.zmp_half_y_m)
-        return MpcPlan(sol, ref, t, frame, first, box)  # type: ignore[arg-type]
+        return MpcPlan(sol, ref, t, frame, first, box, limits)  # type: ignore[arg-type]
+
+
+def _mpc_limits(
+    cfg: WalkingConfig,
+    sched: StepSchedule,
+    k: int,
+    frame: SupportFrame,
+    sol: MpcSolution,
+    zmp_ref0: np.ndarray,
+    half: np.ndarray,
+    df_lb: np.ndarray,
+    df_ub: np.ndarray,
+) -> tuple[str, ...]:
+    """The bounds P₀ and ΔF₁ of a solve (still in the support frame) sit on."""
+    p0 = tuple(sol.zmp_xy[0].tolist())
+    lo, hi = (zmp_ref0 - half).tolist(), (zmp_ref0 + half).tolist()
+    out = on_box("zmp", p0, (lo[0], lo[1]), (hi[0], hi[1]))
+    if 0 <= k < sched.n_steps:
+        planned_x, _ = frame.to_local(*sched.landing_xy(k))
+        support_x, _ = frame.to_local(*sched.step(k).support_xy)
+        reach = cfg.max_step_x_m
+        reach_x = (support_x - reach - planned_x, support_x + reach - planned_x)
+        df1 = tuple(sol.df_xy[0].tolist())
+        lb, ub = df_lb[0].tolist(), df_ub[0].tolist()
+        out += on_box("df", df1, (lb[0], lb[1]), (ub[0], ub[1]), reach_x)
+    return out

@@ -190,5 +190,6 @@ class WalkingController:
             mpc_solve_time_s=sol.solve_time_s,
             stepping_found=adj.step_found,
             stepping_solve_time_s=adj.step_time_s,
+            limits=plan.limits + adj.limits if adj.limits else plan.limits,
         )
         return cmd

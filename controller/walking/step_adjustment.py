@@ -17,12 +17,13 @@ from controller.dsp_scaler import DspScaler, DspScalerConfig
 from controller.footsteps import Phase, Step, StepSchedule
 from controller.frames import SupportFrame
 from controller.methods import MethodSpec, stepping_bounds, stepping_nominals
-from controller.stepping import SteppingQp
+from controller.stepping import SteppingQp, SteppingSolution
 from controller.types import Measurement
 from controller.walking.balance import BalanceRef, MpcPlan, sampled_at
 from controller.walking.config import WalkingConfig
 from controller.walking.estimate import Estimate, Feet
 from controller.walking.landing import Liftoff, reach_interval, swing_anchor
+from controller.walking.limits import on_box, on_timing
 
 _ZERO2 = np.zeros(2)  # read only
 
@@ -62,6 +63,7 @@ class Adjustment(NamedTuple):
     dsp_S: np.ndarray  # noqa: N815 (the paper's symbol)
     dsp_s: float
     hold: tuple[str, tuple[float, float, float]] | None
+    limits: tuple[str, ...] = ()  # the stepping QP's bounds it sits on (walking/limits.py)
 
 
 def t_dsp_nominal_s(schedule: StepSchedule) -> float:
@@ -122,6 +124,7 @@ class StepAdjuster:
         t_ssp_opt = None
         hold = None
         step_found, step_time = True, 0.0
+        limits: tuple[str, ...] = ()
         if in_ssp and step is not None:
             swing_side = "r" if support == "L" else "l"
             if self.liftoff is None or self.liftoff.k != k:  # SSP just began: remember lift-off
@@ -137,7 +140,7 @@ class StepAdjuster:
             f_des = self._f_des
             assert f_des is not None
             if self.stepping is not None and adjustable:
-                f_opt, t_ssp_opt, step_found, step_time = self._stepping_qp(
+                f_opt, t_ssp_opt, step_found, step_time, limits = self._stepping_qp(
                     step, est.cp_xy, t_sw, plan, swing_side, frozen, frame, feet, phase
                 )
                 if not frozen:
@@ -191,6 +194,7 @@ class StepAdjuster:
             self.scaler.S,
             self.scaler.s,
             hold,
+            limits,
         )
 
     def _touchdown(
@@ -230,8 +234,9 @@ class StepAdjuster:
         frame: SupportFrame,
         feet: Feet,
         phase: Phase,
-    ) -> tuple[np.ndarray, float, bool, float]:
-        """Eq. 7 for ``step``, built and solved in the support frame; the step in world xy."""
+    ) -> tuple[np.ndarray, float, bool, float, tuple[str, ...]]:
+        """Eq. 7 for ``step``, built and solved in the support frame; the step in world xy,
+        and the bounds the solution sits on."""
         assert self.stepping is not None
         if frozen and self._fix_problem is not None:
             problem = self._fix_problem
@@ -257,6 +262,7 @@ class StepAdjuster:
         )
         sol = self.stepping.solve(xi_l, u0, t_sw, f_nom, t_nom, b_nom, f_lb, f_ub, b_lb, b_ub)
         found, solve_time = sol.found, sol.solve_time_s
+        relaxed_b = False
         if not found:
             # Under a large push the nominal offset (from the MPC, which plans ZMP motion the
             # end-of-step model of eq. 3 does not know) can make eq. 7 infeasible. Dropping
@@ -267,9 +273,42 @@ class StepAdjuster:
             )
             solve_time += relaxed.solve_time_s
             if relaxed.found:
-                sol = relaxed
+                sol, relaxed_b = relaxed, True
         step_xy = np.array(frame.to_world(*sol.step_xy.tolist()))
-        return step_xy, sol.t_ssp_s, found, solve_time
+        limits = self._limits(sol, problem, u0, t_sw, relaxed_b)
+        return step_xy, sol.t_ssp_s, found, solve_time, limits
+
+    def _limits(
+        self,
+        sol: SteppingSolution,
+        problem: SteppingProblem,
+        u0: np.ndarray,
+        t_sw: float,
+        relaxed_b: bool,
+    ) -> tuple[str, ...]:
+        """The bounds of eq. 7 this solution sits on (support frame), see walking/limits.py."""
+        if not sol.found:
+            return ("stepping_failed",)
+        assert self.stepping is not None
+        qp_cfg = self.stepping.config
+        reach = self.config.max_step_x_m
+        u0x = float(u0[0])
+        f_lb, f_ub = problem.f_lb.tolist(), problem.f_ub.tolist()
+        out = on_box(
+            "step",
+            tuple(sol.step_xy.tolist()),
+            (f_lb[0], f_lb[1]),
+            (f_ub[0], f_ub[1]),
+            (u0x - reach, u0x + reach),
+        )
+        if relaxed_b:
+            out += ("stepping_relaxed",)
+        else:
+            b_lb, b_ub = problem.b_lb.tolist(), problem.b_ub.tolist()
+            out += on_box(
+                "offset", tuple(sol.offset_xy.tolist()), (b_lb[0], b_lb[1]), (b_ub[0], b_ub[1])
+            )
+        return out + on_timing(sol.t_ssp_s, t_sw, qp_cfg.t_ssp_min_s, qp_cfg.t_ssp_max_s)
 
     def _expected_drift(self, step: Step, t: float, t_sw: float) -> np.ndarray:
         """How far the QP's step would have moved since the freeze had the CP followed the
