@@ -180,6 +180,23 @@ def test_cli_defaults_are_the_paper_protocol(tmp_path: Path) -> None:
     assert args.func.__name__ == "cmd_sweep"
 
 
+def test_cli_wholebody_rate_reaches_every_trial_and_its_cache_key(tmp_path: Path) -> None:
+    from app.batch.sweep import Cell, _trial
+    from app.cli.sweep import config_from_args
+
+    default = config_from_args(_parser().parse_args(["sweep", "--out", str(tmp_path)]))
+    fast = config_from_args(
+        _parser().parse_args(["sweep", "--out", str(tmp_path), "--wholebody-hz", "2000"])
+    )
+    assert default.wholebody_hz == 500.0 and fast.wholebody_hz == 2000.0
+    trials = []
+    for cfg in (default, fast):
+        variant = cfg.variants()[0]
+        assert variant.base().wholebody_hz == cfg.wholebody_hz
+        trials.append(_trial(cfg, Cell(variant, 0.7, 90.0), 300.0))
+    assert trials[0].key() != trials[1].key()  # a 2 kHz result never answers a 500 Hz query
+
+
 def test_bad_settings_name_the_value_and_the_range() -> None:
     with pytest.raises(SweepError, match=r"remaining fraction 1.5 .*\(0, 1\]"):
         SweepConfig(remaining_fractions=(1.5,))

@@ -45,6 +45,7 @@ class CompareJob:
     vy_mps: float = 0.0
     yaw_rate_radps: float = 0.0
     overrides: tuple[tuple[str, Any], ...] = ()  # --set (app/core/overrides.py)
+    wholebody_hz: float = SessionConfig.wholebody_hz
 
     def base(self) -> SessionConfig:
         return SessionConfig(
@@ -56,6 +57,7 @@ class CompareJob:
             vy_mps=self.vy_mps,
             yaw_rate_radps=self.yaw_rate_radps,
             overrides=self.overrides,
+            wholebody_hz=self.wholebody_hz,
         )
 
     def trial(self, force_n: float) -> SweepTrial:

@@ -65,6 +65,7 @@ class Variant:
     dsp_scaler: bool
     t_dsp_s: float
     overrides: tuple[tuple[str, Any], ...] = ()
+    wholebody_hz: float = SessionConfig.wholebody_hz
 
     def label(self, config: SweepConfig) -> str:
         out = self.method
@@ -80,6 +81,7 @@ class Variant:
             dsp_scaler=self.dsp_scaler,
             t_dsp_s=self.t_dsp_s,
             overrides=self.overrides,
+            wholebody_hz=self.wholebody_hz,
         )
 
 
@@ -108,6 +110,7 @@ class SweepConfig:
     survive_after_s: float = SURVIVE_AFTER_S
     # controller settings changed for every trial (`--set`, app/core/overrides.py)
     overrides: tuple[tuple[str, Any], ...] = ()
+    wholebody_hz: float = SessionConfig.wholebody_hz  # the whole-body layer's rate (README)
 
     def __post_init__(self) -> None:
         valid = method_names()
@@ -152,7 +155,7 @@ class SweepConfig:
 
     def variants(self) -> tuple[Variant, ...]:
         return tuple(
-            Variant(m, s, t, self.overrides)
+            Variant(m, s, t, self.overrides, self.wholebody_hz)
             for m, s, t in itertools.product(self.methods, self.dsp_scalers, self.t_dsp_s)
         )
 

@@ -14,7 +14,7 @@ from typing import Any
 
 from app.core.overrides import SECTIONS
 from app.core.pushes import PAPER_PUSH_DURATION_S, Push, PushError
-from app.core.session import SessionConfig
+from app.core.session import WHOLEBODY_HZ, SessionConfig
 from controller.methods import method_names
 
 # A push from the CLI without a direction is the paper's from behind (toward +x).
@@ -94,6 +94,18 @@ def add_episode_dsp_args(p: argparse.ArgumentParser) -> None:
         type=float,
         default=default_of(SessionConfig, "t_dsp_s"),
         help="nominal double support [s]",
+    )
+
+
+def add_wholebody_arg(p: argparse.ArgumentParser) -> None:
+    """--wholebody-hz, as `run`, `compare` and `sweep` take it (SessionConfig validates)."""
+    hz = default_of(SessionConfig, "wholebody_hz")
+    p.add_argument(
+        "--wholebody-hz",
+        type=float,
+        default=hz,
+        help=f"rate of the whole-body layer: {' | '.join(f'{h:g}' for h in WHOLEBODY_HZ)} "
+        f"(default {hz:g}; joint servo at 2 kHz)",
     )
 
 

@@ -10,7 +10,13 @@ from typing import Any
 from app.batch.bisection import CAP_N
 from app.batch.compare import PUSH_DURATION_S, CompareJob, format_table, run_compare
 from app.batch.sweep import SweepConfig
-from app.cli.args import add_episode_dsp_args, add_set_argument, add_walk_args, default_of
+from app.cli.args import (
+    add_episode_dsp_args,
+    add_set_argument,
+    add_walk_args,
+    add_wholebody_arg,
+    default_of,
+)
 from app.core.overrides import parse_overrides
 from controller.footsteps import StepLimits
 from controller.methods import method_names, method_spec
@@ -47,6 +53,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
             vy_mps=args.vy,
             yaw_rate_radps=args.yaw_rate,
             overrides=overrides,
+            wholebody_hz=args.wholebody_hz,
         )
         for m in methods
     ]
@@ -98,5 +105,6 @@ def add_compare_parser(sub: Any) -> None:
         help="simulate every trial from t = 0 instead of forking it from the shared pre-push "
         "history (same results, ~3x slower)",
     )
+    add_wholebody_arg(p)
     add_set_argument(p)
     p.set_defaults(func=cmd_compare)

@@ -13,12 +13,13 @@ from app.cli.args import (
     add_push_args,
     add_set_argument,
     add_walk_args,
+    add_wholebody_arg,
     default_of,
     push_from,
 )
 from app.core.episode import EpisodeConfig, run_episode
 from app.core.overrides import parse_overrides
-from app.core.session import SCENARIOS, WHOLEBODY_HZ, SessionConfig, scenario_pushes
+from app.core.session import SCENARIOS, SessionConfig, scenario_pushes
 
 
 def cmd_run(args: argparse.Namespace) -> int:
@@ -60,14 +61,7 @@ def add_run_parser(sub: Any) -> None:
         help="controller method (see README)",
     )
     add_episode_dsp_args(run)
-    hz = default_of(SessionConfig, "wholebody_hz")
-    run.add_argument(
-        "--wholebody-hz",
-        type=float,
-        default=hz,
-        help=f"rate of the whole-body layer: {' | '.join(f'{h:g}' for h in WHOLEBODY_HZ)} "
-        f"(default {hz:g}; joint servo at 2 kHz)",
-    )
+    add_wholebody_arg(run)
     add_walk_args(run, SessionConfig)
     run.add_argument(
         "--duration",
