@@ -138,6 +138,8 @@ class Balance:
         self._c_ref = (float(com0_xy[0]), float(com0_xy[1]))
         self._zmp_prev = com0_xy[:2].copy()
         self._plan: MpcPlan | None = None
+        # Only eq. 6 with footstep variables has a ΔF to bind (the others hold ΔF = 0).
+        self._has_df = spec.mpc == "cp-mpc-df"
         self.failure_counts: dict[str, int] = {}  # failed MPC solves by solver status
 
     def update(
@@ -206,7 +208,9 @@ class Balance:
         )
         if not sol.found:  # counted by status; the lab and the reports show it
             self.failure_counts[sol.status] = self.failure_counts.get(sol.status, 0) + 1
-        limits = _mpc_limits(cfg, sched, k, frame, sol, zmp_ref_l[0], half, df_lb, df_ub)
+        limits = _mpc_limits(
+            cfg, sched, k if self._has_df else -1, frame, sol, zmp_ref_l[0], half, df_lb, df_ub
+        )
         sol = sol._replace(
             zmp_xy=frame.rows_to_world(sol.zmp_xy),
             df_xy=frame.rows_to_world(sol.df_xy),
@@ -235,7 +239,8 @@ def _mpc_limits(
     df_lb: np.ndarray,
     df_ub: np.ndarray,
 ) -> tuple[str, ...]:
-    """The bounds P₀ and ΔF₁ of a solve (still in the support frame) sit on."""
+    """The bounds P₀ and ΔF₁ of a solve (still in the support frame) sit on; ΔF₁'s only
+    for a step ``k`` of the schedule (k = -1: no ΔF in this MPC)."""
     p0 = tuple(sol.zmp_xy[0].tolist())
     lo, hi = (zmp_ref0 - half).tolist(), (zmp_ref0 + half).tolist()
     out = on_box("zmp", p0, (lo[0], lo[1]), (hi[0], hi[1]))
