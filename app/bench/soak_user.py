@@ -6,8 +6,10 @@ random fraction of the next single support); every `action_every_s` on average o
 method switch (now or at the next reset), DSP scaler toggle, nominal DSP time, reset, walking
 command (in place, a random velocity, stop and walk again later), pause and play again,
 slower speed and back to x1, list and download a finished recording (its size checked against
-the listing), GET /api/config, the landing page, or a bad request (a value out of range, bad
-JSON, an unknown field, a path trick) whose 4xx answer is checked. Every `flood_every_s` a
+the listing), GET /api/config, the landing page, a compare-with choice, a replay of an
+earlier push on another controller, or a bad request (a value out of range, bad JSON, an
+unknown field, a path trick) whose 4xx answer is checked. A fifth of the pushes are
+what-ifs (`compare_with` a random other controller). Every `flood_every_s` a
 request flood: `flood_threads` threads send small pushes as fast as they can for `flood_s`,
 and the lab's sim time over that second says whether the loop kept real time (40 threads:
 the server answers each refusal after 0.1 s, so this is what hundreds per second takes).
@@ -31,6 +33,10 @@ from typing import Any
 from controller.footsteps import StepLimits
 
 METHODS = ("proposed", "proposed-code", "krause", "instant-cp", "zmp-mpc", "fixed")
+# What-ifs: this share of the pushes also runs on another controller (`compare_with`), and
+# the user now and then replays an earlier push or picks a compare-with ahead of the pushes.
+WHATIF_PUSH_FRACTION = 0.2
+COMPARE_WITH = METHODS + ("dsp-flipped",)
 # Bad requests and the answers they must get (422: validation; 404: not ours; 405: no such
 # method on the route).
 BAD_REQUESTS: tuple[tuple[str, str, Any, tuple[int, ...]], ...] = (
@@ -57,6 +63,8 @@ def route_of(path: str) -> str:
     path = path.split("?", 1)[0]
     if path.startswith("/api/recordings/"):
         return "/api/recordings/{name}"
+    if path.startswith("/api/pushes/") and path.endswith("/replay"):
+        return "/api/pushes/{id}/replay"
     return path
 
 
@@ -210,6 +218,10 @@ class SoakUser:
         }
         if rng.random() < 0.4:
             body.update(timing="ssp", remaining_fraction=round(rng.uniform(0.1, 0.95), 2))
+        if rng.random() < WHATIF_PUSH_FRACTION:
+            # A what-if: the push on another controller too, in the lab's worker process.
+            body["compare_with"] = rng.choice(COMPARE_WITH)
+            self.log.actions["whatif_push"] += 1
         self.log.pushes_sent += 1
         status, _ = client.json("POST", "/api/push", body)
         if status == 202:
@@ -233,6 +245,8 @@ class SoakUser:
             ("config", 0.5),
             ("landing", 0.3),
             ("bad_request", 2.0),
+            ("compare_with", 0.5),
+            ("replay", 0.7),
         ]
         name = rng.choices([c[0] for c in choices], weights=[c[1] for c in choices])[0]
         self.log.actions[name] += 1
@@ -282,12 +296,29 @@ class SoakUser:
             client.request("GET", "/api/config")
         elif name == "landing":
             client.request("GET", "/")
+        elif name == "compare_with":
+            # Chosen ahead of the pushes: the worker keeps that controller's history level.
+            config({"compare_with": rng.choice(COMPARE_WITH + ("none", "none"))})()
+        elif name == "replay":
+            self._replay(client)
         else:
             method, path, body, expected = rng.choice(BAD_REQUESTS)
             status, _, _ = client.request(method, path, body)
             self.log.bad_requests += 1
             if status not in expected:
                 self.log.bad_request_surprises.append(f"{method} {path} {body!r} -> {status}")
+
+    def _replay(self, client: ApiClient) -> None:
+        """Re-run one of this episode's pushes on another controller (the live robot walks on)."""
+        status, state = client.json("GET", "/api/state")
+        ok = status == 200 and isinstance(state, dict)
+        # The state lists earlier episodes' pushes too; a replay takes this episode's only.
+        pushes = [p for p in state["pushes"] if p.get("episode") == state["episode"]] if ok else []
+        if not pushes:
+            return
+        push_id = self.rng.choice(pushes)["id"]
+        body = {"compare_with": self.rng.choice(COMPARE_WITH)}
+        client.request("POST", f"/api/pushes/{push_id}/replay", body)
 
     def _download(self, client: ApiClient) -> None:
         status, listing = client.json("GET", "/api/recordings")

@@ -64,6 +64,7 @@ class PushRecord:
         )
         return {
             "id": self.id,
+            "episode": self.episode,  # a replay takes a push of the current episode only
             **self.push.to_dict(),
             "source": self.source,
             "timing": self.timing,
