@@ -320,3 +320,33 @@ def test_paper_mode_runs_fig4a_as_pushlab_run_does_with_the_scaler_off_ghost(lab
     assert push["start_s"] == reports["on"]["push"]["start_s"]
     # The DSP the scaler shortened (the paper: 0.14 s) against the nominal without it.
     assert push["min_dsp_s"] < 0.2 and ghost.outcome["min_dsp_s"] == pytest.approx(0.3)
+
+
+@pytest.mark.slow
+def test_paper_mode_runs_fig3a_as_pushlab_run_does(lab, tmp_path):
+    """Paper mode's Fig. 3(a) is `pushlab run --scenario paper-fig3a` bit for bit (no ghost
+    unless one is asked for: the paper shows the proposed method alone)."""
+    from app.lab.commands import PaperCommand
+
+    out = tmp_path / "fig3a.json"
+    cmd = [sys.executable, "-m", "app.cli", "run", "--scenario", "paper-fig3a"]
+    proc = subprocess.run(
+        [*cmd, "--json", str(out)], cwd=ROOT, capture_output=True, text=True, timeout=300
+    )
+    assert proc.returncode == 0, proc.stderr  # survived
+    report = json.loads(out.read_text())
+    t = lab.submit(PaperCommand("3a"))
+    assert t.wait(10) and t.error is None
+    state = lab.state()
+    assert state["paper"] == "3a" and state["whatif"]["current"] is None
+    assert state["episode_settings"]["scenario"] == "paper-fig3a"
+    _step(lab, (report["timing"]["ticks"] - lab.session.ticks) * lab.session.sim.dt_s)
+    assert lab.session.ticks == report["timing"]["ticks"]
+    import hashlib
+
+    live = lab.session.sim.data.qpos.tobytes() + lab.session.sim.data.qvel.tobytes()
+    assert hashlib.sha256(live).hexdigest() == report["final_state_sha256"]
+    assert lab.session.steps_report() == report["steps"]
+    push = next(p for p in lab.state()["pushes"] if p["source"] == "paper")
+    assert push["start_s"] == report["push"]["start_s"] and push["force_n"] == 225.0
+    assert push["outcome"] == "recovered"
