@@ -73,6 +73,8 @@ class Sim:
         self._update_contacts()
         self.pushes = []
         self._active_pushes: tuple[int, ...] = ()
+        self._pushed_bodies: tuple[int, ...] = ()  # rows of xfrc_applied the pushes wrote
+        self._push_varies = False  # an active push changes every tick (half-sine, off-CoM)
         self.data.xfrc_applied[:] = 0.0
         self.fall_reason = None
         self.fell_at_s = None
@@ -98,12 +100,62 @@ class Sim:
             self._active_pushes = (-1,)
         return dropped
 
+    def body_id(self, name: str) -> int:
+        return int(self.model.body(name).id)
+
     def push_force(self, t_s: float) -> np.ndarray:
+        """The sum of the forces of the pushes acting at `t_s` [N], world frame, any body."""
         force = np.zeros(3)
         for push in self.pushes:
             if push.active(t_s):
-                force += push.force_vector()
+                force += push.force_at(t_s)
         return force
+
+    def push_point(self, push: Push) -> np.ndarray:
+        """Where `push` acts now, in world coordinates [m]: its body's CoM plus its offset
+        turned by the body's orientation (as of the last step's kinematics)."""
+        b = self.body_id(push.body)
+        point = self.data.xipos[b].copy()
+        if not push.at_com:
+            point += self.data.xmat[b].reshape(3, 3) @ np.asarray(push.point_m)
+        return point
+
+    def active_push(self, t_s: float) -> Push | None:
+        """The newest push acting at `t_s` (the one the lab and the recorder draw)."""
+        for push in reversed(self.pushes):
+            if push.active(t_s):
+                return push
+        return None
+
+    def _write_push_wrenches(self, t_s: float, active: tuple[int, ...]) -> None:
+        """Set xfrc_applied of every pushed body to the sum of its active pushes.
+
+        xfrc_applied is a force and torque at the body's CoM in world coordinates: a push off
+        the CoM at world point p gives the force plus the torque (p − CoM) × force there,
+        which is what mj_applyFT of the force at p would give (tests/test_push_forms.py).
+        """
+        data = self.data
+        pushes = [self.pushes[i] for i in active]
+        self._push_varies = any(p.varies for p in pushes)
+        if self._push_varies:
+            # The lever arm of this tick: xmat/xipos still hold the pose before the last step.
+            mujoco.mj_kinematics(self.model, data)
+        for b in self._pushed_bodies:
+            data.xfrc_applied[b] = 0.0
+        by_body: dict[int, list[Push]] = {}
+        for p in pushes:
+            by_body.setdefault(self.body_id(p.body), []).append(p)
+        for b, group in by_body.items():
+            force, torque = np.zeros(3), np.zeros(3)
+            for p in group:
+                f = p.force_at(t_s)
+                force += f
+                if not p.at_com:
+                    lever = data.xmat[b].reshape(3, 3) @ np.asarray(p.point_m)
+                    torque += np.cross(lever, f)
+            data.xfrc_applied[b, :3] = force
+            data.xfrc_applied[b, 3:] = torque
+        self._pushed_bodies = tuple(by_body)
 
     # -- stepping ----------------------------------------------------------------------------
     def step(self, torque: np.ndarray) -> None:
@@ -112,12 +164,13 @@ class Sim:
         self.data.ctrl[:] = torque
         if self.pushes:
             # xfrc_applied acts at the body's CoM, in world coordinates: the paper's push.
-            # Written only when the sum of active pushes changes (pushes last ~400 ticks).
+            # Written only when the set of active pushes changes (pushes last ~400 ticks),
+            # or every tick while one varies (a half-sine, a point off the CoM).
             t = float(self.data.time)
             active = tuple(i for i, p in enumerate(self.pushes) if p.start_s <= t < p.end_s)
-            if active != self._active_pushes:
+            if active != self._active_pushes or self._push_varies:
                 self._active_pushes = active
-                self.data.xfrc_applied[self.pelvis_id, :3] = self.push_force(t)
+                self._write_push_wrenches(t, active)
         mujoco.mj_step(self.model, self.data)
         self._update_contacts()
         if self.fall_reason is None:
