@@ -1,0 +1,200 @@
+"""Pushes beyond the paper's: on any body, at a point off its CoM, as a half-sine or as an
+impulse given in Δv; checked against MuJoCo itself (mj_applyFT, the CoM velocity it reports),
+and the paper's default push unchanged bit for bit."""
+
+from __future__ import annotations
+
+import copy
+import json
+import math
+import subprocess
+import sys
+
+import mujoco
+import numpy as np
+import pytest
+
+from app.core.pushes import IMPULSE_DURATION_S, MAX_FORCE_N, Push, PushError, direction_deg_of_xy
+from app.core.robot_bodies import robot_body_names, robot_mass_kg
+from app.core.session import Session, SessionConfig
+from app.core.sim import Sim
+from tests.helpers import ROOT
+
+TICKS = 40
+
+
+def _robot_com_velocity(model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
+    """Linear velocity of the whole robot's CoM now [m/s], from MuJoCo (the pelvis subtree),
+    on a copy: after mj_step the data's velocities-derived fields are one step old."""
+    d = copy.copy(data)
+    mujoco.mj_forward(model, d)
+    mujoco.mj_subtreeVel(model, d)
+    return d.subtree_linvel[model.body("pelvis").id].copy()
+
+
+def _floor_force_on_robot(model: mujoco.MjModel, data: mujoco.MjData, floor: int) -> np.ndarray:
+    """The floor's force on the robot [N], world frame, over the contacts of the last step."""
+    total = np.zeros(3)
+    f6 = np.zeros(6)
+    for i in range(data.ncon):
+        con = data.contact[i]
+        mujoco.mj_contactForce(model, data, i, f6)
+        # The contact force acts from geom1 on geom2 along the frame's first row (normal).
+        f = con.frame.reshape(3, 3).T @ f6[:3]
+        total += f if con.geom2 != floor else -f
+    return total
+
+
+def test_robot_mass_and_bodies_come_from_the_model():
+    sim = Sim()
+    assert robot_mass_kg() == pytest.approx(mujoco.mj_getTotalmass(sim.model))
+    assert robot_mass_kg() == pytest.approx(95.62, abs=0.01)
+    assert "torso" in robot_body_names() and "world" not in robot_body_names()
+    assert Push(100, 90, 0, body="chest").body == "torso"
+
+
+def test_an_off_centre_push_is_mj_applyft_at_that_point():
+    """Our push at a point of the torso vs. an independent mj_applyFT of the same force at
+    the same body point, tick by tick (the lever arm turns with the body): same motion; and
+    the same force at the CoM moves the robot differently (the torque about the CoM)."""
+    point = (0.12, -0.15, 0.2)
+    push = Push(400.0, 30.0, 0.0, 0.2, body="torso", point_m=point)
+    ours, ref, at_com = Sim(), Sim(), Sim()
+    ours.add_push(push)
+    at_com.add_push(Push(400.0, 30.0, 0.0, 0.2, body="torso"))
+    b = ref.model.body("torso").id
+    torque0 = None
+    zero = np.zeros(ours.model.nu)
+    for tick in range(TICKS):
+        # Independent: the point from fresh kinematics, the force through mj_applyFT (its
+        # Jacobian needs the CoM-based quantities of this pose too).
+        mujoco.mj_kinematics(ref.model, ref.data)
+        mujoco.mj_comPos(ref.model, ref.data)
+        p = ref.data.xipos[b] + ref.data.xmat[b].reshape(3, 3) @ np.array(point)
+        ref.data.qfrc_applied[:] = 0.0
+        mujoco.mj_applyFT(
+            ref.model, ref.data, push.force_vector(), np.zeros(3), p, b, ref.data.qfrc_applied
+        )
+        ref.step(zero)
+        ours.step(zero)
+        at_com.step(zero)
+        if tick == 0:
+            torque0 = ours.data.xfrc_applied[b, 3:].copy()
+    np.testing.assert_allclose(ours.data.qvel, ref.data.qvel, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(ours.data.qpos, ref.data.qpos, rtol=1e-9, atol=1e-12)
+    # The torque about the CoM is there, r × F with |r| ~ 0.28 m: ~100 N m.
+    assert torque0 is not None and np.linalg.norm(torque0) > 50.0
+    # Same force at the CoM: the same CoM acceleration, a different rotation.
+    w_ours, w_com = ours.data.qvel[3:6], at_com.data.qvel[3:6]
+    assert np.linalg.norm(w_ours - w_com) > 0.1 * max(np.linalg.norm(w_com), 1e-3)
+
+
+def test_a_half_sine_delivers_two_over_pi_of_its_box():
+    sim = Sim()
+    push = Push(600.0, 90.0, 0.0, 0.1, body="torso", profile="half-sine")
+    sim.add_push(push)
+    delivered = 0.0
+    b = sim.model.body("torso").id
+    for _ in range(int(round(0.12 / sim.dt_s))):
+        sim.step(np.zeros(sim.model.nu))
+        delivered += sim.data.xfrc_applied[b, 0] * sim.dt_s
+    assert push.impulse_ns == pytest.approx(2.0 / math.pi * 60.0)
+    assert delivered == pytest.approx(push.impulse_ns, rel=1e-4)
+
+
+@pytest.mark.parametrize(("body", "direction_deg"), [("pelvis", 90.0), ("torso", 0.0)])
+def test_a_delta_v_push_gives_the_robot_mass_times_delta_v(body, direction_deg):
+    """Standing (the standing controller holds it), an impulse of Δv = 0.3 m/s: the change of
+    the robot's momentum as MuJoCo computes it (mass × CoM velocity), less what the floor
+    gave meanwhile (its contact forces), is mass × Δv along the push over its 50 ms."""
+    session = Session(SessionConfig(scenario="stand"))
+    for _ in range(400):  # settle 0.2 s
+        session.tick()
+    sim = session.sim
+    m = robot_mass_kg()
+    v0 = _robot_com_velocity(sim.model, sim.data)
+    push = Push.from_delta_v(0.3, direction_deg, session.time_s + sim.dt_s / 2, body=body)
+    assert push.duration_s == IMPULSE_DURATION_S
+    assert push.impulse_ns == pytest.approx(m * 0.3)
+    assert push.delta_v_mps == pytest.approx(0.3)
+    session.add_push(push)
+    floor_impulse = np.zeros(3)
+    ticks = 0
+    while session.time_s < push.end_s:
+        session.tick()
+        ticks += 1
+        floor_impulse += _floor_force_on_robot(sim.model, sim.data, sim.floor_geom) * sim.dt_s
+    assert ticks == 101  # the half-tick start: 100 pushed ticks after the first
+    u = push.force_vector() / push.force_n
+    dv_along = float((_robot_com_velocity(sim.model, sim.data) - v0) @ u)
+    delivered_ns = m * dv_along - float(floor_impulse @ u)
+    # Measured: 0.29999 (pelvis), 0.30000 (torso) m/s of the 0.3 m/s.
+    assert delivered_ns == pytest.approx(m * 0.3, rel=0.005)
+    # The robot's CoM itself gains less (measured 0.215 m/s pushed at the pelvis, 0.283 at
+    # the torso): the feet's friction holds it back; Δv as the field quotes it is
+    # impulse / mass.
+    assert 0.1 < dv_along < 0.3
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "fragment"),
+    [
+        ({"body": "nose"}, "body='nose' is not a body of the robot; allowed: pelvis, "),
+        ({"body": "world"}, "body='world' is not a body of the robot"),
+        ({"point_m": (0.0, 0.0, 0.9)}, "point_m z=0.9 is outside the allowed range [-0.5, 0.5] m"),
+        ({"point_m": (0.0, 0.1)}, "point_m=(0.0, 0.1) has 2 values; allowed: three"),
+        ({"point_m": "here"}, "point_m='here' is not three numbers"),
+        ({"point_m": (0.0, math.nan, 0.0)}, "point_m y=nan is outside"),
+        (
+            {"profile": "square"},
+            "profile='square' is unknown; allowed: constant, half-sine, impulse",
+        ),
+        (
+            {"profile": "impulse"},
+            "duration_s=0.2 with profile='impulse'; an impulse push lasts 0.05 s",
+        ),
+    ],
+)
+def test_bad_bodies_points_and_profiles_are_refused(kwargs, fragment):
+    with pytest.raises(PushError) as err:
+        Push(**({"force_n": 100.0, "direction_deg": 90.0, "start_s": 1.0} | kwargs))
+    assert fragment in str(err.value)
+
+
+def test_bad_delta_v_names_the_range():
+    top = MAX_FORCE_N * IMPULSE_DURATION_S / robot_mass_kg()
+    with pytest.raises(PushError) as err:
+        Push.from_delta_v(2.0, 90.0, 1.0)
+    assert f"delta_v_mps=2.0 is outside the allowed range [0, {top:g}]" in str(err.value)
+    with pytest.raises(PushError, match="delta_v_mps=-0.1 is outside"):
+        Push.from_delta_v(-0.1, 90.0, 1.0)
+
+
+def test_direction_of_xy_inverts_the_paper_convention():
+    for theta in (0.0, 45.0, 90.0, 200.0, 359.0):
+        x, y, _ = Push(1.0, theta, 0.0).force_vector()
+        assert direction_deg_of_xy(x, y) == pytest.approx(theta)
+    with pytest.raises(PushError, match="has no angle"):
+        direction_deg_of_xy(0.0, 0.0)
+
+
+# `pushlab run --scenario paper-fig3a` before issue 18 (commit f67bbe8): the final state and
+# the pushed step. The default push (pelvis, at its CoM, constant) must reproduce them.
+FIG3A_FINAL_STATE_SHA256 = "f4ca02ceff41ab1e54f3b93a8cf7347cf27184295ed11d8abc9bb5ad7b595b1d"
+
+
+@pytest.mark.slow
+def test_the_default_push_leaves_fig3a_bit_for_bit(tmp_path):
+    out = tmp_path / "fig3a.json"
+    subprocess.run(
+        [sys.executable, "-m", "app.cli", "run", "--scenario", "paper-fig3a", "--json", str(out)],
+        cwd=ROOT,
+        check=True,
+        capture_output=True,
+    )
+    result = json.loads(out.read_text())
+    assert result["final_state_sha256"] == FIG3A_FINAL_STATE_SHA256
+    assert result["push"]["body"] == "pelvis" and result["push"]["profile"] == "constant"
+    assert result["push"]["point_m"] == [0.0, 0.0, 0.0]
+    assert result["push"]["impulse_ns"] == pytest.approx(45.0)
+    assert result["push"]["delta_v_mps"] == pytest.approx(45.0 / robot_mass_kg())
