@@ -21,7 +21,8 @@ from app.batch.trials import (
     run_trial,
     run_trial_full,
 )
-from app.core.pushes import PAPER_PUSH_DURATION_S
+from app.core.pushes import PAPER_PUSH_DURATION_S, PushForm
+from app.core.robot_bodies import robot_mass_kg
 from app.core.session import SessionConfig
 
 PUSH_DURATION_S = PAPER_PUSH_DURATION_S
@@ -45,6 +46,16 @@ class CompareJob:
     vy_mps: float = 0.0
     yaw_rate_radps: float = 0.0
     overrides: tuple[tuple[str, Any], ...] = ()  # --set (app/core/overrides.py)
+    form: PushForm = PushForm()  # --push-body / --push-point / --push-profile
+
+    @property
+    def duration_s(self) -> float:
+        return self.form.duration_s(PUSH_DURATION_S)
+
+    @property
+    def ns_per_n(self) -> float:
+        """Impulse [N s] per N of force (the duration; 2/π of it for a half-sine)."""
+        return self.duration_s * self.form.impulse_per_ns
 
     def base(self) -> SessionConfig:
         return SessionConfig(
@@ -60,7 +71,12 @@ class CompareJob:
 
     def trial(self, force_n: float) -> SweepTrial:
         push = PushTrial(
-            self.base(), self.direction_deg, self.remaining_fraction, force_n, PUSH_DURATION_S
+            self.base(),
+            self.direction_deg,
+            self.remaining_fraction,
+            force_n,
+            self.duration_s,
+            self.form,
         )
         return SweepTrial(push, SURVIVE_AFTER_S)
 
@@ -83,18 +99,24 @@ def run_compare(
         )
     finally:
         engine.close()
-    return [(job, searches[job].bisection(PUSH_DURATION_S)) for job in jobs]
+    return [(job, searches[job].bisection(job.duration_s)) for job in jobs]
 
 
 def format_table(rows: list[tuple[CompareJob, Bisection]]) -> str:
+    """Endured and first-failed push per method, as impulse [N s] and Δv = impulse / mass."""
+    m = robot_mass_kg()
     lines = [
-        f"{'method':<14}{'DSP scaler':>11}{'endured [N s]':>15}{'fell at [N s]':>15}{'trials':>8}",
+        f"{'method':<14}{'DSP scaler':>11}{'endured [N s]':>15}{'Δv [m/s]':>10}"
+        f"{'fell at [N s]':>15}{'Δv [m/s]':>10}{'trials':>8}",
     ]
     for job, b in sorted(rows, key=lambda r: -r[1].survived_n):
-        failed = f"{b.failed_n * PUSH_DURATION_S:.1f}" if b.failed_n is not None else "-"
+        k = job.ns_per_n
+        failed = "-" if b.failed_n is None else f"{b.failed_n * k:.1f}"
+        failed_dv = "-" if b.failed_n is None else f"{b.failed_n * k / m:.3f}"
         lines.append(
             f"{job.method:<14}{'on' if job.dsp_scaler else 'off':>11}"
-            f"{b.survived_n * PUSH_DURATION_S:>15.1f}{failed:>15}{len(b.trials):>8}"
+            f"{b.survived_n * k:>15.1f}{b.survived_n * k / m:>10.3f}{failed:>15}{failed_dv:>10}"
+            f"{len(b.trials):>8}"
         )
     lines.append(f"paper's ordering: {PAPER_ORDER}")
     lines.append(

@@ -46,6 +46,17 @@ def format_table(result: SweepResult) -> str:
             f"{a['case']:<10} {a['variant']:<28} {a['area_ns2']:>18.1f}  {flags}"
             + (cap if a["at_cap_directions"] else "")
         )
+    # The endured push per direction in both of the field's units: impulse and Δv.
+    form = result.config.push_form
+    lines.append(f"endured per direction ({form.label()}): θ [deg] impulse [N s] / Δv [m/s]")
+    keys = sorted({(d["case"], d["variant"]) for d in result.directions})
+    for case, variant in keys:
+        cells = [
+            f"{d['direction_deg']:g}: {d['impulse_ns']:.1f}/{d['delta_v_mps']:.2f}"
+            for d in result.directions
+            if d["case"] == case and d["variant"] == variant
+        ]
+        lines.append(f"  {case:<10} {variant:<28} " + "  ".join(cells))
     for c in result.comparisons:
         pct = "n/a (zero area)" if c["percent_larger"] is None else f"{c['percent_larger']:+.1f} %"
         lines.append(f"{c['case']}: {c['a']} vs {c['b']}: {pct}")

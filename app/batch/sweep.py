@@ -41,7 +41,8 @@ from app.batch.trials import (
     run_trial,
     run_trial_full,
 )
-from app.core.pushes import MAX_FORCE_N, PAPER_PUSH_DURATION_S
+from app.core.pushes import MAX_FORCE_N, PAPER_PUSH_DURATION_S, PushForm
+from app.core.robot_bodies import robot_mass_kg
 from app.core.session import T_DSP_RANGE_S, SessionConfig
 from controller.methods import method_names
 
@@ -108,8 +109,15 @@ class SweepConfig:
     survive_after_s: float = SURVIVE_AFTER_S
     # controller settings changed for every trial (`--set`, app/core/overrides.py)
     overrides: tuple[tuple[str, Any], ...] = ()
+    # where the pushes land and their profile (--push-body/--push-point/--push-profile)
+    push_form: PushForm = PushForm()
 
     def __post_init__(self) -> None:
+        if self.push_form.duration_s(self.push_duration_s) != self.push_duration_s:
+            raise SweepError(
+                f"push_duration_s={self.push_duration_s} with an impulse profile; allowed: "
+                f"{self.push_form.duration_s(self.push_duration_s):g} s"
+            )
         valid = method_names()
         for m in self.methods:
             if m not in valid:
@@ -140,12 +148,17 @@ class SweepConfig:
             variant.base()  # a bad override is refused before any trial runs
 
     @property
+    def ns_per_n(self) -> float:
+        """Impulse [N s] of a push per N of its force (its duration; 2/π of it, half-sine)."""
+        return self.push_duration_s * self.push_form.impulse_per_ns
+
+    @property
     def max_impulse_ns(self) -> float:
-        return self.max_force_n * self.push_duration_s
+        return self.max_force_n * self.ns_per_n
 
     @property
     def resolution_n(self) -> float:
-        return self.resolution_ns / self.push_duration_s
+        return self.resolution_ns / self.ns_per_n
 
     def directions_deg(self) -> tuple[float, ...]:
         return tuple(360.0 * k / self.n_directions for k in range(self.n_directions))
@@ -205,6 +218,7 @@ def _trial(cfg: SweepConfig, cell: Cell, force_n: float) -> SweepTrial:
         cell.remaining_fraction,
         force_n,
         cfg.push_duration_s,
+        cfg.push_form,
     )
     return SweepTrial(push, cfg.survive_after_s)
 
@@ -283,6 +297,7 @@ def _assemble(
     known: dict[str, TrialOutcome],
 ) -> SweepResult:
     labels = {v: v.label(cfg) for v in cfg.variants()}
+    mass_kg = robot_mass_kg()
     episodes: list[dict[str, Any]] = []
     by_cell: dict[Cell, list[tuple[float, bool]]] = {c: [] for c in cells}
     order = {c: i for i, c in enumerate(cells)}
@@ -299,7 +314,8 @@ def _assemble(
                 "remaining_fraction": cell.remaining_fraction,
                 "direction_deg": cell.direction_deg,
                 "force_n": force,
-                "impulse_ns": force * cfg.push_duration_s,
+                "impulse_ns": force * cfg.ns_per_n,
+                "delta_v_mps": force * cfg.ns_per_n / mass_kg,
                 "survived": out.survived,
                 "fell_at_s": out.fell_at_s,
             }
@@ -317,12 +333,16 @@ def _assemble(
                 "case": case_label(cell.remaining_fraction),
                 "direction_deg": cell.direction_deg,
                 "force_n": answer,
-                "impulse_ns": answer * cfg.push_duration_s,
+                "impulse_ns": answer * cfg.ns_per_n,
+                # Δv = impulse / the robot's mass: the field's unit (IHMC's tests)
+                "delta_v_mps": answer * cfg.ns_per_n / mass_kg,
+                "push_body": cfg.push_form.body,
+                "push_profile": cfg.push_form.profile,
                 "at_cap": answer >= cfg.max_force_n,
                 "non_monotonic": bool(fell_below),
                 "fell_below_answer_n": fell_below,
                 # Largest survived push weaker than every fall seen: the cautious reading.
-                "monotone_impulse_ns": safe * cfg.push_duration_s,
+                "monotone_impulse_ns": safe * cfg.ns_per_n,
             }
         )
     areas, comparisons = _areas(cfg, labels, directions)

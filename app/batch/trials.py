@@ -26,7 +26,7 @@ from pathlib import Path
 
 from app.batch.fork_at_push import EpisodeOutput, run_forked, run_full
 from app.core.episode import EpisodeConfig, run_episode
-from app.core.pushes import PAPER_PUSH_DURATION_S, Push
+from app.core.pushes import PAPER_PUSH_DURATION_S, PushForm
 from app.core.session import SessionConfig, paper_push_start_s
 
 log = logging.getLogger(__name__)
@@ -34,20 +34,32 @@ log = logging.getLogger(__name__)
 SURVIVE_AFTER_S = 3.0
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, repr=False)
 class PushTrial:
     """One push on the in-place walk (or, for a 'walk' base, on walking from its velocity
-    command): direction θ [deg], force [N], fraction of step 4's SSP left."""
+    command): direction θ [deg], force [N], fraction of step 4's SSP left; `form`: body,
+    point and profile (the paper's pelvis push by default)."""
 
     base: SessionConfig
     direction_deg: float
     remaining_fraction: float
     force_n: float
     duration_s: float = PAPER_PUSH_DURATION_S
+    form: PushForm = PushForm()
+
+    def __repr__(self) -> str:
+        # The sweep's cache keys are hashes of this text: the paper's push keeps the text
+        # (and so the keys of every cache) it had before pushes had a form.
+        text = (
+            f"PushTrial(base={self.base!r}, direction_deg={self.direction_deg!r}, "
+            f"remaining_fraction={self.remaining_fraction!r}, force_n={self.force_n!r}, "
+            f"duration_s={self.duration_s!r}"
+        )
+        return text + ("" if self.form.is_paper else f", form={self.form!r}") + ")"
 
     def session(self) -> SessionConfig:
         start = paper_push_start_s(self.base, self.remaining_fraction)
-        push = Push(self.force_n, self.direction_deg, start, self.duration_s)
+        push = self.form.push(self.force_n, self.direction_deg, start, self.duration_s)
         # Step 4's planned timing is the same walking in place and from a velocity command.
         scenario = "walk" if self.base.scenario == "walk" else "walk-in-place"
         return dataclasses.replace(self.base, scenario=scenario, pushes=(push,))

@@ -13,7 +13,16 @@ from collections.abc import Callable
 from typing import Any
 
 from app.core.overrides import SECTIONS
-from app.core.pushes import PAPER_PUSH_DURATION_S, Push, PushError
+from app.core.pushes import (
+    DEFAULT_PUSH_BODY,
+    IMPULSE_DURATION_S,
+    PAPER_PUSH_DURATION_S,
+    PUSH_PROFILES,
+    Push,
+    PushError,
+    PushForm,
+)
+from app.core.robot_bodies import BODY_ALIASES
 from app.core.session import SessionConfig
 from controller.methods import method_names
 
@@ -113,9 +122,56 @@ def add_walk_args(p: argparse.ArgumentParser, defaults: type) -> None:
     )
 
 
+def point_xyz(text: str) -> tuple[float, float, float]:
+    """`x,y,z` [m]: a push point, offset from the body's CoM in the body's frame axes."""
+    parts = [v.strip() for v in text.split(",")]
+    try:
+        xyz = tuple(float(v) for v in parts)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not x,y,z in metres") from None
+    if len(xyz) != 3:
+        raise argparse.ArgumentTypeError(f"{text!r} has {len(xyz)} values; allowed: x,y,z [m]")
+    return (xyz[0], xyz[1], xyz[2])
+
+
+def add_push_form_args(g: argparse._ArgumentGroup | argparse.ArgumentParser) -> None:
+    """--push-body / --push-point / --push-profile (run, compare, sweep); checked by PushForm."""
+    aliases = ", ".join(f"{a} = {b}" for a, b in BODY_ALIASES.items())
+    g.add_argument(
+        "--push-body",
+        default=DEFAULT_PUSH_BODY,
+        help=f"body the push lands on: any body of the model ({aliases}; default "
+        f"{DEFAULT_PUSH_BODY}, the paper's)",
+    )
+    g.add_argument(
+        "--push-point",
+        type=point_xyz,
+        default=(0.0, 0.0, 0.0),
+        metavar="X,Y,Z",
+        help="point of the push: offset from the body's CoM in the body's frame [m] "
+        "(default 0,0,0: the CoM)",
+    )
+    g.add_argument(
+        "--push-profile",
+        choices=PUSH_PROFILES,
+        default="constant",
+        help="constant (the paper's), half-sine (force = the peak) or impulse (a Δv as "
+        f"mass x Δv / {IMPULSE_DURATION_S:g} s for {IMPULSE_DURATION_S:g} s)",
+    )
+
+
+def push_form_from(args: argparse.Namespace) -> PushForm:
+    return PushForm(args.push_body, args.push_point, args.push_profile)
+
+
 def add_push_args(p: argparse.ArgumentParser) -> None:
-    g = p.add_argument_group("push on the pelvis (paper convention: 90 deg pushes toward +x)")
-    g.add_argument("--push-force", type=float, help="force [N]")
+    g = p.add_argument_group("push (paper convention: 90 deg pushes toward +x)")
+    g.add_argument("--push-force", type=float, help="force [N] (a half-sine's peak)")
+    g.add_argument(
+        "--push-dv",
+        type=float,
+        help="with --push-profile impulse: the velocity change Δv = impulse / mass [m/s]",
+    )
     g.add_argument(
         "--push-direction", type=float, default=PUSH_DIRECTION_DEG, help="direction θ [deg]"
     )
@@ -123,16 +179,34 @@ def add_push_args(p: argparse.ArgumentParser) -> None:
     g.add_argument(
         "--push-duration", type=float, default=PAPER_PUSH_DURATION_S, help="duration [s]"
     )
+    add_push_form_args(g)
 
 
 def push_from(args: argparse.Namespace) -> Push | None:
-    if args.push_force is None:
-        return None
+    form = push_form_from(args)
+    if form.profile == "impulse":
+        if args.push_force is not None or args.push_dv is None:
+            raise PushError("--push-profile impulse takes --push-dv [m/s], not --push-force")
+    elif args.push_dv is not None:
+        raise PushError(f"--push-dv needs --push-profile impulse, not {form.profile!r}")
+    if args.push_force is None and args.push_dv is None:
+        return None  # the scenario's pushes (`reform_pushes` gives them this form)
     if args.push_start is None:
-        raise PushError("--push-start is required with --push-force")
-    return Push(
-        force_n=args.push_force,
-        direction_deg=args.push_direction,
-        start_s=args.push_start,
-        duration_s=args.push_duration,
-    )
+        raise PushError("--push-start is required with --push-force / --push-dv")
+    if args.push_dv is not None:
+        return Push.from_delta_v(
+            args.push_dv, args.push_direction, args.push_start, form.body, form.point_m
+        )
+    return form.push(args.push_force, args.push_direction, args.push_start, args.push_duration)
+
+
+def reform_pushes(pushes: tuple[Push, ...], form: PushForm) -> tuple[Push, ...]:
+    """A scenario's pushes (the paper's) moved to `form`'s body, point and profile: `pushlab
+    run --scenario paper-fig3a --push-body torso` is Fig. 3(a)'s push at the torso."""
+    if form.is_paper:
+        return pushes
+    if not pushes:
+        raise PushError("--push-body/--push-point/--push-profile need a push: --push-force")
+    if form.profile == "impulse":
+        raise PushError("--push-profile impulse needs --push-dv [m/s] and --push-start")
+    return tuple(form.push(p.force_n, p.direction_deg, p.start_s, p.duration_s) for p in pushes)

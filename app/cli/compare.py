@@ -10,7 +10,14 @@ from typing import Any
 from app.batch.bisection import CAP_N
 from app.batch.compare import PUSH_DURATION_S, CompareJob, format_table, run_compare
 from app.batch.sweep import SweepConfig
-from app.cli.args import add_episode_dsp_args, add_set_argument, add_walk_args, default_of
+from app.cli.args import (
+    add_episode_dsp_args,
+    add_push_form_args,
+    add_set_argument,
+    add_walk_args,
+    default_of,
+    push_form_from,
+)
 from app.core.overrides import parse_overrides
 from controller.footsteps import StepLimits
 from controller.methods import method_names, method_spec
@@ -33,6 +40,8 @@ def cmd_compare(args: argparse.Namespace) -> int:
     if not (0.0 < args.resolution_ns <= 50.0):
         raise ValueError(f"--resolution-ns={args.resolution_ns} is outside (0, 50] N s")
     overrides = parse_overrides(args.overrides)
+    form = push_form_from(args)
+    ns_per_n = form.duration_s(PUSH_DURATION_S) * form.impulse_per_ns
     jobs = [
         CompareJob(
             method=m,
@@ -41,20 +50,21 @@ def cmd_compare(args: argparse.Namespace) -> int:
             direction_deg=args.direction,
             remaining_fraction=args.remaining,
             max_force_n=args.max_force_n,
-            resolution_n=args.resolution_ns / PUSH_DURATION_S,
+            resolution_n=args.resolution_ns / ns_per_n,
             scenario=args.scenario,
             vx_mps=args.vx,
             vy_mps=args.vy,
             yaw_rate_radps=args.yaw_rate,
             overrides=overrides,
+            form=form,
         )
         for m in methods
     ]
     workers = max(1, min(args.workers or (os.cpu_count() or 1), len(jobs)))
     rows = run_compare(jobs, workers, fork=not args.no_fork)
     print(
-        f"largest endurable impulse, push toward θ = {args.direction:g} deg for "
-        f"{PUSH_DURATION_S} s at {args.remaining:.0%} of step 4's SSP left"
+        f"largest endurable impulse, {form.label()} toward θ = {args.direction:g} deg for "
+        f"{form.duration_s(PUSH_DURATION_S)} s at {args.remaining:.0%} of step 4's SSP left"
         + (
             f", walking at vx {args.vx:g}, vy {args.vy:g} m/s, yaw rate {args.yaw_rate:g} rad/s"
             if args.scenario == "walk"
@@ -98,5 +108,6 @@ def add_compare_parser(sub: Any) -> None:
         help="simulate every trial from t = 0 instead of forking it from the shared pre-push "
         "history (same results, ~3x slower)",
     )
+    add_push_form_args(p)
     add_set_argument(p)
     p.set_defaults(func=cmd_compare)

@@ -14,7 +14,9 @@ from app.cli.args import (
     add_set_argument,
     add_walk_args,
     default_of,
+    push_form_from,
     push_from,
+    reform_pushes,
 )
 from app.core.episode import EpisodeConfig, run_episode
 from app.core.overrides import parse_overrides
@@ -34,7 +36,11 @@ def cmd_run(args: argparse.Namespace) -> int:
         overrides=parse_overrides(args.overrides),
     )
     push = push_from(args)
-    pushes = (push,) if push is not None else scenario_pushes(args.scenario, session)
+    pushes = (
+        (push,)
+        if push is not None
+        else reform_pushes(scenario_pushes(args.scenario, session), push_form_from(args))
+    )
     session = dataclasses.replace(session, pushes=pushes)
     config = EpisodeConfig(session=session, duration_s=args.duration, rrd_path=args.rrd)
     result = run_episode(config)

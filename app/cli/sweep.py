@@ -14,7 +14,15 @@ from app.batch.engines import ENGINES, EngineError, make_engine
 from app.batch.report import format_table, write_outputs
 from app.batch.sweep import SweepConfig, SweepError, max_trials, run_sweep
 from app.batch.trials import TrialCache, TrialOutcome
-from app.cli.args import add_set_argument, comma_list, default_of, method_name, on_off
+from app.cli.args import (
+    add_push_form_args,
+    add_set_argument,
+    comma_list,
+    default_of,
+    method_name,
+    on_off,
+    push_form_from,
+)
 from app.core.overrides import OverrideError, parse_overrides
 from app.core.pushes import PushError
 from app.core.session import ScenarioError
@@ -85,11 +93,13 @@ def add_sweep_parser(subparsers: Any) -> None:
         help="simulate every trial from t = 0 instead of forking it from the shared pre-push "
         "history (same results, ~3x slower)",
     )
+    add_push_form_args(p)
     add_set_argument(p)
     p.set_defaults(func=cmd_sweep)
 
 
 def config_from_args(args: argparse.Namespace) -> SweepConfig:
+    form = push_form_from(args)
     return SweepConfig(
         methods=tuple(args.methods),
         remaining_fractions=tuple(args.remaining),
@@ -101,6 +111,8 @@ def config_from_args(args: argparse.Namespace) -> SweepConfig:
         check_fractions=tuple(args.checks),
         survive_after_s=args.survive_s,
         overrides=parse_overrides(args.overrides),
+        push_form=form,
+        push_duration_s=form.duration_s(default_of(SweepConfig, "push_duration_s")),
     )
 
 

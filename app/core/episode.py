@@ -80,15 +80,18 @@ def _record(recorder: Any, session: Session, tick: int) -> None:
     recorder.log_tick(session.telemetry)
     for push in sim.pushes:
         if push.start_s <= t < push.start_s + sim.dt_s:
+            recorder.log_event(t, "push_start", push.describe())
+        elif push.end_s <= t < push.end_s + sim.dt_s:
             recorder.log_event(
                 t,
-                "push_start",
-                f"{push.force_n:g} N at {push.direction_deg:g} deg for {push.duration_s:g} s",
+                "push_end",
+                f"{push.impulse_ns:g} N s (Δv {push.delta_v_mps:.3f} m/s) delivered to the "
+                f"{push.body}",
             )
-        elif push.end_s <= t < push.end_s + sim.dt_s:
-            recorder.log_event(t, "push_end", f"{push.impulse_ns:g} N s delivered")
-    if tick % 10 == 0 and any(p.active(t) for p in sim.pushes):
-        recorder.log_push(t, sim.push_force(t), sim.pelvis_position())
+    if tick % 10 == 0:
+        active = sim.active_push(t)
+        if active is not None:  # the arrow ends where the newest push acts
+            recorder.log_push(t, sim.push_force(t), sim.push_point(active))
 
 
 def _duration(config: EpisodeConfig, session: Session) -> float:

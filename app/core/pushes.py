@@ -223,3 +223,46 @@ class Push:
             "point_m": list(self.point_m),
             "profile": self.profile,
         }
+
+
+@dataclass(frozen=True)
+class PushForm:
+    """Where a push lands and how it runs in time, apart from its size, direction and timing:
+    what a batch of pushes (a sweep, a compare) shares. The default is the paper's push."""
+
+    body: str = DEFAULT_PUSH_BODY
+    point_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    profile: str = "constant"
+
+    def __post_init__(self) -> None:
+        p = Push(0.0, 0.0, 0.0, self.duration_s(PAPER_PUSH_DURATION_S), *self.fields())
+        object.__setattr__(self, "body", p.body)
+        object.__setattr__(self, "point_m", p.point_m)
+
+    def fields(self) -> tuple[str, tuple[float, float, float], str]:
+        return self.body, self.point_m, self.profile
+
+    @property
+    def is_paper(self) -> bool:
+        return self == PushForm()
+
+    def duration_s(self, default_s: float) -> float:
+        """The push's duration: an impulse push always lasts IMPULSE_DURATION_S."""
+        return IMPULSE_DURATION_S if self.profile == "impulse" else default_s
+
+    @property
+    def impulse_per_ns(self) -> float:
+        """Impulse [N s] per N of force per s of duration: 2/π for a half-sine, else 1."""
+        return 2.0 / math.pi if self.profile == "half-sine" else 1.0
+
+    def push(self, force_n: float, direction_deg: float, start_s: float, duration_s: float) -> Push:
+        return Push(force_n, direction_deg, start_s, self.duration_s(duration_s), *self.fields())
+
+    def label(self) -> str:
+        where = self.body
+        if self.point_m != (0.0, 0.0, 0.0):
+            where += " at (" + ", ".join(f"{v:g}" for v in self.point_m) + ") m from its CoM"
+        return f"{self.profile} push on the {where}"
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"body": self.body, "point_m": list(self.point_m), "profile": self.profile}

@@ -29,7 +29,13 @@ from fastapi.staticfiles import StaticFiles
 from pydantic import BaseModel, ConfigDict, Field, StrictBool, field_validator
 
 from app.core.overrides import SECTIONS, settable_fields
-from app.core.pushes import MAX_DURATION_S, MAX_FORCE_N, PushError
+from app.core.pushes import (
+    DEFAULT_PUSH_BODY,
+    IMPULSE_DURATION_S,
+    MAX_DURATION_S,
+    MAX_FORCE_N,
+    PushError,
+)
 from app.core.session import T_DSP_RANGE_S
 from app.lab.assets import STATIC_DIR
 from app.lab.commands import (
@@ -106,11 +112,25 @@ def _compare(value: str | CompareWithRequest | None) -> CompareWith | None:
 
 
 class PushRequest(BaseModel):
-    """A push on the pelvis; direction θ as in the paper: force = F (sin θ, −cos θ, 0)."""
+    """A push, on the pelvis at its CoM unless `body`/`point_m` say otherwise; direction θ as
+    in the paper: force = F (sin θ, −cos θ, 0). profile 'impulse' takes `delta_v_mps`
+    (mass × Δv over 0.05 s) instead of `force_n` and `duration_s`."""
 
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
-    force_n: float = Field(ge=0.0, le=MAX_FORCE_N, description="force [N]")
+    force_n: float | None = Field(
+        None, ge=0.0, le=MAX_FORCE_N, description="force [N] (a half-sine's peak)"
+    )
+    delta_v_mps: float | None = Field(
+        None, description="profile 'impulse': velocity change Δv = impulse / mass [m/s]"
+    )
+    body: str = Field(
+        DEFAULT_PUSH_BODY, description="any body of the robot's model; 'chest' is the torso"
+    )
+    point_m: tuple[float, float, float] = Field(
+        (0.0, 0.0, 0.0), description="offset from the body's CoM in the body's frame [m]"
+    )
+    profile: str = Field("constant", description="constant | half-sine | impulse")
     direction_deg: float = Field(
         90.0, ge=-360.0, le=720.0, description="θ [deg]; 90 pushes toward +x, 270 toward −x"
     )
@@ -292,14 +312,30 @@ def create_app(lab: Lab, viser_url: str | None = None, static_dir: Path = STATIC
     @app.post("/api/push", status_code=202)
     def post_push(req: PushRequest) -> dict[str, Any]:
         """Queue a push; answers once the loop has scheduled it (with its start time)."""
+        if req.force_n is None and req.profile != "impulse":
+            raise HTTPException(
+                status_code=422,
+                detail=f"force_n is required with profile={req.profile!r} (delta_v_mps with "
+                "profile 'impulse')",
+            )
         cmd = PushCommand(
-            req.force_n,
+            0.0 if req.force_n is None else req.force_n,
             req.direction_deg,
             req.duration_s,
             req.timing,
             req.remaining_fraction,
             _compare(req.compare_with),
+            body=req.body,
+            point_m=req.point_m,
+            profile=req.profile,
+            delta_v_mps=req.delta_v_mps,
         )
+        if req.profile == "impulse" and "duration_s" in req.model_fields_set:
+            raise HTTPException(
+                status_code=422,
+                detail=f"duration_s with profile 'impulse': an impulse push lasts "
+                f"{IMPULSE_DURATION_S:g} s; give delta_v_mps",
+            )
         return _wait(_submit(lab, cmd))
 
     @app.post("/api/pushes/{push_id}/replay", status_code=202)

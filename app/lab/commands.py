@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from typing import Any, Literal
 
 from app.core.overrides import parse_overrides
-from app.core.pushes import PAPER_PUSH_DURATION_S, Push
+from app.core.pushes import DEFAULT_PUSH_BODY, PAPER_PUSH_DURATION_S, Push, PushError
 from app.core.session import T_DSP_RANGE_S, SessionConfig
 from app.lab.config import LabConfig
 from controller.footsteps import StepLimits
@@ -163,8 +163,10 @@ PAPER_FIGURES = {"3a": "paper-fig3a", "4a": "paper-fig4a"}
 
 @dataclass(frozen=True)
 class PushCommand:
-    """A push on the pelvis. timing 'now' starts it at the next tick; 'ssp' starts it when
-    `remaining_fraction` of the next single support (the current one if still ahead) is left."""
+    """A push (on the pelvis at its CoM by default: the paper's). timing 'now' starts it at
+    the next tick; 'ssp' starts it when `remaining_fraction` of the next single support (the
+    current one if still ahead) is left. `body`, `point_m`, `profile` as `Push` takes them;
+    profile 'impulse' takes `delta_v_mps` instead of a force and duration."""
 
     force_n: float
     direction_deg: float
@@ -172,9 +174,35 @@ class PushCommand:
     timing: Literal["now", "ssp"] = "now"
     remaining_fraction: float = 0.7
     compare_with: CompareWith | None = None  # a what-if: the same push on this controller too
+    body: str = DEFAULT_PUSH_BODY
+    point_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    profile: str = "constant"
+    delta_v_mps: float | None = None
+
+    def push(self, start_s: float) -> Push:
+        """The push this command asks for, starting at `start_s` (raises PushError)."""
+        if self.profile == "impulse":
+            if self.delta_v_mps is None:
+                raise PushError("profile='impulse' needs delta_v_mps [m/s] (not force_n)")
+            return Push.from_delta_v(
+                self.delta_v_mps, self.direction_deg, start_s, self.body, self.point_m
+            )
+        if self.delta_v_mps is not None:
+            raise PushError(
+                f"delta_v_mps={self.delta_v_mps} needs profile='impulse', not {self.profile!r}"
+            )
+        return Push(
+            self.force_n,
+            self.direction_deg,
+            start_s,
+            self.duration_s,
+            self.body,
+            self.point_m,
+            self.profile,
+        )
 
     def validate(self) -> None:
-        Push(self.force_n, self.direction_deg, 0.0, self.duration_s)  # raises PushError
+        self.push(0.0)  # raises PushError
         if self.compare_with is not None:
             self.compare_with.validate()
         if self.timing not in ("now", "ssp"):

@@ -35,6 +35,7 @@ import numpy as np
 from app.core.episode import SETTLE_S
 from app.core.inputs import Input, PushInput, WalkInput
 from app.core.pushes import Push, PushError
+from app.core.robot_bodies import robot_mass_kg
 from app.core.session import Session, SessionConfig, scenario_pushes
 from app.lab import malloc
 from app.lab.commands import (
@@ -359,8 +360,9 @@ class Lab:
         recorder = self._recording.recorder
         if recorder is not None and self.session.sim.pushes:
             force = self.session.sim.push_force(tel.time_s)
-            if np.any(force != 0.0):
-                recorder.log_push(tel.time_s, force, self.session.sim.pelvis_position())
+            active = self.session.sim.active_push(tel.time_s)
+            if np.any(force != 0.0) and active is not None:
+                recorder.log_push(tel.time_s, force, self.session.sim.push_point(active))
         k = tel.step_index
         if k != self._last_step_index:
             if self._last_step_index >= 0:
@@ -506,7 +508,7 @@ class Lab:
         start = t
         if cmd.timing == "ssp":
             start = self._ssp_time(t, cmd.remaining_fraction)
-        push = Push(cmd.force_n, cmd.direction_deg, start, cmd.duration_s)
+        push = cmd.push(start)
         # A live episode can last hours: the sim only keeps the pushes still to act (it sums
         # them every tick), the lab counts the rest.
         session.sim.forget_finished_pushes()
@@ -527,11 +529,7 @@ class Lab:
         self._pushes.append(rec)
         rec.episode, rec.tick = self._episode, session.ticks
         rec.state_sha = state_sha(session.sim.data)
-        self._event(
-            "push",
-            f"push {rec.id}: {push.force_n:g} N at {push.direction_deg:g} deg for "
-            f"{push.duration_s:g} s from t={start:.3f} s ({push.impulse_ns:g} N s)",
-        )
+        self._event("push", f"push {rec.id}: {push.describe()} from t={start:.3f} s")
         self._log_input(PushInput(session.ticks, push, rec.id))
         if cmd.compare_with is not None:
             self._ghost_jobs.append({"rec": rec, "compare": cmd.compare_with, "kind": "what-if"})
@@ -622,11 +620,12 @@ class Lab:
                 f"{self._episode}); its pushes: {ids or 'none yet'}"
             )
         p = rec.push
-        push = Push(
-            p.force_n if cmd.force_n is None else cmd.force_n,
-            p.direction_deg if cmd.direction_deg is None else cmd.direction_deg,
-            p.start_s,
-            p.duration_s if cmd.duration_s is None else cmd.duration_s,
+        # The same body, point and profile; replace() validates the new values again.
+        push = dataclasses.replace(
+            p,
+            force_n=p.force_n if cmd.force_n is None else cmd.force_n,
+            direction_deg=p.direction_deg if cmd.direction_deg is None else cmd.direction_deg,
+            duration_s=p.duration_s if cmd.duration_s is None else cmd.duration_s,
         )
         ghost = self._start_ghost(rec, cmd.compare_with, "replay", push)
         return {"ghost": ghost.to_dict()}
@@ -866,6 +865,8 @@ class Lab:
         t = session.time_s
         force = sim.push_force(t)
         active = bool(np.any(force != 0.0))
+        acting = sim.active_push(t)
+        push_point = self._push_point(t)
         contacts = sim.foot_contacts()
         support = support_polygon_xy(model, data, contacts)
         pelvis = sim.pelvis_position()
@@ -924,6 +925,10 @@ class Lab:
             ),
             "push_active": active,
             "push_force_xyz": [float(v) for v in force],
+            # where the acting push lands (world [m]) and on which body; None between pushes
+            "push_point_xyz": None if acting is None else [float(v) for v in push_point],
+            "push_body": None if acting is None else acting.body,
+            "robot_mass_kg": robot_mass_kg(),
             "last_push": last_push,
             # The newest LabConfig.pushes_listed pushes, so the state stays the same size
             # however many an episode holds; the counts cover the rest.
@@ -955,11 +960,20 @@ class Lab:
             markers=markers(tel, self._planned_landing),
             support_xy=support,
             push_force=force.copy() if active else None,
-            push_point=data.xipos[sim.pelvis_id].copy(),
+            push_point=push_point,
             pelvis=pelvis,
             info=info,
             ghost=ghost_frame,
         )
+
+    def _push_point(self, t_s: float) -> np.ndarray:
+        """Where the arrow ends: the acting push's point, else the pelvis CoM (the preview's
+        anchor)."""
+        sim = self.session.sim
+        active = sim.active_push(t_s)
+        if active is None:
+            return sim.data.xipos[sim.pelvis_id].copy()
+        return sim.push_point(active)
 
     def state(self) -> dict[str, Any]:
         """GET /api/state: the last snapshot's info, plus whether the loop thread is alive."""

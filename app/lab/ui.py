@@ -36,10 +36,12 @@ from app.lab.commands import (
     StepCommand,
     WalkCommand,
 )
+from app.lab.drag_push import DragPush
 from app.lab.loop import Lab
 from app.lab.scene import closed_loop_segments, robot_geom_batches, unit_mesh
 from app.lab.snapshot import LabSnapshot
 from app.lab.ui_paper import PaperUi
+from app.lab.ui_push_form import PushFormUi
 from app.lab.ui_whatif import WhatIfUi
 from controller.footsteps import StepLimits
 from controller.methods import method_names, method_spec
@@ -100,6 +102,15 @@ class LabUi:
         self._geoms = robot_geom_batches(lab.session.sim.model)
         self.whatif = WhatIfUi(self.server, lab, self._geoms, self._submit, self._set_md)
         self.paper = PaperUi(self.server, lab, self._submit, self._set_md, self.whatif)
+        self.push_form = PushFormUi(self.server)
+        self.drag = DragPush(
+            self.server,
+            lab.session.sim.model,
+            self._geoms,
+            self._submit,
+            self._set_md,
+            lambda: float(self.duration.value),
+        )
         self._build_scene()
         self._build_gui()
 
@@ -220,6 +231,7 @@ class LabUi:
                 f"/convention/label_{deg}", f"push θ={deg}°", position=(tip[0], tip[1], tip[2])
             )
         self.whatif.build_scene()
+        self.drag.build_scene(self.robot)
 
     def _draw(self, snap: LabSnapshot) -> None:
         poses = self._geoms.poses(snap.geom_xpos, snap.geom_xmat)
@@ -259,6 +271,7 @@ class LabUi:
                 self.arrow.visible = False
             self._draw_preview(snap)
             self.whatif.draw(snap)
+        self.drag.draw(snap)
 
     def _draw_preview(self, snap: LabSnapshot) -> None:
         d = push_direction_xy(float(self.direction.value))
@@ -316,12 +329,19 @@ class LabUi:
             self.remaining = gui.add_slider(
                 "SSP remaining (fraction)", 0.05, 1.0, 0.05, PushCommand.remaining_fraction
             )
+            self.push_form.build()
             self.whatif.build_controls()
             self.impulse = gui.add_markdown("")
             self.push_button = gui.add_button("Push", color="red")
             self.last_push = gui.add_markdown("Last push: none yet")
+            self.drag.build_controls()
             self.whatif.build_results()
-        for h in (self.force, self.duration):
+        for h in (
+            self.force,
+            self.duration,
+            self.push_form.profile,
+            self.push_form.delta_v,
+        ):
             h.on_update(lambda e: self._update_impulse())
         self._update_impulse()
         self.push_button.on_click(lambda e: self._on_push())
@@ -446,11 +466,16 @@ class LabUi:
 
     # -- callbacks (viser's thread pool: only build and submit commands) ---------------------
     def _update_impulse(self) -> None:
-        j = float(self.force.value) * float(self.duration.value)
-        self._set_md(self.impulse, f"Impulse: **{j:.1f} N s**")
+        text = self.push_form.impulse_text(float(self.force.value), float(self.duration.value))
+        self._set_md(self.impulse, text)
 
     def _on_push(self) -> None:
         timing: Literal["now", "ssp"] = "now" if self.timing.value == TIMING_OPTIONS[0] else "ssp"
+        try:
+            form = self.push_form.fields()
+        except PushError as exc:
+            self._set_md(self.gui_message, f"**Refused:** {exc}")
+            return
         self._submit(
             PushCommand(
                 force_n=float(self.force.value),
@@ -459,6 +484,7 @@ class LabUi:
                 timing=timing,
                 remaining_fraction=float(self.remaining.value),
                 compare_with=self.whatif.compare_with(),
+                **form,
             )
         )
 
@@ -640,9 +666,15 @@ def _push_text(p: dict[str, Any] | None) -> str:
     if p is None:
         return "Last push: none yet"
     latency = "" if p["latency_ms"] is None else f", force in sim {p['latency_ms']:.0f} ms after"
+    where = p["body"] + (
+        ""
+        if not any(p["point_m"])
+        else " at (" + ", ".join(f"{v:+.2f}" for v in p["point_m"]) + ")"
+    )
     return (
-        f"Last push #{p['id']}: {p['force_n']:g} N at {p['direction_deg']:g}° for "
-        f"{p['duration_s']:g} s ({p['impulse_ns']:.1f} N s), t = {p['start_s']:.2f} s — "
+        f"Last push #{p['id']} ({p['source']}): {p['force_n']:.0f} N {p['profile']} at "
+        f"{p['direction_deg']:.0f}° on the {where} for {p['duration_s']:g} s "
+        f"({p['impulse_ns']:.1f} N s, Δv {p['delta_v_mps']:.3f} m/s), t = {p['start_s']:.2f} s — "
         f"**{p['outcome']}**; steps until CP recovered {p['steps_taken']}, max CP error "
         f"{100 * p['max_cp_error_m']:.1f} cm, largest step shift "
         f"{100 * p['max_step_shift_m']:.1f} cm{latency}"
