@@ -1,0 +1,183 @@
+"""Drag-push in a real browser (Playwright, headless Chromium): press on the robot's torso,
+drag, release; the push lands on the torso at the grabbed point, toward the drag, and shows
+in /api/state, in Last push and (while dragging) as the green arrow. A second browser's drag
+while the first holds is ignored; the first one's push is the only one sent."""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+import urllib.request
+
+import numpy as np
+import pytest
+
+from app.core.pushes import direction_deg_of_xy
+from app.lab.drag_push import DRAG_MAX_FORCE_N, DRAG_N_PER_M
+from tests.helpers import wait_for
+from tests.test_browser import (  # noqa: F401 — fixtures shared with the UI tests
+    SCREENSHOT_DIR,
+    browser_context,
+    chromium,
+    get_json,
+    lab_stack,
+)
+
+pytestmark = pytest.mark.slow
+
+
+def _put(url: str, body: dict) -> dict:
+    req = urllib.request.Request(
+        url,
+        data=json.dumps(body).encode(),
+        method="PUT",
+        headers={"content-type": "application/json"},
+    )
+    with urllib.request.urlopen(req, timeout=10) as resp:
+        return json.loads(resp.read())
+
+
+def _camera(ui, n_clients: int):
+    clients = wait_for(
+        lambda: (
+            list(ui.server.get_clients().values())[:n_clients]
+            if len(ui.server.get_clients()) >= n_clients
+            else None
+        ),
+        30,
+    )
+    cams = []
+    for c in clients:
+        wait_for(lambda c=c: c.camera.update_timestamp > 0.0, 30)
+        cams.append(c.camera)
+    return cams
+
+
+def _project(cam, p_world: np.ndarray) -> tuple[float, float, float]:
+    """Pixel (u, v) and depth of a world point in the client's camera (OpenCV convention:
+    P_world = R p_cam + t; +z forward, +y down; fov vertical)."""
+    w, x, y, z = cam.wxyz
+    r = np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+    pc = r.T @ (np.asarray(p_world) - np.asarray(cam.position))
+    f = 0.5 * cam.image_height / math.tan(0.5 * cam.fov)
+    return (
+        0.5 * cam.image_width + f * pc[0] / pc[2],
+        0.5 * cam.image_height + f * pc[1] / pc[2],
+        pc[2],
+    )
+
+
+def _torso_point(lab) -> np.ndarray:
+    """The centre of the torso's largest geom, as the last snapshot drew it."""
+    model = lab.session.sim.model
+    b = model.body("torso").id
+    geoms = [g for g in range(model.ngeom) if model.geom_bodyid[g] == b]
+    g = max(geoms, key=lambda g: float(np.prod(model.geom_size[g][:2])))
+    return np.array(lab.snapshot.geom_xpos[g])
+
+
+def _expected_direction(cam, grab: np.ndarray, target: np.ndarray) -> float:
+    """θ of the drag viser reports for a pointer moved from `grab`'s pixel to `target`'s: the
+    pointer ray meets the camera-facing plane through the grabbed point; its horizontal part."""
+    c = np.asarray(cam.position)
+    fwd = np.asarray(cam.look_at) - c
+    fwd /= np.linalg.norm(fwd)
+    ray = target - c
+    end = c + ray * float((grab - c) @ fwd) / float(ray @ fwd)
+    return direction_deg_of_xy(*(end - grab)[:2])
+
+
+def _angle_deg(a: float, b: float) -> float:
+    return abs((a - b + 180.0) % 360.0 - 180.0)
+
+
+def _drag(page, start: tuple[float, float], end: tuple[float, float], hold=None) -> None:
+    page.mouse.move(*start)
+    page.mouse.down()
+    for k in range(1, 11):
+        s = k / 10
+        page.mouse.move(start[0] + s * (end[0] - start[0]), start[1] + s * (end[1] - start[1]))
+        time.sleep(0.08)
+    if hold is not None:
+        hold()
+    page.mouse.up()
+
+
+def test_a_drag_on_the_torso_pushes_the_torso_toward_the_drag(lab_stack, browser_context):  # noqa: F811
+    lab, ui, api = lab_stack["lab"], lab_stack["ui"], lab_stack["api"]
+    page = browser_context.new_page()
+    other = browser_context.new_page()
+    for p in (page, other):
+        p.goto(lab_stack["viser"])
+        p.wait_for_selector("canvas", timeout=30000)
+    wait_for(lambda: get_json(api + "/api/state")["step_index"] >= 0, 60)
+    # Paused, so the robot holds still under the pointer; a push then waits for play (or a
+    # step): it is scheduled, never acting while paused.
+    _put(api + "/api/config", {"playing": False})
+    ui.follow.value = False
+    time.sleep(1.0)
+    cam, cam_other = _camera(ui, 2)
+    box = page.locator("canvas").first.bounding_box()
+    assert box is not None
+    grab = _torso_point(lab)
+    u0, v0, depth = _project(cam, grab)
+    assert depth > 0 and 0 < u0 < cam.image_width and 0 < v0 < cam.image_height
+    # Drag 0.5 m across the view (horizontal, perpendicular to the camera's heading).
+    heading = (np.asarray(cam.look_at) - np.asarray(cam.position))[:2]
+    side = np.array([heading[1], -heading[0], 0.0]) / np.linalg.norm(heading)
+    target = grab + 0.5 * side
+    u1, v1, _ = _project(cam, target)
+    expected = _expected_direction(cam, grab, target)
+    start_px = (
+        box["x"] + u0 * box["width"] / cam.image_width,
+        box["y"] + v0 * box["height"] / cam.image_height,
+    )
+    end_px = (
+        box["x"] + u1 * box["width"] / cam.image_width,
+        box["y"] + v1 * box["height"] / cam.image_height,
+    )
+    before = get_json(api + "/api/state")["pushes_total"]
+
+    def hold() -> None:
+        # While the first browser holds its drag: the green arrow is drawn (for everyone),
+        # and the second browser's drag on the robot is ignored.
+        wait_for(lambda: ui.drag.arrow.visible, 10)
+        time.sleep(0.6)
+        SCREENSHOT_DIR.mkdir(parents=True, exist_ok=True)
+        page.screenshot(path=str(SCREENSHOT_DIR / "drag_push.png"))
+        other.screenshot(path=str(SCREENSHOT_DIR / "drag_push_other_browser.png"))
+        ou, ov, _ = _project(cam_other, _torso_point(lab))
+        obox = other.locator("canvas").first.bounding_box()
+        _drag(other, (obox["x"] + ou, obox["y"] + ov), (obox["x"] + ou - 150, obox["y"] + ov))
+        time.sleep(0.5)
+
+    _drag(page, start_px, end_px, hold)
+    state = wait_for(lambda: (s := get_json(api + "/api/state"))["pushes_total"] > before and s, 20)
+    push = state["last_push"]
+    assert push["source"] == "drag" and push["body"] == "torso"
+    assert state["pushes_total"] == before + 1  # the other browser's drag sent nothing
+    assert _angle_deg(push["direction_deg"], expected) < 10.0, (push, expected)
+    # About 0.5 m of drag at 500 N/m (the drag plane makes it a little longer or shorter).
+    assert 0.6 * 0.5 * DRAG_N_PER_M < push["force_n"] <= DRAG_MAX_FORCE_N
+    # The grabbed point: on the torso, off its CoM.
+    assert 0.0 < np.linalg.norm(push["point_m"]) < 0.5
+    # Paused: simulated time stands still, so the push waits (it starts at the next tick).
+    time.sleep(1.0)
+    still = get_json(api + "/api/state")
+    assert still["time_s"] == state["time_s"] and still["last_push"]["outcome"] == "scheduled"
+    # Play: the push acts, at the torso.
+    _put(api + "/api/config", {"playing": True})
+    acting = wait_for(lambda: (s := get_json(api + "/api/state"))["push_active"] and s, 20)
+    assert acting["push_body"] == "torso"
+    f = np.array(acting["push_force_xyz"][:2])
+    assert _angle_deg(direction_deg_of_xy(*f), expected) < 10.0
+    page.screenshot(path=str(SCREENSHOT_DIR / "drag_push_acting.png"))
+    page.close()
+    other.close()
