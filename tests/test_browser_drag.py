@@ -26,6 +26,9 @@ from tests.test_browser import (  # noqa: F401 — fixtures shared with the UI t
 
 pytestmark = pytest.mark.slow
 
+CAMERA_POSITION = (1.6, -2.0, 1.5)
+CAMERA_LOOK_AT = (0.0, 0.0, 0.9)
+
 
 def _put(url: str, body: dict) -> dict:
     req = urllib.request.Request(
@@ -38,20 +41,29 @@ def _put(url: str, body: dict) -> dict:
         return json.loads(resp.read())
 
 
-def _camera(ui, n_clients: int):
-    clients = wait_for(
+def _open_with_camera(context, ui, url: str, known: set[int]):
+    """A new page and its viser client, its camera put where the test projects from (the lab's
+    initial view, set from the server so each page's camera is known, not assumed)."""
+    page = context.new_page()
+    page.goto(url)
+    page.wait_for_selector("canvas", timeout=30000)
+    client = wait_for(
+        lambda: next((c for i, c in ui.server.get_clients().items() if i not in known), None), 30
+    )
+    known.add(client.client_id)
+    wait_for(lambda: client.camera.update_timestamp > 0.0, 30)
+    stamp = client.camera.update_timestamp
+    client.camera.position = CAMERA_POSITION
+    client.camera.look_at = CAMERA_LOOK_AT
+    # The browser answers with its new camera: from then on its pixels are ours to project.
+    wait_for(
         lambda: (
-            list(ui.server.get_clients().values())[:n_clients]
-            if len(ui.server.get_clients()) >= n_clients
-            else None
+            client.camera.update_timestamp > stamp
+            and np.allclose(client.camera.position, CAMERA_POSITION, atol=1e-3)
         ),
         30,
     )
-    cams = []
-    for c in clients:
-        wait_for(lambda c=c: c.camera.update_timestamp > 0.0, 30)
-        cams.append(c.camera)
-    return cams
+    return page, client
 
 
 def _project(cam, p_world: np.ndarray) -> tuple[float, float, float]:
@@ -112,18 +124,16 @@ def _drag(page, start: tuple[float, float], end: tuple[float, float], hold=None)
 
 def test_a_drag_on_the_torso_pushes_the_torso_toward_the_drag(lab_stack, browser_context):  # noqa: F811
     lab, ui, api = lab_stack["lab"], lab_stack["ui"], lab_stack["api"]
-    page = browser_context.new_page()
-    other = browser_context.new_page()
-    for p in (page, other):
-        p.goto(lab_stack["viser"])
-        p.wait_for_selector("canvas", timeout=30000)
     wait_for(lambda: get_json(api + "/api/state")["step_index"] >= 0, 60)
     # Paused, so the robot holds still under the pointer; a push then waits for play (or a
     # step): it is scheduled, never acting while paused.
     _put(api + "/api/config", {"playing": False})
     ui.follow.value = False
+    known: set[int] = set(ui.server.get_clients())
+    page, client = _open_with_camera(browser_context, ui, lab_stack["viser"], known)
+    other, client_other = _open_with_camera(browser_context, ui, lab_stack["viser"], known)
+    cam, cam_other = client.camera, client_other.camera
     time.sleep(1.0)
-    cam, cam_other = _camera(ui, 2)
     box = page.locator("canvas").first.bounding_box()
     assert box is not None
     grab = _torso_point(lab)
@@ -162,6 +172,7 @@ def test_a_drag_on_the_torso_pushes_the_torso_toward_the_drag(lab_stack, browser
     state = wait_for(lambda: (s := get_json(api + "/api/state"))["pushes_total"] > before and s, 20)
     push = state["last_push"]
     assert push["source"] == "drag" and push["body"] == "torso"
+    assert ui.drag.last_client_id == client.client_id  # the first browser's drag
     assert state["pushes_total"] == before + 1  # the other browser's drag sent nothing
     assert _angle_deg(push["direction_deg"], expected) < 10.0, (push, expected)
     # About 0.5 m of drag at 500 N/m (the drag plane makes it a little longer or shorter).

@@ -119,6 +119,7 @@ class DragPush:
         self._drag: _Drag | None = None
         self._snap: LabSnapshot | None = None
         self.sent = 0  # pushes sent by drags (for tests and the status)
+        self.last_client_id: int | None = None  # whose drag sent the last one
 
     # -- building ----------------------------------------------------------------------------
     def build_controls(self) -> None:
@@ -200,6 +201,7 @@ class DragPush:
             )
             self._submit(cmd, source="drag")
             self.sent += 1
+            self.last_client_id = drag.client_id
         except PushError as exc:  # a point off the body's range: said, never raised
             self._set_md(self.status, f"**Drag refused:** {exc}")
 
