@@ -190,5 +190,19 @@ def test_a_drag_on_the_torso_pushes_the_torso_toward_the_drag(lab_stack, browser
     f = np.array(acting["push_force_xyz"][:2])
     assert _angle_deg(direction_deg_of_xy(*f), expected) < 10.0
     page.screenshot(path=str(SCREENSHOT_DIR / "drag_push_acting.png"))
+
+    # "While held": back-to-back 0.1 s pushes on the torso for as long as the button is held
+    # (simulated time runs: the lab plays).
+    ui.drag.mode.value = "while held"
+    wait_for(lambda: get_json(api + "/api/state")["last_push"]["outcome"] != "acting", 20)
+    before = get_json(api + "/api/state")["pushes_total"]
+    u0, v0, _ = _project(cam, _torso_point(lab))
+    start_px = (box["x"] + u0, box["y"] + v0)
+    _drag(page, start_px, (start_px[0] + 60, start_px[1]), hold=lambda: time.sleep(1.5))
+    state = get_json(api + "/api/state")
+    held = [p for p in state["pushes"] if p["id"] > before]
+    assert len(held) >= 3, held  # ~1.5 s held at RTF ~1: ~10 slices, at least a few
+    assert all(p["source"] == "drag" and p["body"] == "torso" for p in held)
+    assert all(p["duration_s"] == pytest.approx(0.1) for p in held)
     page.close()
     other.close()

@@ -198,3 +198,33 @@ def test_the_default_push_leaves_fig3a_bit_for_bit(tmp_path):
     assert result["push"]["point_m"] == [0.0, 0.0, 0.0]
     assert result["push"]["impulse_ns"] == pytest.approx(45.0)
     assert result["push"]["delta_v_mps"] == pytest.approx(45.0 / robot_mass_kg())
+
+
+def test_the_rrd_events_name_the_body_point_and_profile(tmp_path):
+    """`pushlab run --rrd`: the push_start / push_end events carry the push's body, point,
+    profile, impulse and Δv; the arrow is logged while it acts."""
+    from rerun.chunk import RrdReader
+
+    from app.core.episode import EpisodeConfig, run_episode
+
+    push = Push(300.0, 0.0, 0.5, 0.1, body="chest", point_m=(0.1, 0.0, 0.2), profile="half-sine")
+    path = tmp_path / "torso.rrd"
+    run_episode(
+        EpisodeConfig(
+            SessionConfig(scenario="stand", pushes=(push,)), duration_s=1.0, rrd_path=path
+        )
+    )
+    texts = [
+        t
+        for chunk in RrdReader(path).stream()
+        if chunk.entity_path == "/events"
+        for row in chunk.to_record_batch().column("TextLog:text").to_pylist()
+        for t in row
+    ]
+    start = next(t for t in texts if t.startswith("[push_start]"))
+    assert "300 N half-sine at 0 deg for 0.1 s on torso at (+0.100, +0.000, +0.200) m" in start
+    assert f"Δv {push.delta_v_mps:.3f} m/s" in start
+    end = next(t for t in texts if t.startswith("[push_end]"))
+    assert f"{push.impulse_ns:g} N s" in end and "to the torso" in end
+    entities = {chunk.entity_path for chunk in RrdReader(path).stream()}
+    assert "/world/push" in entities
