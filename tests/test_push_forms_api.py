@@ -41,6 +41,11 @@ def test_a_torso_push_and_an_impulse_through_the_api(server):  # noqa: F811
     code, state = call(base, "GET", "/api/state")
     assert state["last_push"]["profile"] == "impulse"
     assert state["robot_mass_kg"] == pytest.approx(robot_mass_kg())
+    code, config = call(base, "GET", "/api/config")
+    assert "torso" in config["push"]["bodies"] and config["push"]["body_aliases"] == {
+        "chest": "torso"
+    }
+    assert config["push"]["profiles"] == ["constant", "half-sine", "impulse"]
 
 
 @pytest.mark.parametrize(

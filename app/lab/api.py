@@ -34,8 +34,12 @@ from app.core.pushes import (
     IMPULSE_DURATION_S,
     MAX_DURATION_S,
     MAX_FORCE_N,
+    MAX_POINT_OFFSET_M,
+    PUSH_PROFILES,
     PushError,
+    max_delta_v_mps,
 )
+from app.core.robot_bodies import BODY_ALIASES, robot_body_names, robot_mass_kg
 from app.core.session import T_DSP_RANGE_S
 from app.lab.assets import STATIC_DIR
 from app.lab.commands import (
@@ -380,6 +384,16 @@ def create_app(lab: Lab, viser_url: str | None = None, static_dir: Path = STATIC
             "methods": method_names(),
             # what PUT /api/config's overrides may set: section -> fields
             "override_fields": {sec: settable_fields(sec) for sec in SECTIONS},
+            # what POST /api/push's body / profile / delta_v_mps take
+            "push": {
+                "bodies": list(robot_body_names()),
+                "body_aliases": dict(BODY_ALIASES),
+                "profiles": list(PUSH_PROFILES),
+                "impulse_duration_s": IMPULSE_DURATION_S,
+                "max_delta_v_mps": max_delta_v_mps(),
+                "max_point_offset_m": MAX_POINT_OFFSET_M,
+                "robot_mass_kg": robot_mass_kg(),
+            },
             "limits": {
                 "max_pushes_per_s": lab.config.max_pushes_per_s,
                 "max_resets_per_s": lab.config.max_resets_per_s,
