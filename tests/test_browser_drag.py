@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from app.core.pushes import direction_deg_of_xy
+from app.lab.commands import StepCommand
 from app.lab.drag_push import DRAG_MAX_FORCE_N, DRAG_N_PER_M
 from tests.helpers import wait_for
 from tests.test_browser import (  # noqa: F401 — fixtures shared with the UI tests
@@ -106,6 +107,13 @@ def _expected_direction(cam, grab: np.ndarray, target: np.ndarray) -> float:
     return direction_deg_of_xy(*(end - grab)[:2])
 
 
+def call_post(url: str) -> dict:
+    req = urllib.request.Request(url, data=b"{}", method="POST")
+    req.add_header("content-type", "application/json")
+    with urllib.request.urlopen(req, timeout=10) as resp:
+        return json.loads(resp.read())
+
+
 def _angle_deg(a: float, b: float) -> float:
     return abs((a - b + 180.0) % 360.0 - 180.0)
 
@@ -191,18 +199,42 @@ def test_a_drag_on_the_torso_pushes_the_torso_toward_the_drag(lab_stack, browser
     assert _angle_deg(direction_deg_of_xy(*f), expected) < 10.0
     page.screenshot(path=str(SCREENSHOT_DIR / "drag_push_acting.png"))
 
-    # "While held": back-to-back 0.1 s pushes on the torso for as long as the button is held
-    # (simulated time runs: the lab plays).
+    # "While held": back-to-back 0.1 s pushes on the torso for as long as the button is held,
+    # one per 0.1 s of simulated time, so none while paused until the lab is stepped. On a
+    # fresh robot, paused (the pages catch up with the pose before the pointer goes down).
+    episode = get_json(api + "/api/state")["episode"]
+    call_post(api + "/api/reset")
+    wait_for(
+        lambda: (s := get_json(api + "/api/state"))["episode"] > episode and s["time_s"] > 1.0, 60
+    )
+    _put(api + "/api/config", {"playing": False})
     ui.drag.mode.value = "while held"
-    wait_for(lambda: get_json(api + "/api/state")["last_push"]["outcome"] != "acting", 20)
+    time.sleep(2.0)
     before = get_json(api + "/api/state")["pushes_total"]
     u0, v0, _ = _project(cam, _torso_point(lab))
     start_px = (box["x"] + u0, box["y"] + v0)
-    _drag(page, start_px, (start_px[0] + 60, start_px[1]), hold=lambda: time.sleep(1.5))
-    state = get_json(api + "/api/state")
-    held = [p for p in state["pushes"] if p["id"] > before]
-    assert len(held) >= 3, held  # ~1.5 s held at RTF ~1: ~10 slices, at least a few
-    assert all(p["source"] == "drag" and p["body"] == "torso" for p in held)
+
+    def held_pushes() -> list[dict]:
+        return [p for p in get_json(api + "/api/state")["pushes"] if p["id"] > before]
+
+    def hold_and_step() -> None:
+        first = wait_for(held_pushes, 20)
+        time.sleep(1.0)
+        assert len(held_pushes()) == len(first) == 1  # paused: time stands still, one slice
+        # Stepped 10 ms at a time, slow enough for the UI's frames to follow: the next
+        # slice is sent before the first ends and starts exactly at its end.
+        for _ in range(30):
+            lab.submit(StepCommand(ticks=20), source="test")
+            time.sleep(0.15)
+            if len(held_pushes()) >= 2:
+                break
+        wait_for(lambda: len(held_pushes()) >= 2, 30)
+
+    _drag(page, start_px, (start_px[0] + 60, start_px[1]), hold=hold_and_step)
+    held = held_pushes()
+    assert all(p["source"] == "drag" and p["body"] == "torso" for p in held), held
     assert all(p["duration_s"] == pytest.approx(0.1) for p in held)
+    # Back to back: the second starts where the first ends (to the tick).
+    assert held[1]["start_s"] == pytest.approx(held[0]["start_s"] + 0.1, abs=1e-6)
     page.close()
     other.close()

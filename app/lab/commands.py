@@ -178,6 +178,9 @@ class PushCommand:
     point_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     profile: str = "constant"
     delta_v_mps: float | None = None
+    # Back to back: start when the episode's newest push ends if that is still ahead, else
+    # now (a held drag's slices, app/lab/drag_push.py); timing 'now' only.
+    chain: bool = False
 
     def push(self, start_s: float) -> Push:
         """The push this command asks for, starting at `start_s` (raises PushError)."""
@@ -203,6 +206,8 @@ class PushCommand:
 
     def validate(self) -> None:
         self.push(0.0)  # raises PushError
+        if self.chain and self.timing != "now":
+            raise LabError(f"chain=True with timing={self.timing!r}; allowed: timing 'now'")
         if self.compare_with is not None:
             self.compare_with.validate()
         if self.timing not in ("now", "ssp"):

@@ -10,13 +10,16 @@ started), in the drag's horizontal direction, lasting the Push tab's Duration �
 
 - "on release" (default): one push when the button is released;
 - "while held": back-to-back pushes of HOLD_SLICE_S of simulated time while the button is
-  held, each with the drag's current force and direction (each one is a push in the log).
+  held, each with the drag's current force and direction (each one is a push in the log). The
+  next slice is sent once the last one is in the lab and simulated time is within
+  HOLD_LOOKAHEAD_S of its end, and the loop starts it exactly at that end (`chain`), so the
+  slices neither overlap nor leave gaps — unless simulated time outruns the 20 Hz frames
+  (a long single step), when the next one starts late.
 
 A push starts at the next tick, so nothing acts while the lab is paused unless it is stepped
-(a held drag sends its next slice only once simulated time has reached the previous one's
-end). Every browser shares the scene: one drag at a time wins (a second browser's drag is
-ignored until the first ends, and the status says who is dragging); every browser sees the
-arrow.
+(paused, a held drag has sent one slice and waits for simulated time to reach its end).
+Every browser shares the scene: one drag at a time wins (a second browser's drag is ignored
+until the first ends, and the status says who is dragging); every browser sees the arrow.
 
 viser 1.1.1 gives each batched mesh `on_drag`: "start" once the pointer has moved past a small
 threshold, "update" at ~20 Hz, "end" at release (also on cancel); the instance index frozen at
@@ -45,6 +48,7 @@ DRAG_N_PER_M = 500.0  # force per metre of horizontal drag [N/m]
 DRAG_MAX_FORCE_N = 1000.0  # the Push tab's force slider's top
 DRAG_MIN_M = 0.02  # a shorter drag sends nothing (a click that slipped)
 HOLD_SLICE_S = 0.1  # simulated time of each push while held [s]
+HOLD_LOOKAHEAD_S = 0.05  # send the next slice this long before the last one ends [s]
 DRAG_MODES = ("on release", "while held")
 
 
@@ -94,7 +98,9 @@ class _Drag:
     grab_xyz: np.ndarray  # world, live (follows the body while the robot moves)
     pointer_xyz: np.ndarray
     force: DragForce | None = None
-    slice_end_s: float = -math.inf  # while held: when the last slice sent ends (sim time)
+    # while held: pushes_total of the lab when the last slice was sent (it is in the lab
+    # once the snapshot's count has passed this); None before the first
+    sent_at_total: int | None = None
 
 
 class DragPush:
@@ -187,7 +193,7 @@ class DragPush:
             self._drag = _Drag(event.client_id, body, point, geom, grab, grab.copy())
         self._set_md(self.status, f"Browser {event.client_id} is dragging the {body}")
 
-    def _send(self, drag: _Drag, duration_s: float) -> None:
+    def _send(self, drag: _Drag, duration_s: float, chain: bool = False) -> None:
         f = drag.force
         if f is None:
             return
@@ -198,6 +204,7 @@ class DragPush:
                 duration_s=duration_s,
                 body=drag.body,
                 point_m=drag.point_m,
+                chain=chain,
             )
             self._submit(cmd, source="drag")
             self.sent += 1
@@ -231,10 +238,9 @@ class DragPush:
             d = np.array([*push_direction_xy(f.direction_deg), 0.0])
             head = tail + d * (f.force_n / DRAG_N_PER_M)
             held = self.mode.value == DRAG_MODES[1]
-            t = float(snap.info["time_s"])
-            send = held and t >= drag.slice_end_s
+            send = held and self._next_slice_due(drag, snap.info)
             if send:
-                drag.slice_end_s = t + HOLD_SLICE_S
+                drag.sent_at_total = int(snap.info["pushes_total"])
         self.arrow.points = np.array([[tail, head]])
         self.arrow.visible = True
         self._set_md(
@@ -243,4 +249,14 @@ class DragPush:
             f"θ = {f.direction_deg:.0f}°" + (" (pushing while held)" if held else ""),
         )
         if send:
-            self._send(drag, HOLD_SLICE_S)
+            self._send(drag, HOLD_SLICE_S, chain=True)
+
+    @staticmethod
+    def _next_slice_due(drag: _Drag, info: dict[str, Any]) -> bool:
+        if drag.sent_at_total is None:
+            return True
+        last = info.get("last_push")
+        if int(info["pushes_total"]) <= drag.sent_at_total or last is None:
+            return False  # the last slice is not in the lab yet
+        end_s = float(last["start_s"]) + float(last["duration_s"])
+        return float(info["time_s"]) >= end_s - HOLD_LOOKAHEAD_S

@@ -508,6 +508,8 @@ class Lab:
         start = t
         if cmd.timing == "ssp":
             start = self._ssp_time(t, cmd.remaining_fraction)
+        elif cmd.chain and self._pushes and self._pushes[-1].episode == self._episode:
+            start = max(t, self._pushes[-1].push.end_s)
         push = cmd.push(start)
         # A live episode can last hours: the sim only keeps the pushes still to act (it sums
         # them every tick), the lab counts the rest.
