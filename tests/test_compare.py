@@ -23,6 +23,7 @@ from app.batch.bisection import Bisection
 from app.batch.compare import PUSH_DURATION_S, CompareJob, format_table, run_compare
 from app.batch.trials import PushTrial, survives
 from app.cli import main
+from app.core.robot_bodies import robot_mass_kg
 from app.core.session import SessionConfig
 from tests.helpers import ROOT
 
@@ -100,11 +101,14 @@ def test_the_cli_prints_the_bisections_as_a_table_best_first(bisections) -> None
     assert "θ = 270 deg" in lines[0] and "70% of step 4's SSP left" in lines[0]
     rows = [ln.split() for ln in lines if ln.split()[:1] in (["fixed"], ["proposed"])]
     assert [r[0] for r in rows] == ["proposed", "fixed"]  # best first
-    for name, scaler, endured, fell, trials in rows:
+    for name, scaler, endured, endured_dv, fell, fell_dv, trials in rows:
         b = bisections[name]  # forked trials give the same results in any process
         assert scaler == "off"
         assert float(endured) == pytest.approx(b.survived_n * 0.2, abs=0.05)
         assert float(fell) == pytest.approx(b.failed_n * 0.2, abs=0.05)  # type: ignore[operator]
+        # Δv = impulse / the robot's mass (95.62 kg), beside each impulse
+        assert float(endured_dv) == pytest.approx(b.survived_n * 0.2 / robot_mass_kg(), abs=5e-4)
+        assert float(fell_dv) == pytest.approx(b.failed_n * 0.2 / robot_mass_kg(), abs=5e-4)  # type: ignore[operator]
         assert int(trials) == len(b.trials)
 
 
@@ -117,9 +121,9 @@ def test_format_table_sorts_by_endured_impulse_and_marks_a_push_never_failed() -
     lines = format_table(rows).splitlines()
     body = [ln.split() for ln in lines[1:4]]
     assert body == [
-        ["krause", "off", "160.0", "-", "1"],
-        ["proposed", "off", "80.0", "82.5", "7"],
-        ["fixed", "off", "55.0", "60.0", "6"],
+        ["krause", "off", "160.0", "1.673", "-", "-", "1"],
+        ["proposed", "off", "80.0", "0.837", "82.5", "0.863", "7"],
+        ["fixed", "off", "55.0", "0.575", "60.0", "0.627", "6"],
     ]
 
 
