@@ -15,12 +15,14 @@ from app.batch.report import format_table, write_outputs
 from app.batch.sweep import SweepConfig, SweepError, max_trials, run_sweep
 from app.batch.trials import TrialCache, TrialOutcome
 from app.cli.args import (
+    add_push_form_args,
     add_set_argument,
     add_wholebody_arg,
     comma_list,
     default_of,
     method_name,
     on_off,
+    push_form_from,
 )
 from app.core.overrides import OverrideError, parse_overrides
 from app.core.pushes import PushError
@@ -93,11 +95,13 @@ def add_sweep_parser(subparsers: Any) -> None:
         "history (same results, ~3x slower)",
     )
     add_wholebody_arg(p)
+    add_push_form_args(p)
     add_set_argument(p)
     p.set_defaults(func=cmd_sweep)
 
 
 def config_from_args(args: argparse.Namespace) -> SweepConfig:
+    form = push_form_from(args)
     return SweepConfig(
         methods=tuple(args.methods),
         remaining_fractions=tuple(args.remaining),
@@ -110,6 +114,8 @@ def config_from_args(args: argparse.Namespace) -> SweepConfig:
         survive_after_s=args.survive_s,
         overrides=parse_overrides(args.overrides),
         wholebody_hz=args.wholebody_hz,
+        push_form=form,
+        push_duration_s=form.duration_s(default_of(SweepConfig, "push_duration_s")),
     )
 
 
