@@ -25,6 +25,8 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from controller.jit import compiled
+
 SWING_HEIGHT_M = 0.055
 
 
@@ -143,14 +145,38 @@ def swing_pose(
     """(x, y, z [m], yaw [rad]) of the stateless trajectory, in plain floats.
 
     The 2 kHz loop's version of :func:`swing_trajectory` (same numbers, tested): no input
-    validation and no arrays, ~1.5 µs instead of ~40 µs.
+    validation and no arrays, ~1.5 µs instead of ~40 µs (compiled: :data:`swing_pose_compiled`).
     """
-    t_ssp = float(t_ssp_s)
-    t = min(max(float(t_s), 0.0), t_ssp)
+    return swing_pose_floats(
+        float(t_s),
+        float(t_ssp_s),
+        float(liftoff_xy[0]),
+        float(liftoff_xy[1]),
+        float(target_xy[0]),
+        float(target_xy[1]),
+        float(liftoff_yaw_rad),
+        float(target_yaw_rad),
+        float(height_m),
+    )
+
+
+def swing_pose_floats(
+    t_s: float,
+    t_ssp_s: float,
+    x0: float,
+    y0: float,
+    x1: float,
+    y1: float,
+    liftoff_yaw_rad: float,
+    target_yaw_rad: float,
+    height_m: float,
+) -> tuple[float, float, float, float]:
+    """:func:`swing_pose` on floats only: lift-off (x0, y0), target (x1, y1) [m] (the
+    reference of :data:`swing_pose_compiled`)."""
+    t_ssp = t_ssp_s
+    t = min(max(t_s, 0.0), t_ssp)
     u = t / t_ssp
     sxy = u * u * (3.0 - 2.0 * u)
-    x0, y0 = float(liftoff_xy[0]), float(liftoff_xy[1])
-    x1, y1 = float(target_xy[0]), float(target_xy[1])
     half = t_ssp / 2.0
     v = t / half if t < half else (t - half) / half
     sz = v * v * (3.0 - 2.0 * v)
@@ -161,3 +187,6 @@ def swing_pose(
         z,
         liftoff_yaw_rad + (target_yaw_rad - liftoff_yaw_rad) * sxy,
     )
+
+
+swing_pose_compiled = compiled(swing_pose_floats)

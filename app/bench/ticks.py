@@ -82,6 +82,82 @@ def bench_walking(seconds: float, wholebody_hz: float) -> dict[str, np.ndarray]:
     return {"tick": tick, "mpc": np.array(mpc), "stepping": np.array(stepping)}
 
 
+# The walking tick's stages (controller/walking/controller.py), each timed where the tick calls
+# it, plus the session's measurement read-out and physics step around it.
+STAGES = (
+    ("measurement read-out (Sim.measure)", "sim", "measure"),
+    ("estimate", "estimator", "update"),
+    ("balance (incl. its MPC solves)", "balance", "update"),
+    ("step adjustment (incl. stepping QP)", "adjuster", "update"),
+    ("leg targets (swing, pelvis servo, IK)", "legs", "update"),
+    ("contact feed-forward", "contact", "update"),
+    ("joint servo, whole-body tick", "servo", "track"),
+    ("joint servo, held reference", "servo", "hold"),
+    ("physics (Sim.step: mj_step + contacts)", "sim", "step"),
+)
+
+
+def _timed(owner: object, method: str, totals: dict[str, float], key: str) -> None:
+    """Replace ``owner.method`` (on the instance) by a wrapper that adds its wall time."""
+    inner = getattr(owner, method)
+    clock = time.perf_counter
+
+    def wrapper(*args: object, **kwargs: object) -> object:
+        t0 = clock()
+        out = inner(*args, **kwargs)
+        totals[key] += clock() - t0
+        return out
+
+    setattr(owner, method, wrapper)
+
+
+def bench_stages(seconds: float, wholebody_hz: float) -> tuple[dict[str, float], float]:
+    """Mean cost of each stage per 2 kHz tick [s] (its total time / ticks run), and of the
+    whole tick; walking in place after the 2 s stand, as `bench_walking`. Each timer adds
+    ~0.3 µs to the tick it sits in, so the full loop is timed untimed in `bench_walking`."""
+    from app.core.session import Session, SessionConfig
+
+    session = Session(
+        SessionConfig(scenario="walk-in-place", method="proposed", wholebody_hz=wholebody_hz)
+    )
+    while session.time_s < 2.0:
+        session.tick()
+    walker = session.walker
+    assert walker is not None
+    owners = {
+        "sim": session.sim,
+        "estimator": walker.estimator,
+        "balance": walker.balance,
+        "adjuster": walker.adjuster,
+        "legs": walker.legs,
+        "contact": walker.contact,
+        "servo": walker.servo,
+    }
+    totals = dict.fromkeys((label for label, _, _ in STAGES), 0.0)
+    for label, owner, method in STAGES:
+        _timed(owners[owner], method, totals, label)
+    n = int(seconds / session.sim.dt_s)
+    t0 = time.perf_counter()
+    for _ in range(n):
+        session.tick()
+    whole = (time.perf_counter() - t0) / n
+    return {k: v / n for k, v in totals.items()}, whole
+
+
+def _stage_lines(label: str, stages: dict[str, float], whole: float, physics: float) -> list[str]:
+    lines = [
+        f"per-stage cost per 2 kHz tick, {label} (mean; x: / bare mj_step):",
+        f"{'  stage':<44}{'[us]':>8}{'x':>7}",
+    ]
+    rest = whole
+    for name, cost in stages.items():
+        rest -= cost
+        lines.append(f"{'  ' + name:<44}{cost * 1e6:>8.2f}{cost / physics:>7.2f}")
+    lines.append(f"{'  the rest (planner, telemetry, timers)':<44}{rest * 1e6:>8.2f}{rest / physics:>7.2f}")
+    lines.append(f"{'  whole tick (timed)':<44}{whole * 1e6:>8.2f}{whole / physics:>7.2f}")
+    return lines
+
+
 def _walking_lines(label: str, run: dict[str, np.ndarray], physics: np.ndarray) -> list[str]:
     p50_walk, p99_walk = _percentiles_us(run["tick"])
     p50_mpc, p99_mpc = _percentiles_us(run["mpc"])
@@ -126,4 +202,7 @@ def run_bench(seconds: float = 2.0) -> str:
     lines += _walking_lines("everything at 2 kHz (--wholebody-hz 2000)", walking[2000.0], physics)
     speedup = walking[2000.0]["tick"].mean() / walking[default_hz]["tick"].mean()
     lines.append(f"ratio 2 kHz loop / default loop (mean tick): {speedup:.2f}")
+    for hz in (default_hz, 2000.0):
+        stages, whole = bench_stages(walk_s, hz)
+        lines += _stage_lines(f"whole-body layer at {hz:g} Hz", stages, whole, physics.mean())
     return "\n".join(lines)

@@ -7,6 +7,7 @@ import dataclasses
 import numpy as np
 
 from controller.footsteps import StepSchedule, VelocityPlanner
+from controller.jit import warm_up
 from controller.lipm import natural_frequency
 from controller.methods import BalanceMpc, MethodSpec, method_spec
 from controller.robot import Robot
@@ -50,6 +51,8 @@ class WalkingController:
     ) -> None:
         if planner is not None and planner.schedule is not schedule:
             raise ValueError("planner= must be the planner of schedule= (planner.schedule)")
+        # Compile the tick's kernels now, not inside the first ticks (or in a forked child).
+        warm_up()
         self.robot = robot
         self.config = cfg = config or WalkingConfig()
         spec = method_spec(cfg.method)

@@ -10,8 +10,10 @@ import numpy as np
 
 from controller.footsteps import Phase
 from controller.frames import yaw_toward
-from controller.ik import Rot3, Vec3, ankle_pose_for_sole_floats, leg_ik_floats, rot_z_rows
-from controller.swing import swing_pose
+from controller.assets import HIP_IN_PELVIS_M, SHANK_M, SOLE_IN_ANKLE_M, THIGH_M
+from controller.ik import Rot3, Vec3, ankle_pose_compiled, leg_ik_compiled, rot_z_rows
+from controller.jit import compiled, on_warm_up
+from controller.swing import swing_pose_compiled
 from controller.types import Measurement
 from controller.walking.balance import BalanceRef
 from controller.walking.config import WalkingConfig
@@ -28,8 +30,10 @@ class LegRefs(NamedTuple):
 
 
 def pelvis_ahead(pos: Vec3, rot: Rot3, twist: tuple[float, ...], h_s: float) -> tuple[Vec3, Rot3]:
-    """Pelvis pose h_s ahead, from its measured twist (pelvis-frame velocity)."""
-    vx, vy, vz, wx, wy, wz = [v * h_s for v in twist]
+    """Pelvis pose h_s ahead, from its measured twist (pelvis-frame velocity); the reference
+    of :data:`pelvis_ahead_compiled`."""
+    tvx, tvy, tvz, twx, twy, twz = twist
+    vx, vy, vz, wx, wy, wz = tvx * h_s, tvy * h_s, tvz * h_s, twx * h_s, twy * h_s, twz * h_s
     (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = rot
     new_pos = (
         pos[0] + r00 * vx + r01 * vy + r02 * vz,
@@ -37,11 +41,69 @@ def pelvis_ahead(pos: Vec3, rot: Rot3, twist: tuple[float, ...], h_s: float) -> 
         pos[2] + r20 * vx + r21 * vy + r22 * vz,
     )
     # rot · (I + [ω h]×): first order in ω h (h = 5 ms); exp3 would cost 10 µs for a
-    # 1e-5 difference.
-    new_rot = tuple(
-        (a + b * wz - c * wy, -a * wz + b + c * wx, a * wy - b * wx + c) for a, b, c in rot
+    # 1e-5 difference. Row by row: (a, b, c) -> (a + b wz − c wy, −a wz + b + c wx,
+    # a wy − b wx + c).
+    new_rot = (
+        (r00 + r01 * wz - r02 * wy, -r00 * wz + r01 + r02 * wx, r00 * wy - r01 * wx + r02),
+        (r10 + r11 * wz - r12 * wy, -r10 * wz + r11 + r12 * wx, r10 * wy - r11 * wx + r12),
+        (r20 + r21 * wz - r22 * wy, -r20 * wz + r21 + r22 * wx, r20 * wy - r21 * wx + r22),
     )
-    return new_pos, new_rot  # type: ignore[return-value]
+    return new_pos, new_rot
+
+
+pelvis_ahead_compiled = compiled(pelvis_ahead)
+
+
+def leg_joint_refs(
+    hip_offset: Vec3,
+    thigh_m: float,
+    shank_m: float,
+    sole_in_ankle: Vec3,
+    pelvis_now: tuple[Vec3, Rot3],
+    sole_now: tuple[float, float, float, float],
+    pelvis_next: tuple[Vec3, Rot3],
+    sole_next: tuple[float, float, float, float],
+    h_s: float,
+    refresh: bool,
+    lo: int,
+    q_ref: np.ndarray,
+    qd_ref: np.ndarray,
+) -> None:
+    """One leg's joint reference into ``q_ref[lo : lo + 6]``: the IK of the flat sole
+    ``sole_now`` (x, y, z [m], yaw [rad]) from the pelvis pose ``pelvis_now``; with
+    ``refresh`` also its velocity feed-forward into ``qd_ref[lo : lo + 6]``, the difference
+    to the IK of (``pelvis_next``, ``sole_next``) h_s later. (The reference of
+    :data:`leg_joint_refs_compiled`: the per-tick IK work of one leg in one call.)"""
+    x, y, z, yaw = sole_now
+    ankle_p, ankle_r = ankle_pose_compiled(x, y, z, yaw, sole_in_ankle)
+    pos, rot = pelvis_now
+    q0, q1, q2, q3, q4, q5 = leg_ik_compiled(
+        hip_offset, thigh_m, shank_m, pos, rot, ankle_p, ankle_r
+    )
+    q_ref[lo] = q0
+    q_ref[lo + 1] = q1
+    q_ref[lo + 2] = q2
+    q_ref[lo + 3] = q3
+    q_ref[lo + 4] = q4
+    q_ref[lo + 5] = q5
+    if refresh:
+        # Joint velocity feed-forward along the planned motion: damping toward zero velocity
+        # (the authors' −Kd q̇) lags a 0.6 s swing by ~1.5 cm and the sway by ~0.1 s.
+        x, y, z, yaw = sole_next
+        ankle_p, ankle_r = ankle_pose_compiled(x, y, z, yaw, sole_in_ankle)
+        pos, rot = pelvis_next
+        n0, n1, n2, n3, n4, n5 = leg_ik_compiled(
+            hip_offset, thigh_m, shank_m, pos, rot, ankle_p, ankle_r
+        )
+        qd_ref[lo] = (n0 - q0) / h_s
+        qd_ref[lo + 1] = (n1 - q1) / h_s
+        qd_ref[lo + 2] = (n2 - q2) / h_s
+        qd_ref[lo + 3] = (n3 - q3) / h_s
+        qd_ref[lo + 4] = (n4 - q4) / h_s
+        qd_ref[lo + 5] = (n5 - q5) / h_s
+
+
+leg_joint_refs_compiled = compiled(leg_joint_refs)
 
 
 class LegTargets:
@@ -109,32 +171,23 @@ class LegTargets:
                 # its measured twist), which the swing leg has to make up for.
                 # The planned yaw accumulates over turns, the measured one wraps at ±π.
                 target_yaw = yaw_toward(lift.yaw_rad, target_yaw_rad)
-                x, y, z, yaw = swing_pose(
-                    phase.t_in_phase_s,
-                    phase.duration_s,
-                    lift.xy,
-                    f_des,
-                    lift.yaw_rad,
-                    target_yaw,
-                    cfg.swing_height_m,
+                lx, ly = lift.xy.tolist()
+                fx, fy = f_des.tolist()
+                t_sw, t_ssp = phase.t_in_phase_s, phase.duration_s
+                sole_now = swing_pose_compiled(
+                    t_sw, t_ssp, lx, ly, fx, fy, lift.yaw_rad, target_yaw, cfg.swing_height_m
                 )
-                ankle_p, ankle_r = ankle_pose_for_sole_floats(x, y, z, yaw)
-                q_now = leg_ik_floats(side, pelvis_meas_pos, pelvis_meas_rot, ankle_p, ankle_r)
+                pel_now = (pelvis_meas_pos, pelvis_meas_rot)
                 if refresh_ff:
-                    pel_p, pel_r = pelvis_ahead(
+                    pel_next = pelvis_ahead_compiled(
                         pelvis_meas_pos, pelvis_meas_rot, est.pelvis_twist, h
                     )
-                    x, y, z, yaw = swing_pose(
-                        phase.t_in_phase_s + h,
-                        phase.duration_s,
-                        lift.xy,
-                        f_des,
-                        lift.yaw_rad,
-                        target_yaw,
+                    sole_next = swing_pose_compiled(
+                        t_sw + h, t_ssp, lx, ly, fx, fy, lift.yaw_rad, target_yaw,
                         cfg.swing_height_m,
                     )
-                    ankle_p, ankle_r = ankle_pose_for_sole_floats(x, y, z, yaw)
-                    q_next = leg_ik_floats(side, pel_p, pel_r, ankle_p, ankle_r)
+                else:
+                    pel_next, sole_next = pel_now, sole_now
             else:
                 # A stance foot is held where it is while it touches the floor (so the leg
                 # never fights a foot that slipped), and at its last contact pose (or its
@@ -144,11 +197,12 @@ class LegTargets:
                     sx, sy = feet.xy[side]
                     syaw = feet.yaw[side]
                     self._stance_hold[side] = (sx, sy, syaw)
-                    ankle_p, ankle_r = ankle_pose_for_sole_floats(sx, sy, 0.0, syaw)
-                    q_now = leg_ik_floats(side, pelvis_pos, pelvis_rot, ankle_p, ankle_r)
+                    pel_now = (pelvis_pos, pelvis_rot)
                     if refresh_ff:
                         ahead = (pelvis_pos[0] + h * pvx, pelvis_pos[1] + h * pvy, pelvis_pos[2])
-                        q_next = leg_ik_floats(side, ahead, pelvis_rot, ankle_p, ankle_r)
+                        pel_next = (ahead, pelvis_rot)
+                    else:
+                        pel_next = pel_now
                 else:
                     sx, sy, syaw = self._stance_hold.get(side, (*feet.xy[side], feet.yaw[side]))
                     # A foot in the air is placed from the *measured* pelvis, as the swing
@@ -157,18 +211,43 @@ class LegTargets:
                     # and that lifted the landed foot 1 cm and slid it 3 cm inward through
                     # the whole double support (it touched down 0.15 s late, at the next
                     # step's start, and the other foot left the floor at once).
-                    ankle_p, ankle_r = ankle_pose_for_sole_floats(sx, sy, 0.0, syaw)
-                    q_now = leg_ik_floats(side, pelvis_meas_pos, pelvis_meas_rot, ankle_p, ankle_r)
+                    pel_now = (pelvis_meas_pos, pelvis_meas_rot)
                     if refresh_ff:
-                        pel_p, pel_r = pelvis_ahead(
+                        pel_next = pelvis_ahead_compiled(
                             pelvis_meas_pos, pelvis_meas_rot, est.pelvis_twist, h
                         )
-                        q_next = leg_ik_floats(side, pel_p, pel_r, ankle_p, ankle_r)
-            q_ref[lo : lo + 6] = q_now
-            # Joint velocity feed-forward along the planned motion: damping toward zero velocity
-            # (the authors' −Kd q̇) lags a 0.6 s swing by ~1.5 cm and the sway by ~0.1 s.
-            if refresh_ff:
-                qd_ref[lo : lo + 6] = [(b - a) / h for a, b in zip(q_now, q_next, strict=True)]
+                    else:
+                        pel_next = pel_now
+                sole_now = sole_next = (sx, sy, 0.0, syaw)
+            leg_joint_refs_compiled(
+                HIP_IN_PELVIS_M[side],
+                THIGH_M,
+                SHANK_M,
+                SOLE_IN_ANKLE_M,
+                pel_now,
+                sole_now,
+                pel_next,
+                sole_next,
+                h,
+                refresh_ff,
+                lo,
+                q_ref,
+                qd_ref,
+            )
         self._ff_swing_side = swing_side
         self._qd_ref = qd_ref
         return LegRefs(q_ref, qd_ref)
+
+
+@on_warm_up
+def _warm_up() -> None:
+    rot = rot_z_rows(0.0)
+    pel = ((0.0, 0.0, 0.9), rot)
+    sole = swing_pose_compiled(0.1, 0.6, 0.0, 0.1, 0.1, 0.1, 0.0, 0.0, 0.055)
+    pel_next = pelvis_ahead_compiled(pel[0], rot, (0.0, 0.0, 0.0, 0.0, 0.0, 0.0), 0.005)
+    q, qd = np.zeros(33), np.zeros(33)
+    for refresh in (True, False):
+        leg_joint_refs_compiled(
+            HIP_IN_PELVIS_M["l"], THIGH_M, SHANK_M, SOLE_IN_ANKLE_M, pel, sole, pel_next, sole,
+            0.005, refresh, 0, q, qd,
+        )  # fmt: skip

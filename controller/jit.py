@@ -1,0 +1,50 @@
+"""The compiler of the hot float kernels: numba, ahead of the first tick.
+
+Each kernel is written once as plain Python on floats and tuples (the reference, which the
+tests run under CPython) and compiled from that same source with :func:`compiled`; the
+walking tick calls the compiled one. No fastmath: the compiled code does the reference's
+IEEE operations in the reference's order, so the two agree to rounding (tests compare them
+on random inputs).
+
+Why numba (measured on the leg IK, `leg_ik_floats`: CPython 3.8-5.1 µs a call, numba
+0.58-0.61 µs, Cython 0.55-0.79 µs): the same speed as Cython, and numba installs from wheels
+with no C compiler, no build step and nothing to rebuild after an edit. Its costs: ~0.6 s to
+import, and a compile on the first call of each kernel in a fresh checkout (~1-3 s), which
+``cache=True`` writes next to the source (``__pycache__``) for every later process. A
+process that ticks in real time or forks (the lab loop, sweep workers, forked trials) calls
+:func:`warm_up` first, so no compile ever lands inside a tick or in a forked child.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any, TypeVar
+
+import numba
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+_WARM_UPS: list[Callable[[], None]] = []
+_warm = False
+
+
+def compiled(fn: F) -> F:
+    """``fn`` compiled in nopython mode (cached on disk), same signature; ``fn`` itself stays
+    the Python reference."""
+    return numba.njit(cache=True, nogil=True)(fn)  # type: ignore[no-any-return]
+
+
+def on_warm_up(fn: Callable[[], None]) -> Callable[[], None]:
+    """Register a function that calls some kernels once with the types the tick uses."""
+    _WARM_UPS.append(fn)
+    return fn
+
+
+def warm_up() -> None:
+    """Compile (or load from the cache) every kernel, once per process."""
+    global _warm
+    if _warm:
+        return
+    for fn in _WARM_UPS:
+        fn()
+    _warm = True
