@@ -14,6 +14,7 @@ import numpy as np
 import pinocchio as pin
 
 from controller.assets import ROBOT_XML
+from controller.jit import compiled, on_warm_up
 from controller.lipm import GRAVITY_MPS2
 
 LEG_JOINTS = ("hip_yaw", "hip_roll", "hip_pitch", "knee", "ankle_pitch", "ankle_roll")
@@ -50,19 +51,13 @@ class Robot:
     def to_pinocchio(qpos: np.ndarray, qvel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """MuJoCo layout -> pinocchio layout (quaternion order, base velocity frame).
 
-        Plain floats for the base: this runs every whole-body tick and numpy's per-call overhead
-        on 3-vectors made it the costliest line of the state update (20 µs -> ~4 µs).
+        Compiled (:func:`to_pinocchio` is the Python reference): this runs every whole-body
+        tick, and numpy's per-call overhead on 3-vectors made it the costliest line of the
+        state update (20 µs in numpy, ~2 µs in plain floats, ~0.5 µs compiled).
         """
-        q = np.array(qpos, dtype=float)
-        w, x, y, z = q[3:7].tolist()
-        q[3], q[4], q[5], q[6] = x, y, z, w
-        v = np.array(qvel, dtype=float)
-        vx, vy, vz = v[0:3].tolist()
-        # Base linear velocity into the base frame: Rᵀ v, R from the unit quaternion.
-        v[0] = (1 - 2 * (y * y + z * z)) * vx + 2 * (x * y + w * z) * vy + 2 * (x * z - w * y) * vz
-        v[1] = 2 * (x * y - w * z) * vx + (1 - 2 * (x * x + z * z)) * vy + 2 * (y * z + w * x) * vz
-        v[2] = 2 * (x * z + w * y) * vx + 2 * (y * z - w * x) * vy + (1 - 2 * (x * x + y * y)) * vz
-        return q, v
+        return to_pinocchio_compiled(
+            np.asarray(qpos, dtype=np.float64), np.asarray(qvel, dtype=np.float64)
+        )
 
     def update(self, qpos: np.ndarray, qvel: np.ndarray) -> None:
         """Forward kinematics, frame placements, CoM and joint Jacobians on the measured state
@@ -105,6 +100,11 @@ class Robot:
         jcom = pin.jacobianCenterOfMass(self.model, self.data, False)
         return (self.mass_kg * GRAVITY_MPS2) * jcom[2, 6:]
 
+    def com_jacobian_cached(self) -> np.ndarray:
+        """3x39 CoM Jacobian from the joint Jacobians :meth:`update` computed (~1 µs; no
+        forward pass)."""
+        return pin.jacobianCenterOfMass(self.model, self.data, False)
+
     def frame_jacobian(self, name: str) -> np.ndarray:
         """6x39 Jacobian of a frame, world-aligned at the frame origin (linear; angular)."""
         # pinocchio returns a fresh array: no copy needed.
@@ -115,3 +115,25 @@ class Robot:
     def com_jacobian(self) -> np.ndarray:
         """3x39 CoM Jacobian on the last updated configuration."""
         return np.array(pin.jacobianCenterOfMass(self.model, self.data, self.q, False))
+
+
+def to_pinocchio(qpos: np.ndarray, qvel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:meth:`Robot.to_pinocchio`'s Python reference (of :data:`to_pinocchio_compiled`)."""
+    q = qpos.copy()
+    w, x, y, z = q[3], q[4], q[5], q[6]
+    q[3], q[4], q[5], q[6] = x, y, z, w
+    v = qvel.copy()
+    vx, vy, vz = v[0], v[1], v[2]
+    # Base linear velocity into the base frame: Rᵀ v, R from the unit quaternion.
+    v[0] = (1 - 2 * (y * y + z * z)) * vx + 2 * (x * y + w * z) * vy + 2 * (x * z - w * y) * vz
+    v[1] = 2 * (x * y - w * z) * vx + (1 - 2 * (x * x + z * z)) * vy + 2 * (y * z + w * x) * vz
+    v[2] = 2 * (x * z + w * y) * vx + 2 * (y * z - w * x) * vy + (1 - 2 * (x * x + y * y)) * vz
+    return q, v
+
+
+to_pinocchio_compiled = compiled(to_pinocchio)
+
+
+@on_warm_up
+def _warm_up() -> None:
+    to_pinocchio_compiled(np.zeros(40), np.zeros(39))

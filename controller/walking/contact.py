@@ -14,7 +14,7 @@ import math
 import numpy as np
 
 from controller.frames import SupportFrame
-from controller.gravity import contact_wrench_torque, foot_wrench
+from controller.jit import compiled, on_warm_up
 from controller.lipm import GRAVITY_MPS2
 from controller.robot import Robot
 from controller.walking.config import WalkingConfig
@@ -133,10 +133,74 @@ class ContactFeedforward:
         res_x, res_y = foot_frame.to_world(
             min(hi_x, max(lo_x, sag)), min(cfg.ankle_shift_y_m, max(-cfg.ankle_shift_y_m, lat))
         )
-        fz = mass * GRAVITY_MPS2
-        frames, wrenches = [], []
-        for side in loaded:
-            sh = share_l if side == "l" else 1.0 - share_l
-            frames.append(_SOLE_FRAME[side])
-            wrenches.append(foot_wrench((sh * fx, sh * fy, sh * fz), (res_x, res_y)))
-        return contact_wrench_torque(self.robot, frames, wrenches)
+        robot = self.robot
+        jac_l = robot.frame_jacobian("l_sole_site") if "l" in loaded else _NO_JACOBIAN
+        jac_r = robot.frame_jacobian("r_sole_site") if "r" in loaded else _NO_JACOBIAN
+        return contact_torques_compiled(
+            share_l,
+            fx,
+            fy,
+            mass * GRAVITY_MPS2,
+            res_x,
+            res_y,
+            jac_l,
+            jac_r,
+            robot.com_jacobian_cached(),
+        )
+
+
+_NO_JACOBIAN = np.zeros((6, 39))  # read only: a foot not loaded
+
+
+def contact_torques(
+    share_l: float,
+    fx: float,
+    fy: float,
+    fz: float,
+    res_x: float,
+    res_y: float,
+    jac_l: np.ndarray,
+    jac_r: np.ndarray,
+    jac_com: np.ndarray,
+) -> np.ndarray:
+    """τ = m g J_com,z − Σ Jᵀ w over the loaded feet (33,) [N m] (the reference of
+    :data:`contact_torques_compiled`): each loaded sole carries its share of the force
+    (fx, fy, fz) at the CoP residual (res_x, res_y) from its origin, as
+    `controller.gravity.foot_wrench` and `contact_wrench_torque` compute it. ``jac_l`` /
+    ``jac_r``: the soles' 6x39 Jacobians (world-aligned), used where share_l > 0 / < 1 —
+    share_l is exactly 1.0 or 0.0 in single support; ``jac_com`` the 3x39 CoM Jacobian."""
+    n = jac_com.shape[1]
+    jtw = np.zeros(n)
+    for side in range(2):
+        # the left sole carries share_l, the right one the rest; a sole with no share is
+        # not loaded (and its Jacobian not read)
+        sh = share_l if side == 0 else 1.0 - share_l
+        if sh <= 0.0:
+            continue
+        jac = jac_l if side == 0 else jac_r
+        wfx, wfy, wfz = sh * fx, sh * fy, sh * fz
+        w0, w1, w2, w3, w4, w5 = wfx, wfy, wfz, res_y * wfz, -res_x * wfz, res_x * wfy - res_y * wfx
+        for j in range(n):
+            jtw[j] += (
+                w0 * jac[0, j]
+                + w1 * jac[1, j]
+                + w2 * jac[2, j]
+                + w3 * jac[3, j]
+                + w4 * jac[4, j]
+                + w5 * jac[5, j]
+            )
+    tau = np.empty(n - 6)
+    for j in range(n - 6):
+        # the gravity torques of the whole weight fz through the CoM Jacobian
+        tau[j] = fz * jac_com[2, j + 6] - jtw[j + 6]
+    return tau
+
+
+contact_torques_compiled = compiled(contact_torques)
+
+
+@on_warm_up
+def _warm_up() -> None:
+    jac = np.zeros((6, 39))
+    for share in (1.0, 0.0, 0.5):
+        contact_torques_compiled(share, 1.0, 1.0, 1.0, 0.0, 0.0, jac, jac, np.zeros((3, 39)))

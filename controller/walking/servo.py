@@ -11,7 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from controller.joint_pd import gains_for, pd_torque
+from controller.jit import compiled, on_warm_up
+from controller.joint_pd import gains_for
 from controller.types import Command, Measurement
 
 
@@ -35,7 +36,9 @@ class Servo:
         tau_ff: np.ndarray,
     ) -> Command:
         """A whole-body tick: PD on the new reference; it is held until the next one."""
-        tau = pd_torque(self.kp, self.kd, q_ref, meas.q_joints, meas.qd_joints - qd_ref, tau_ff)
+        tau = servo_torque_compiled(
+            self.kp, self.kd, q_ref, qd_ref, tau_ff, False, 0.0, meas.qpos, meas.qvel
+        )
         self._held = (meas.time_s, q_ref, qd_ref, tau_ff)
         return Command(torque=tau)
 
@@ -44,6 +47,39 @@ class Servo:
         feed-forward (first-order hold), the contact feed-forward held."""
         assert self._held is not None
         t0, q_ref, qd_ref, tau_ff = self._held
-        q_now = q_ref + (meas.time_s - t0) * qd_ref
-        tau = pd_torque(self.kp, self.kd, q_now, meas.q_joints, meas.qd_joints - qd_ref, tau_ff)
+        tau = servo_torque_compiled(
+            self.kp, self.kd, q_ref, qd_ref, tau_ff, True, meas.time_s - t0, meas.qpos, meas.qvel
+        )
         return Command(torque=tau)
+
+
+def servo_torque(
+    kp: np.ndarray,
+    kd: np.ndarray,
+    q_ref: np.ndarray,
+    qd_ref: np.ndarray,
+    tau_ff: np.ndarray,
+    hold: bool,
+    dt_s: float,
+    qpos: np.ndarray,
+    qvel: np.ndarray,
+) -> np.ndarray:
+    """`pd_torque` toward q_ref (advanced by dt_s along qd_ref when ``hold``), damping
+    toward qd_ref, on the joints of the MuJoCo-layout state (the reference of
+    :data:`servo_torque_compiled`: one pass instead of five array operations)."""
+    n = q_ref.shape[0]
+    tau = np.empty(n)
+    for j in range(n):
+        q_now = q_ref[j] + dt_s * qd_ref[j] if hold else q_ref[j]
+        tau[j] = kp[j] * (q_now - qpos[7 + j]) - kd[j] * (qvel[6 + j] - qd_ref[j]) + tau_ff[j]
+    return tau
+
+
+servo_torque_compiled = compiled(servo_torque)
+
+
+@on_warm_up
+def _warm_up() -> None:
+    z33 = np.zeros(33)
+    for hold in (False, True):
+        servo_torque_compiled(z33, z33, z33, z33, z33, hold, 0.0, np.zeros(40), np.zeros(39))
