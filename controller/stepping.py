@@ -50,7 +50,8 @@ Shortcut taken first (about half the cost): up to two Newton steps on V' from ta
 with the regime read at the current tau. If the regime at the new tau is the one that gave it,
 V' = 0 there (or points out of [tau_lb, tau_ub] at a clamp), which is the optimum by
 convexity. Unconfirmed steps, kinks and feasibility edges go to the breakpoint walk.
-Everything runs on plain floats: at 2 kHz each numpy call (~1 us) would be a large share.
+Everything runs on plain floats: at 2 kHz each numpy call (~1 us) would be a large share; the
+whole of it is compiled (controller/jit.py), the Python functions below its reference.
 """
 
 from __future__ import annotations
@@ -63,7 +64,9 @@ from typing import NamedTuple
 
 import numpy as np
 import piqp
+from numba.extending import register_jitable
 
+from controller.jit import compiled, on_warm_up
 from controller.lipm import FloatArray
 
 _LOG = logging.getLogger(__name__)
@@ -312,7 +315,9 @@ class SteppingQp:
             if tau_nom != tau_nom:
                 result, reason = None, STATUS_OVERFLOW
             elif self._piqp is None:
-                result = _closed_form(axis_x, axis_y, self._weights, tau_lb, self._tau_max, tau_nom)
+                result = _closed_form_compiled(
+                    axis_x, axis_y, self._weights, tau_lb, self._tau_max, tau_nom
+                )
                 reason = STATUS_SOLVED if result is not None else STATUS_INFEASIBLE
             else:
                 result, reason = self._piqp.solve(axis_x, axis_y, tau_lb, self._tau_max, tau_nom)
@@ -420,8 +425,9 @@ def _closed_form(
         return None
     a_x, u0_x, a_y, u0_y = axis_x[0], axis_x[1], axis_y[0], axis_y[1]
     newton = _newton_solution(tau_lo, tau_hi, axis_x, axis_y, w, tau_nom)
+    n_tau = newton[0]
     # On a feasibility edge U and b sit on bounds together: leave that to the breakpoints.
-    if newton is None or (newton[0] == tau_lo != tau_lb) or (newton[0] == tau_hi != tau_ub):
+    if n_tau != n_tau or (n_tau == tau_lo != tau_lb) or (n_tau == tau_hi != tau_ub):
         tau = _tau_by_breakpoints(tau_lo, tau_hi, axis_x, axis_y, w, tau_nom)
         step_x = _axis_regime(a_x * tau + u0_x, axis_x, w)[2]
         step_y = _axis_regime(a_y * tau + u0_y, axis_y, w)[2]
@@ -430,6 +436,13 @@ def _closed_form(
     return step_x, step_y, tau, a_x * tau + u0_x - step_x, a_y * tau + u0_y - step_y
 
 
+
+# The closed form compiled (controller/jit.py); `_closed_form` is its Python reference. The
+# helpers it calls are Python functions that compiled code may call too (register_jitable).
+_closed_form_compiled = None  # set below, once the helpers exist
+_NO_NEWTON = (math.nan, math.nan, math.nan)
+
+@register_jitable
 def _axis_feasible_tau(axis: _Axis) -> tuple[float, float]:
     """[lo, hi]: the taus where c = a tau + u0 is in [U_lb + b_lb, U_ub + b_ub] (U + b = c)."""
     a, u0, _, _, u_lb, u_ub, b_lb, b_ub = axis
@@ -443,6 +456,7 @@ def _axis_feasible_tau(axis: _Axis) -> tuple[float, float]:
     return (-_INF, _INF) if c_lo <= u0 <= c_hi else (_INF, -_INF)
 
 
+@register_jitable
 def _newton_solution(
     tau_lo: float,
     tau_hi: float,
@@ -450,8 +464,9 @@ def _newton_solution(
     axis_y: _Axis,
     w: _Weights,
     tau_nom: float,
-) -> tuple[float, float, float] | None:
-    """(tau, U_x, U_y) if two Newton steps on V' from tau_nom confirm the optimum, else None.
+) -> tuple[float, float, float]:
+    """(tau, U_x, U_y) if two Newton steps on V' from tau_nom confirm the optimum, else
+    `_NO_NEWTON` (NaNs: a confirmed tau is never NaN; compiled code has no Optional indexing).
 
     Each step reads the regime at the current tau, jumps to the root of that regime's affine V'
     and clamps it into range. When the regime at the new tau is the one that produced it, V'
@@ -479,9 +494,10 @@ def _newton_solution(
         if new_k_x == k_x and new_r_x == r_x and new_k_y == k_y and new_r_y == r_y:
             return tau, step_x, step_y
         k_x, r_x, k_y, r_y = new_k_x, new_r_x, new_k_y, new_r_y
-    return None
+    return _NO_NEWTON
 
 
+@register_jitable
 def _axis_regime(c: float, axis: _Axis, w: _Weights) -> tuple[float, float, float]:
     """(k, r, U) at touch-down CP c: the price of c is lambda = f'(c) = k (c - r), and U is the
     minimiser of the axis' cost on U + b = c: the free one clamped into [L(c), H(c)]."""
@@ -500,6 +516,7 @@ def _axis_regime(c: float, axis: _Axis, w: _Weights) -> tuple[float, float, floa
     return w[4], un + bn, u_free
 
 
+@register_jitable
 def _tau_by_breakpoints(
     tau_lo: float,
     tau_hi: float,
@@ -510,7 +527,7 @@ def _tau_by_breakpoints(
 ) -> float:
     """The optimal tau by walking V's breakpoints in [tau_lo, tau_hi] (module docstring)."""
     a_x, u0_x, a_y, u0_y = axis_x[0], axis_x[1], axis_y[0], axis_y[1]
-    knots = [k for k in (*_axis_knots(axis_x, w), *_axis_knots(axis_y, w)) if tau_lo < k < tau_hi]
+    knots = [k for k in _axis_knots(axis_x, w) + _axis_knots(axis_y, w) if tau_lo < k < tau_hi]
     knots.sort()
     knots.append(tau_hi)
     w_tau = w[2]
@@ -532,6 +549,7 @@ def _tau_by_breakpoints(
     return tau_hi
 
 
+@register_jitable
 def _axis_knots(axis: _Axis, w: _Weights) -> tuple[float, float]:
     """The taus where one axis' price lambda(c) = f'(c) changes piece (c = a tau + u0).
 
@@ -566,6 +584,16 @@ def _axis_knots(axis: _Axis, w: _Weights) -> tuple[float, float]:
     if a < 0.0:
         return (c_3 - u0) / a, (c_2 - u0) / a
     return _INF, _INF
+
+
+_closed_form_compiled = compiled(_closed_form)
+
+
+@on_warm_up
+def _warm_up() -> None:
+    w = SteppingQp()._weights
+    axis = (0.01, 0.0, 0.1, 0.0, -0.1, 0.3, -0.1, 0.1)
+    _closed_form_compiled(axis, axis, w, 1.0, 20.0, 9.0)
 
 
 class _PiqpStepping:
