@@ -58,6 +58,7 @@ class Sim:
         self._geom_bit[self.floor_geom] = 0
         for bit, side in ((CONTACT_LEFT, "l"), (CONTACT_RIGHT, "r")):
             self._geom_bit[self.model.geom_bodyid == self.foot_body[side]] = bit
+        self._nq, self._wrench_at = self.model.nq, self.model.nq + self.model.nv
         self._geom_bits = self._geom_bit.tolist()  # per-contact lookups in plain Python
         self._contact_bits = 0
         self.pushes: list[Push] = []
@@ -158,20 +159,24 @@ class Sim:
 
     def measure(self) -> Measurement:
         contact_l, contact_r = self.foot_contacts()
+        # One batched read: qpos, qvel and both feet's wrenches copied into one buffer by a
+        # single concatenate, the Measurement's arrays views of it (a fresh buffer per call).
         # MuJoCo's force/torque sensors give the force the parent exerts on the foot body;
         # negate so standing on a foot reads fz > 0 (the foot pushing up on the leg).
-        sd = self.data.sensordata
+        d = self.data
+        sd = d.sensordata
         a_l, a_r = self._wrench_adr["l"], self._wrench_adr["r"]
-        wrench_l = -sd[a_l : a_l + 6]  # negation makes a copy
-        wrench_r = -sd[a_r : a_r + 6]
+        buf = np.concatenate((d.qpos, d.qvel, sd[a_l : a_l + 6], sd[a_r : a_r + 6]))
+        nq, w0 = self._nq, self._wrench_at
+        np.negative(buf[w0:], out=buf[w0:])
         return Measurement(
-            time_s=float(self.data.time),
-            qpos=self.data.qpos.copy(),
-            qvel=self.data.qvel.copy(),
-            wrench_left=wrench_l,
-            wrench_right=wrench_r,
-            contact_left=contact_l,
-            contact_right=contact_r,
+            float(d.time),
+            buf[:nq],
+            buf[nq:w0],
+            buf[w0 : w0 + 6],
+            buf[w0 + 6 :],
+            contact_l,
+            contact_r,
         )
 
     def pelvis_position(self) -> np.ndarray:
