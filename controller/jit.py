@@ -31,7 +31,7 @@ _warm = False
 def compiled(fn: F) -> F:
     """``fn`` compiled in nopython mode (cached on disk), same signature; ``fn`` itself stays
     the Python reference."""
-    return numba.njit(cache=True, nogil=True)(fn)  # type: ignore[no-any-return]
+    return numba.njit(cache=True, nogil=True)(fn)  # type: ignore[return-value]
 
 
 def on_warm_up(fn: Callable[[], None]) -> Callable[[], None]:

@@ -436,11 +436,11 @@ def _closed_form(
     return step_x, step_y, tau, a_x * tau + u0_x - step_x, a_y * tau + u0_y - step_y
 
 
-
-# The closed form compiled (controller/jit.py); `_closed_form` is its Python reference. The
-# helpers it calls are Python functions that compiled code may call too (register_jitable).
-_closed_form_compiled = None  # set below, once the helpers exist
+# `_closed_form_compiled` (below, once its helpers exist) is `_closed_form` compiled
+# (controller/jit.py); the helpers are Python functions compiled code may call too
+# (register_jitable), so the Python functions stay the reference.
 _NO_NEWTON = (math.nan, math.nan, math.nan)
+
 
 @register_jitable
 def _axis_feasible_tau(axis: _Axis) -> tuple[float, float]:

@@ -51,7 +51,13 @@ def bench_standing_tick(seconds: float) -> np.ndarray:
 
 
 def bench_walking(seconds: float, wholebody_hz: float) -> dict[str, np.ndarray]:
-    """The full walking loop (proposed method), in place, from the 2 s stand into walking."""
+    """The full walking loop (proposed method), in place, from the 2 s stand into walking.
+
+    Each tick is followed by one bare `mj_step` of a second, standing model (fixed torques,
+    reset every second), timed apart: "physics" measured on the same core at the same moments
+    as the loop, so the ratio of the two holds on a shared machine whose speed drifts. CPU
+    times (`time.thread_time`, this thread's) over the whole run are kept for the same
+    reason: they leave out the time other processes held the core."""
     from app.core.session import Session, SessionConfig
 
     session = Session(
@@ -60,16 +66,34 @@ def bench_walking(seconds: float, wholebody_hz: float) -> dict[str, np.ndarray]:
     # Skip the stand; time walking ticks (SSP and DSP alike).
     while session.time_s < 2.0:
         session.tick()
+    ref = Sim()
+    ref_ctrl = StandingController(Robot(), ref.data.qpos[7:].copy())
+    ref_torque = ref_ctrl.tick(ref.measure()).torque
+    ref_every = int(round(1.0 / ref.dt_s))
     n = int(seconds / session.sim.dt_s)
     mpc_every = session.mpc_every_ticks
     tick = np.empty(n)
+    phys = np.empty(n)
     mpc: list[float] = []
     stepping: list[float] = []
     last = None
+    clock, cpu_clock, mj_step = time.perf_counter, time.thread_time, mujoco.mj_step
+    cpu_tick = cpu_phys = 0.0
     for i in range(n):
-        t0 = time.perf_counter()
+        if i % ref_every == 0:
+            ref.reset()
+            ref.data.ctrl[:] = ref_torque
+        c0 = cpu_clock()
+        t0 = clock()
         session.tick()
-        tick[i] = time.perf_counter() - t0
+        t1 = clock()
+        c1 = cpu_clock()
+        mj_step(ref.model, ref.data)
+        t2 = clock()
+        c2 = cpu_clock()
+        tick[i], phys[i] = t1 - t0, t2 - t1
+        cpu_tick += c1 - c0
+        cpu_phys += c2 - c1
         tel = session.telemetry
         assert tel is not None
         if tel is last:  # a joint-servo tick between whole-body ticks
@@ -79,7 +103,14 @@ def bench_walking(seconds: float, wholebody_hz: float) -> dict[str, np.ndarray]:
             mpc.append(tel.mpc_solve_time_s)
         if tel.f_opt_xy is not None:
             stepping.append(tel.stepping_solve_time_s)
-    return {"tick": tick, "mpc": np.array(mpc), "stepping": np.array(stepping)}
+    return {
+        "tick": tick,
+        "physics": phys,
+        "mpc": np.array(mpc),
+        "stepping": np.array(stepping),
+        "cpu_tick": np.array(cpu_tick / n),
+        "cpu_physics": np.array(cpu_phys / n),
+    }
 
 
 # The walking tick's stages (controller/walking/controller.py), each timed where the tick calls
@@ -153,7 +184,9 @@ def _stage_lines(label: str, stages: dict[str, float], whole: float, physics: fl
     for name, cost in stages.items():
         rest -= cost
         lines.append(f"{'  ' + name:<44}{cost * 1e6:>8.2f}{cost / physics:>7.2f}")
-    lines.append(f"{'  the rest (planner, telemetry, timers)':<44}{rest * 1e6:>8.2f}{rest / physics:>7.2f}")
+    lines.append(
+        f"{'  the rest (planner, telemetry, timers)':<44}{rest * 1e6:>8.2f}{rest / physics:>7.2f}"
+    )
     lines.append(f"{'  whole tick (timed)':<44}{whole * 1e6:>8.2f}{whole / physics:>7.2f}")
     return lines
 
@@ -162,14 +195,20 @@ def _walking_lines(label: str, run: dict[str, np.ndarray], physics: np.ndarray) 
     p50_walk, p99_walk = _percentiles_us(run["tick"])
     p50_mpc, p99_mpc = _percentiles_us(run["mpc"])
     p50_step, p99_step = _percentiles_us(run["stepping"])
+    p50_phys, p99_phys = _percentiles_us(run["physics"])
+    cpu_tick, cpu_phys = float(run["cpu_tick"]), float(run["cpu_physics"])
     return [
         f"walking, proposed, {label}:",
         f"{'  control tick, full loop':<34}{p50_walk:>10.1f}{p99_walk:>10.1f}",
         f"{'  CP-MPC solve (50 Hz, both axes)':<34}{p50_mpc:>10.1f}{p99_mpc:>10.1f}",
         f"{'  stepping QP solve':<34}{p50_step:>10.1f}{p99_step:>10.1f}",
+        f"{'  bare mj_step after each tick':<34}{p50_phys:>10.1f}{p99_phys:>10.1f}",
         f"  ratio full loop / physics step per tick (mean): "
         f"{run['tick'].mean() / physics.mean():.2f}",
         f"  real-time factor on one core (mean): {CONTROL_DT_S / run['tick'].mean():.2f}",
+        f"  ratio full loop / the bare mj_step interleaved with it (mean): "
+        f"{run['tick'].mean() / run['physics'].mean():.2f}; in CPU time: "
+        f"{cpu_tick / cpu_phys:.2f} (real-time factor {CONTROL_DT_S / cpu_tick:.2f})",
     ]
 
 

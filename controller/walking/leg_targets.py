@@ -8,9 +8,9 @@ from typing import NamedTuple
 
 import numpy as np
 
+from controller.assets import HIP_IN_PELVIS_M, SHANK_M, SOLE_IN_ANKLE_M, THIGH_M
 from controller.footsteps import Phase
 from controller.frames import yaw_toward
-from controller.assets import HIP_IN_PELVIS_M, SHANK_M, SOLE_IN_ANKLE_M, THIGH_M
 from controller.ik import Rot3, Vec3, ankle_pose_compiled, leg_ik_compiled, rot_z_rows
 from controller.jit import compiled, on_warm_up
 from controller.swing import swing_pose_compiled
@@ -183,7 +183,14 @@ class LegTargets:
                         pelvis_meas_pos, pelvis_meas_rot, est.pelvis_twist, h
                     )
                     sole_next = swing_pose_compiled(
-                        t_sw + h, t_ssp, lx, ly, fx, fy, lift.yaw_rad, target_yaw,
+                        t_sw + h,
+                        t_ssp,
+                        lx,
+                        ly,
+                        fx,
+                        fy,
+                        lift.yaw_rad,
+                        target_yaw,
                         cfg.swing_height_m,
                     )
                 else:

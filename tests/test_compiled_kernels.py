@@ -1,0 +1,205 @@
+"""Each compiled kernel (controller/jit.py) against the Python it replaces, on random inputs.
+
+The compiled code runs the reference's own source without fastmath, so most kernels agree bit
+for bit; the leg IK differs by an ulp now and then (CPython's math.hypot is not the C
+library's), hence its 1e-12 rad. The contact feed-forward is also checked against the older
+array code (controller/gravity.py) on the real model's Jacobians, and pinocchio stays the
+reference for the IK (tests/test_ik.py round-trips its forward kinematics).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from controller import stepping
+from controller.assets import HIP_IN_PELVIS_M, SHANK_M, SOLE_IN_ANKLE_M, THIGH_M
+from controller.gravity import contact_wrench_torque, foot_wrench
+from controller.ik import ankle_pose_compiled, ankle_pose_flat, leg_ik_closed_form, leg_ik_compiled
+from controller.joint_pd import gains_for, pd_torque
+from controller.robot import Robot, to_pinocchio, to_pinocchio_compiled
+from controller.stepping import SteppingQp
+from controller.swing import swing_pose_compiled, swing_pose_floats
+from controller.walking.contact import contact_torques, contact_torques_compiled
+from controller.walking.leg_targets import (
+    leg_joint_refs,
+    leg_joint_refs_compiled,
+    pelvis_ahead,
+    pelvis_ahead_compiled,
+)
+from controller.walking.servo import servo_torque, servo_torque_compiled
+from tests.test_stepping import OMEGA, _random_case
+
+N = 500
+
+
+def _rows(m: np.ndarray) -> tuple:
+    return tuple(tuple(r) for r in m.tolist())
+
+
+def _floats(v) -> tuple:
+    return tuple(float(x) for x in v)
+
+
+def _pelvis(rng) -> tuple:
+    pos = _floats(rng.uniform(-0.1, 0.1, 3) + (0.0, 0.0, 0.9))
+    return pos, _rows(pin.rpy.rpyToMatrix(*rng.uniform(-0.3, 0.3, 3)))
+
+
+def _sole(rng, side: str) -> tuple:
+    y = 0.1 if side == "l" else -0.1
+    return _floats(rng.uniform(-0.2, 0.2, 4) + (0.0, y, 0.05, 0.0))
+
+
+@pytest.mark.parametrize("side", ["l", "r"])
+def test_leg_ik_compiled_matches_python(side):
+    rng = np.random.default_rng(16)
+    worst, n_exact = 0.0, 0
+    for _ in range(N):
+        pos, rot = _pelvis(rng)
+        a_pos, a_rot = ankle_pose_flat(*_sole(rng, side), SOLE_IN_ANKLE_M)
+        args = (HIP_IN_PELVIS_M[side], THIGH_M, SHANK_M, pos, rot, a_pos, a_rot)
+        ref, fast = leg_ik_closed_form(*args), leg_ik_compiled(*args)
+        worst = max(worst, float(np.max(np.abs(np.subtract(ref, fast)))))
+        n_exact += ref == fast
+    assert worst <= 1e-12
+    assert n_exact >= 0.9 * N  # an ulp apart only now and then
+    print(f"leg IK: {n_exact}/{N} bit for bit, worst {worst:.1e} rad")
+
+
+def test_flat_ankle_pose_swing_pose_and_pelvis_ahead_compiled_are_bit_for_bit():
+    rng = np.random.default_rng(17)
+    for _ in range(N):
+        sole = _floats(rng.uniform(-1.0, 1.0, 4))
+        assert ankle_pose_compiled(*sole, SOLE_IN_ANKLE_M) == ankle_pose_flat(
+            *sole, SOLE_IN_ANKLE_M
+        )
+        # before lift-off, during, after touch-down
+        swing = (float(rng.uniform(-0.1, 0.7)), float(rng.uniform(0.3, 0.7)))
+        swing += _floats(rng.uniform(-1.0, 1.0, 6)) + (0.055,)
+        assert swing_pose_compiled(*swing) == swing_pose_floats(*swing)
+        pos, rot = _pelvis(rng)
+        twist = _floats(rng.normal(0.0, 1.0, 6))
+        assert pelvis_ahead_compiled(pos, rot, twist, 0.005) == pelvis_ahead(pos, rot, twist, 0.005)
+
+
+@pytest.mark.parametrize("refresh", [True, False])
+def test_leg_joint_refs_compiled_matches_python(refresh):
+    rng = np.random.default_rng(18)
+    worst = 0.0
+    for _ in range(N):
+        side = "l" if rng.uniform() < 0.5 else "r"
+        lo = 0 if side == "l" else 6
+        now, nxt = _pelvis(rng), _pelvis(rng)
+        sole_now, sole_next = _sole(rng, side), _sole(rng, side)
+        out = []
+        for fn in (leg_joint_refs, leg_joint_refs_compiled):
+            q, qd = np.full(33, 7.0), np.full(33, 7.0)
+            fn(
+                HIP_IN_PELVIS_M[side], THIGH_M, SHANK_M, SOLE_IN_ANKLE_M,
+                now, sole_now, nxt, sole_next, 0.005, refresh, lo, q, qd,
+            )  # fmt: skip
+            out.append((q, qd))
+        (q_ref, qd_ref), (q_fast, qd_fast) = out
+        # only the leg's six entries are written, the velocity only on a refresh
+        untouched = np.ones(33, dtype=bool)
+        untouched[lo : lo + 6] = False
+        assert np.all(q_fast[untouched] == 7.0) and np.all(qd_fast[untouched] == 7.0)
+        assert np.all(qd_fast[lo : lo + 6] != 7.0) == refresh
+        worst = max(worst, float(np.max(np.abs(q_fast - q_ref))))
+        # a velocity is a difference over h = 5 ms: an ulp of the angles is 200 ulp of it
+        worst = max(worst, 0.005 * float(np.max(np.abs(qd_fast - qd_ref))))
+    assert worst <= 1e-12
+
+
+@pytest.fixture(scope="module")
+def robot_states():
+    """Real model states: the stand keyframe's joints plus noise, a tilted floating base."""
+    robot = Robot()
+    rng = np.random.default_rng(19)
+    states = []
+    for _ in range(20):
+        qpos = np.zeros(40)
+        qpos[2] = 0.9
+        quat = pin.Quaternion(pin.rpy.rpyToMatrix(*rng.uniform(-0.2, 0.2, 3)))
+        qpos[3:7] = (quat.w, quat.x, quat.y, quat.z)
+        qpos[7:] = rng.uniform(-0.4, 0.4, 33)
+        states.append((qpos, rng.normal(0.0, 0.5, 39)))
+    return robot, states
+
+
+def test_contact_torques_compiled_matches_python_and_the_array_code(robot_states):
+    robot, states = robot_states
+    rng = np.random.default_rng(20)
+    worst_ref, worst_old = 0.0, 0.0
+    for qpos, qvel in states:
+        robot.update(qpos, qvel)
+        jac_l, jac_r = robot.frame_jacobian("l_sole_site"), robot.frame_jacobian("r_sole_site")
+        jac_com = robot.com_jacobian_cached()
+        for share_l in (1.0, 0.0, *rng.uniform(0.0, 1.0, 5)):
+            fx, fy = rng.normal(0.0, 100.0, 2)
+            fz = robot.mass_kg * 9.81
+            res = rng.uniform(-0.05, 0.05, 2)
+            args = (float(share_l), float(fx), float(fy), fz, float(res[0]), float(res[1]))
+            args += (jac_l, jac_r, jac_com)
+            fast = contact_torques_compiled(*args)
+            worst_ref = max(worst_ref, float(np.max(np.abs(fast - contact_torques(*args)))))
+            # the controller's code before it was compiled: Σ Jᵀ w on foot wrenches
+            frames, wrenches = [], []
+            for frame, sh in (("l_sole_site", share_l), ("r_sole_site", 1.0 - share_l)):
+                if sh > 0.0:
+                    frames.append(frame)
+                    wrenches.append(foot_wrench((sh * fx, sh * fy, sh * fz), res))
+            old = contact_wrench_torque(robot, frames, wrenches)
+            worst_old = max(worst_old, float(np.max(np.abs(fast - old) / (1.0 + np.abs(old)))))
+    assert worst_ref <= 1e-12  # the same sums in the same order (0 measured)
+    assert worst_old <= 1e-12
+    print(f"contact torques: vs Python {worst_ref:.1e} N m, vs the array code {worst_old:.1e}")
+
+
+def test_servo_torque_compiled_is_pd_torque_bit_for_bit():
+    kp, kd = gains_for(Robot().joint_names)
+    rng = np.random.default_rng(21)
+    for _ in range(N):
+        q_ref, qd_ref, tau_ff = rng.normal(0.0, 1.0, (3, 33))
+        qpos, qvel = rng.normal(0.0, 1.0, 40), rng.normal(0.0, 1.0, 39)
+        dt = float(rng.uniform(0.0, 0.002))
+        track = pd_torque(kp, kd, q_ref, qpos[7:], qvel[6:] - qd_ref, tau_ff)
+        hold = pd_torque(kp, kd, q_ref + dt * qd_ref, qpos[7:], qvel[6:] - qd_ref, tau_ff)
+        for is_hold, want in ((False, track), (True, hold)):
+            args = (kp, kd, q_ref, qd_ref, tau_ff, is_hold, dt, qpos, qvel)
+            assert np.array_equal(servo_torque_compiled(*args), want)
+            assert np.array_equal(servo_torque(*args), want)
+
+
+def test_to_pinocchio_compiled_is_bit_for_bit_and_pinocchio_agrees(robot_states):
+    robot, states = robot_states
+    for qpos, qvel in states:
+        q, v = to_pinocchio_compiled(qpos, qvel)
+        q_ref, v_ref = to_pinocchio(qpos, qvel)
+        assert np.array_equal(q, q_ref) and np.array_equal(v, v_ref)
+        assert not np.shares_memory(q, qpos) and not np.shares_memory(v, qvel)
+        # pinocchio's quaternion: the base velocity in the base frame is Rᵀ v_world
+        rot = pin.Quaternion(*q[3:7][[3, 0, 1, 2]]).toRotationMatrix()
+        np.testing.assert_allclose(v[:3], rot.T @ qvel[:3], atol=1e-12)
+
+
+def test_stepping_closed_form_compiled_is_the_python_bit_for_bit(monkeypatch):
+    rng = np.random.default_rng(22)
+    n_found = 0
+    for _ in range(1000):
+        cfg, args = _random_case(rng)
+        qp = SteppingQp(cfg, OMEGA)
+        fast = qp.solve(*args)
+        with monkeypatch.context() as patch:
+            patch.setattr(stepping, "_closed_form_compiled", stepping._closed_form)
+            ref = qp.solve(*args)
+        assert (fast.found, fast.status) == (ref.found, ref.status)
+        assert np.array_equal(fast.step_xy, ref.step_xy)
+        assert np.array_equal(fast.offset_xy, ref.offset_xy)
+        assert fast.tau == ref.tau or (math.isnan(fast.tau) and math.isnan(ref.tau))
+        n_found += fast.found
+    assert n_found >= 500  # most instances are feasible: the comparison is not vacuous
