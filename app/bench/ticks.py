@@ -129,9 +129,9 @@ STAGES = (
 
 
 def _timed(owner: object, method: str, totals: dict[str, float], key: str) -> None:
-    """Replace ``owner.method`` (on the instance) by a wrapper that adds its wall time."""
+    """Replace ``owner.method`` (on the instance) by a wrapper that adds its CPU time."""
     inner = getattr(owner, method)
-    clock = time.perf_counter
+    clock = time.thread_time
 
     def wrapper(*args: object, **kwargs: object) -> object:
         t0 = clock()
@@ -142,10 +142,12 @@ def _timed(owner: object, method: str, totals: dict[str, float], key: str) -> No
     setattr(owner, method, wrapper)
 
 
-def bench_stages(seconds: float, wholebody_hz: float) -> tuple[dict[str, float], float]:
-    """Mean cost of each stage per 2 kHz tick [s] (its total time / ticks run), and of the
-    whole tick; walking in place after the 2 s stand, as `bench_walking`. Each timer adds
-    ~0.3 µs to the tick it sits in, so the full loop is timed untimed in `bench_walking`."""
+def bench_stages(seconds: float, wholebody_hz: float) -> tuple[dict[str, float], float, float]:
+    """CPU time of each stage per 2 kHz tick [s] (its total / ticks run), of the whole tick,
+    and of a bare `mj_step` of a second, standing model stepped after each tick (as in
+    `bench_walking`); walking in place after the 2 s stand. CPU time (`time.thread_time`,
+    this thread's) leaves out the time other processes held the core; each timer costs
+    ~0.35 µs, counted in its stage (two per stage, ~7 µs a tick, land in "the rest")."""
     from app.core.session import Session, SessionConfig
 
     session = Session(
@@ -167,27 +169,41 @@ def bench_stages(seconds: float, wholebody_hz: float) -> tuple[dict[str, float],
     totals = dict.fromkeys((label for label, _, _ in STAGES), 0.0)
     for label, owner, method in STAGES:
         _timed(owners[owner], method, totals, label)
+    ref = Sim()
+    ref_torque = StandingController(Robot(), ref.data.qpos[7:].copy()).tick(ref.measure()).torque
+    ref_every = int(round(1.0 / ref.dt_s))
     n = int(seconds / session.sim.dt_s)
-    t0 = time.perf_counter()
-    for _ in range(n):
+    clock, mj_step = time.thread_time, mujoco.mj_step
+    whole = phys = 0.0
+    for i in range(n):
+        if i % ref_every == 0:
+            ref.reset()
+            ref.data.ctrl[:] = ref_torque
+        t0 = clock()
         session.tick()
-    whole = (time.perf_counter() - t0) / n
-    return {k: v / n for k, v in totals.items()}, whole
+        t1 = clock()
+        mj_step(ref.model, ref.data)
+        t2 = clock()
+        whole += t1 - t0
+        phys += t2 - t1
+    return {k: v / n for k, v in totals.items()}, whole / n, phys / n
 
 
 def _stage_lines(label: str, stages: dict[str, float], whole: float, physics: float) -> list[str]:
     lines = [
-        f"per-stage cost per 2 kHz tick, {label} (mean; x: / bare mj_step):",
+        f"per-stage CPU time per 2 kHz tick, {label} (mean; x: / the bare mj_step after each "
+        "tick):",
         f"{'  stage':<44}{'[us]':>8}{'x':>7}",
     ]
     rest = whole
     for name, cost in stages.items():
         rest -= cost
         lines.append(f"{'  ' + name:<44}{cost * 1e6:>8.2f}{cost / physics:>7.2f}")
-    lines.append(
-        f"{'  the rest (planner, telemetry, timers)':<44}{rest * 1e6:>8.2f}{rest / physics:>7.2f}"
-    )
-    lines.append(f"{'  whole tick (timed)':<44}{whole * 1e6:>8.2f}{whole / physics:>7.2f}")
+    lines += [
+        f"{'  the rest (planner, telemetry, timers)':<44}{rest * 1e6:>8.2f}{rest / physics:>7.2f}",
+        f"{'  whole tick':<44}{whole * 1e6:>8.2f}{whole / physics:>7.2f}",
+        f"{'  bare mj_step after each tick':<44}{physics * 1e6:>8.2f}{1.0:>7.2f}",
+    ]
     return lines
 
 
@@ -242,6 +258,6 @@ def run_bench(seconds: float = 2.0) -> str:
     speedup = walking[2000.0]["tick"].mean() / walking[default_hz]["tick"].mean()
     lines.append(f"ratio 2 kHz loop / default loop (mean tick): {speedup:.2f}")
     for hz in (default_hz, 2000.0):
-        stages, whole = bench_stages(walk_s, hz)
-        lines += _stage_lines(f"whole-body layer at {hz:g} Hz", stages, whole, physics.mean())
+        stages, whole, bare = bench_stages(walk_s, hz)
+        lines += _stage_lines(f"whole-body layer at {hz:g} Hz", stages, whole, bare)
     return "\n".join(lines)
