@@ -222,9 +222,11 @@ def _walking_lines(label: str, run: dict[str, np.ndarray], physics: np.ndarray) 
         f"  ratio full loop / physics step per tick (mean): "
         f"{run['tick'].mean() / physics.mean():.2f}",
         f"  real-time factor on one core (mean): {CONTROL_DT_S / run['tick'].mean():.2f}",
-        f"  ratio full loop / the bare mj_step interleaved with it (mean): "
-        f"{run['tick'].mean() / run['physics'].mean():.2f}; in CPU time: "
-        f"{cpu_tick / cpu_phys:.2f} (real-time factor {CONTROL_DT_S / cpu_tick:.2f})",
+        # The wall-clock means above take every other process's time slice with them; the
+        # CPU times do not (a preempted bare step can read 20 ms and sink a mean ratio).
+        f"  ratio full loop / the bare mj_step after each tick, in CPU time (mean): "
+        f"{cpu_tick / cpu_phys:.2f}, real-time factor {CONTROL_DT_S / cpu_tick:.2f}; "
+        f"in wall time (p50): {p50_walk / p50_phys:.2f}",
     ]
 
 
