@@ -178,9 +178,13 @@ def test_direction_of_xy_inverts_the_paper_convention():
         direction_deg_of_xy(0.0, 0.0)
 
 
-# `pushlab run --scenario paper-fig3a` before issue 18 (commit f67bbe8): the final state and
-# the pushed step. The default push (pelvis, at its CoM, constant) must reproduce them.
-FIG3A_FINAL_STATE_SHA256 = "f4ca02ceff41ab1e54f3b93a8cf7347cf27184295ed11d8abc9bb5ad7b595b1d"
+# `pushlab run --scenario paper-fig3a`'s final state. The push forms (issue 18) left it
+# unchanged bit for bit: f4ca02ce... before them (f67bbe8) and after, measured on both. The
+# compiled kernels merged later (controller/jit.py) differ from CPython in one ulp of the leg
+# IK's hypot in ~1 call in 500 (tests/test_compiled_kernels.py), which moves the final state
+# by < 1e-7 m and so its hash: this is the merged code's. The default push (pelvis, at its CoM,
+# constant) must reproduce it.
+FIG3A_FINAL_STATE_SHA256 = "bc5805b71efc74d4e07558a44d10af22601d126a5c1b980088cd75e8e37275dd"
 
 
 @pytest.mark.slow

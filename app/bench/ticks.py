@@ -51,7 +51,13 @@ def bench_standing_tick(seconds: float) -> np.ndarray:
 
 
 def bench_walking(seconds: float, wholebody_hz: float) -> dict[str, np.ndarray]:
-    """The full walking loop (proposed method), in place, from the 2 s stand into walking."""
+    """The full walking loop (proposed method), in place, from the 2 s stand into walking.
+
+    Each tick is followed by one bare `mj_step` of a second, standing model (fixed torques,
+    reset every second), timed apart: "physics" measured on the same core at the same moments
+    as the loop, so the ratio of the two holds on a shared machine whose speed drifts. CPU
+    times (`time.thread_time`, this thread's) over the whole run are kept for the same
+    reason: they leave out the time other processes held the core."""
     from app.core.session import Session, SessionConfig
 
     session = Session(
@@ -60,16 +66,34 @@ def bench_walking(seconds: float, wholebody_hz: float) -> dict[str, np.ndarray]:
     # Skip the stand; time walking ticks (SSP and DSP alike).
     while session.time_s < 2.0:
         session.tick()
+    ref = Sim()
+    ref_ctrl = StandingController(Robot(), ref.data.qpos[7:].copy())
+    ref_torque = ref_ctrl.tick(ref.measure()).torque
+    ref_every = int(round(1.0 / ref.dt_s))
     n = int(seconds / session.sim.dt_s)
     mpc_every = session.mpc_every_ticks
     tick = np.empty(n)
+    phys = np.empty(n)
     mpc: list[float] = []
     stepping: list[float] = []
     last = None
+    clock, cpu_clock, mj_step = time.perf_counter, time.thread_time, mujoco.mj_step
+    cpu_tick = cpu_phys = 0.0
     for i in range(n):
-        t0 = time.perf_counter()
+        if i % ref_every == 0:
+            ref.reset()
+            ref.data.ctrl[:] = ref_torque
+        c0 = cpu_clock()
+        t0 = clock()
         session.tick()
-        tick[i] = time.perf_counter() - t0
+        t1 = clock()
+        c1 = cpu_clock()
+        mj_step(ref.model, ref.data)
+        t2 = clock()
+        c2 = cpu_clock()
+        tick[i], phys[i] = t1 - t0, t2 - t1
+        cpu_tick += c1 - c0
+        cpu_phys += c2 - c1
         tel = session.telemetry
         assert tel is not None
         if tel is last:  # a joint-servo tick between whole-body ticks
@@ -79,21 +103,130 @@ def bench_walking(seconds: float, wholebody_hz: float) -> dict[str, np.ndarray]:
             mpc.append(tel.mpc_solve_time_s)
         if tel.f_opt_xy is not None:
             stepping.append(tel.stepping_solve_time_s)
-    return {"tick": tick, "mpc": np.array(mpc), "stepping": np.array(stepping)}
+    return {
+        "tick": tick,
+        "physics": phys,
+        "mpc": np.array(mpc),
+        "stepping": np.array(stepping),
+        "cpu_tick": np.array(cpu_tick / n),
+        "cpu_physics": np.array(cpu_phys / n),
+    }
+
+
+# The walking tick's stages (controller/walking/controller.py), each timed where the tick calls
+# it, plus the session's measurement read-out and physics step around it.
+STAGES = (
+    ("measurement read-out (Sim.measure)", "sim", "measure"),
+    ("estimate", "estimator", "update"),
+    ("balance (incl. its MPC solves)", "balance", "update"),
+    ("step adjustment (incl. stepping QP)", "adjuster", "update"),
+    ("leg targets (swing, pelvis servo, IK)", "legs", "update"),
+    ("contact feed-forward", "contact", "update"),
+    ("joint servo, whole-body tick", "servo", "track"),
+    ("joint servo, held reference", "servo", "hold"),
+    ("physics (Sim.step: mj_step + contacts)", "sim", "step"),
+)
+
+
+def _timed(owner: object, method: str, totals: dict[str, float], key: str) -> None:
+    """Replace ``owner.method`` (on the instance) by a wrapper that adds its CPU time."""
+    inner = getattr(owner, method)
+    clock = time.thread_time
+
+    def wrapper(*args: object, **kwargs: object) -> object:
+        t0 = clock()
+        out = inner(*args, **kwargs)
+        totals[key] += clock() - t0
+        return out
+
+    setattr(owner, method, wrapper)
+
+
+def bench_stages(seconds: float, wholebody_hz: float) -> tuple[dict[str, float], float, float]:
+    """CPU time of each stage per 2 kHz tick [s] (its total / ticks run), of the whole tick,
+    and of a bare `mj_step` of a second, standing model stepped after each tick (as in
+    `bench_walking`); walking in place after the 2 s stand. CPU time (`time.thread_time`,
+    this thread's) leaves out the time other processes held the core; each timer costs
+    ~0.35 µs, counted in its stage (two per stage, ~7 µs a tick, land in "the rest")."""
+    from app.core.session import Session, SessionConfig
+
+    session = Session(
+        SessionConfig(scenario="walk-in-place", method="proposed", wholebody_hz=wholebody_hz)
+    )
+    while session.time_s < 2.0:
+        session.tick()
+    walker = session.walker
+    assert walker is not None
+    owners = {
+        "sim": session.sim,
+        "estimator": walker.estimator,
+        "balance": walker.balance,
+        "adjuster": walker.adjuster,
+        "legs": walker.legs,
+        "contact": walker.contact,
+        "servo": walker.servo,
+    }
+    totals = dict.fromkeys((label for label, _, _ in STAGES), 0.0)
+    for label, owner, method in STAGES:
+        _timed(owners[owner], method, totals, label)
+    ref = Sim()
+    ref_torque = StandingController(Robot(), ref.data.qpos[7:].copy()).tick(ref.measure()).torque
+    ref_every = int(round(1.0 / ref.dt_s))
+    n = int(seconds / session.sim.dt_s)
+    clock, mj_step = time.thread_time, mujoco.mj_step
+    whole = phys = 0.0
+    for i in range(n):
+        if i % ref_every == 0:
+            ref.reset()
+            ref.data.ctrl[:] = ref_torque
+        t0 = clock()
+        session.tick()
+        t1 = clock()
+        mj_step(ref.model, ref.data)
+        t2 = clock()
+        whole += t1 - t0
+        phys += t2 - t1
+    return {k: v / n for k, v in totals.items()}, whole / n, phys / n
+
+
+def _stage_lines(label: str, stages: dict[str, float], whole: float, physics: float) -> list[str]:
+    lines = [
+        f"per-stage CPU time per 2 kHz tick, {label} (mean; x: / the bare mj_step after each "
+        "tick):",
+        f"{'  stage':<44}{'[us]':>8}{'x':>7}",
+    ]
+    rest = whole
+    for name, cost in stages.items():
+        rest -= cost
+        lines.append(f"{'  ' + name:<44}{cost * 1e6:>8.2f}{cost / physics:>7.2f}")
+    lines += [
+        f"{'  the rest (planner, telemetry, timers)':<44}{rest * 1e6:>8.2f}{rest / physics:>7.2f}",
+        f"{'  whole tick':<44}{whole * 1e6:>8.2f}{whole / physics:>7.2f}",
+        f"{'  bare mj_step after each tick':<44}{physics * 1e6:>8.2f}{1.0:>7.2f}",
+    ]
+    return lines
 
 
 def _walking_lines(label: str, run: dict[str, np.ndarray], physics: np.ndarray) -> list[str]:
     p50_walk, p99_walk = _percentiles_us(run["tick"])
     p50_mpc, p99_mpc = _percentiles_us(run["mpc"])
     p50_step, p99_step = _percentiles_us(run["stepping"])
+    p50_phys, p99_phys = _percentiles_us(run["physics"])
+    cpu_tick, cpu_phys = float(run["cpu_tick"]), float(run["cpu_physics"])
     return [
         f"walking, proposed, {label}:",
         f"{'  control tick, full loop':<34}{p50_walk:>10.1f}{p99_walk:>10.1f}",
         f"{'  CP-MPC solve (50 Hz, both axes)':<34}{p50_mpc:>10.1f}{p99_mpc:>10.1f}",
         f"{'  stepping QP solve':<34}{p50_step:>10.1f}{p99_step:>10.1f}",
+        f"{'  bare mj_step after each tick':<34}{p50_phys:>10.1f}{p99_phys:>10.1f}",
         f"  ratio full loop / physics step per tick (mean): "
         f"{run['tick'].mean() / physics.mean():.2f}",
         f"  real-time factor on one core (mean): {CONTROL_DT_S / run['tick'].mean():.2f}",
+        # The wall-clock means above take every other process's time slice with them; the
+        # CPU times do not (a preempted bare step can read 20 ms and sink a mean ratio).
+        f"  ratio full loop / the bare mj_step after each tick, in CPU time (mean): "
+        f"{cpu_tick / cpu_phys:.2f}, real-time factor {CONTROL_DT_S / cpu_tick:.2f}; "
+        f"in wall time (p50): {p50_walk / p50_phys:.2f}",
     ]
 
 
@@ -126,4 +259,7 @@ def run_bench(seconds: float = 2.0) -> str:
     lines += _walking_lines("everything at 2 kHz (--wholebody-hz 2000)", walking[2000.0], physics)
     speedup = walking[2000.0]["tick"].mean() / walking[default_hz]["tick"].mean()
     lines.append(f"ratio 2 kHz loop / default loop (mean tick): {speedup:.2f}")
+    for hz in (default_hz, 2000.0):
+        stages, whole, bare = bench_stages(walk_s, hz)
+        lines += _stage_lines(f"whole-body layer at {hz:g} Hz", stages, whole, bare)
     return "\n".join(lines)

@@ -7,6 +7,7 @@ import dataclasses
 import numpy as np
 
 from controller.footsteps import StepSchedule, VelocityPlanner
+from controller.jit import warm_up
 from controller.lipm import natural_frequency
 from controller.methods import BalanceMpc, MethodSpec, method_spec
 from controller.robot import Robot
@@ -50,6 +51,8 @@ class WalkingController:
     ) -> None:
         if planner is not None and planner.schedule is not schedule:
             raise ValueError("planner= must be the planner of schedule= (planner.schedule)")
+        # Compile the tick's kernels now, not inside the first ticks (or in a forked child).
+        warm_up()
         self.robot = robot
         self.config = cfg = config or WalkingConfig()
         spec = method_spec(cfg.method)
@@ -164,32 +167,44 @@ class WalkingController:
         sol = plan.solution
         hx, hy = plan.zmp_box_world
         zrx, zry = bal.zmp_ref_x, bal.zmp_ref_y
+        # The 2-vectors as rows of one array (one numpy call instead of seven).
+        rows = np.array(
+            (
+                (bal.cp_ref_x, bal.cp_ref_y),
+                (est.com_x, est.com_y),
+                (bal.com_ref_x, bal.com_ref_y),
+                (bal.zmp_des_x, bal.zmp_des_y),
+                (zrx, zry),
+                (zrx - hx, zry - hy),
+                (zrx + hx, zry + hy),
+            )
+        )
         self.telemetry = Telemetry(
-            time_s=t,
-            step_index=k,
-            phase=phase.name,
-            cp_xy=est.cp_xy,
-            cp_ref_xy=np.array((bal.cp_ref_x, bal.cp_ref_y)),
-            com_xy=np.array((est.com_x, est.com_y)),
-            com_ref_xy=np.array((bal.com_ref_x, bal.com_ref_y)),
-            zmp_des_xy=np.array((bal.zmp_des_x, bal.zmp_des_y)),
-            zmp_ref_xy=np.array((zrx, zry)),
-            zmp_lb_xy=np.array((zrx - hx, zry - hy)),
-            zmp_ub_xy=np.array((zrx + hx, zry + hy)),
-            zmp_meas_xy=est.zmp_meas_xy,
-            df_xy=sol.df_xy,
-            f_des_xy=adj.f_des,
-            f_opt_xy=adj.f_opt,
-            f_fix_xy=adj.f_fix,
-            t_ssp_opt_s=adj.t_ssp_opt,
-            dsp_S=adj.dsp_S,
-            dsp_s=adj.dsp_s,
-            mpc_found=bool(sol.found),
-            mpc_status=sol.status,
-            support_yaw_rad=frame.yaw_rad,
-            mpc_solve_time_s=sol.solve_time_s,
-            stepping_found=adj.step_found,
-            stepping_solve_time_s=adj.step_time_s,
-            limits=plan.limits + adj.limits if adj.limits else plan.limits,
+            t,
+            k,
+            phase.name,
+            est.cp_xy,
+            rows[0],
+            rows[1],
+            rows[2],
+            rows[3],
+            rows[4],
+            rows[5],
+            rows[6],
+            est.zmp_meas_xy,
+            sol.df_xy,
+            adj.f_des,
+            adj.f_opt,
+            adj.f_fix,
+            adj.t_ssp_opt,
+            adj.dsp_S,
+            adj.dsp_s,
+            bool(sol.found),
+            sol.solve_time_s,
+            adj.step_found,
+            adj.step_time_s,
+            sol.status,
+            frame.yaw_rad,
+            plan.limits + adj.limits if adj.limits else plan.limits,
         )
         return cmd
