@@ -16,7 +16,11 @@ class Telemetry:
     zmp_meas: from the ankle F/T sensors (NaN in the air); df: ΔF rows (step 1, step 2) x
     (x, y); f_des: current swing target; f_opt: the stepping QP's step this tick (None when it
     did not run); f_fix: the target frozen at the fix margin; t_ssp_opt: the QP's SSP time;
-    dsp_S/dsp_s: the DSP scaler's state and scale factor.
+    dsp_S/dsp_s: the DSP scaler's state and scale factor. For the capture region
+    (controller/capture_region.py), in single support only (else None): support_foot_xy the
+    stance foot; swing_t_s the time since the swing began; t_ssp_range_s the SSP bounds the
+    stepping QP may choose from ((T, T) without stepping); step_box_local the QP's box on the
+    step (lb, ub) in the support frame of heading step_box_yaw_rad.
     """
 
     time_s: float
@@ -44,6 +48,11 @@ class Telemetry:
     stepping_solve_time_s: float = 0.0
     mpc_status: str = ""  # the solver's status name (or the fallback's reason)
     support_yaw_rad: float = 0.0  # heading of the support frame the boxes live in
+    support_foot_xy: tuple[float, float] | None = None
+    swing_t_s: float | None = None
+    t_ssp_range_s: tuple[float, float] | None = None
+    step_box_local: tuple[np.ndarray, np.ndarray] | None = None
+    step_box_yaw_rad: float = 0.0
 
     @property
     def in_ssp(self) -> bool:

@@ -164,6 +164,9 @@ class WalkingController:
         sol = plan.solution
         hx, hy = plan.zmp_box_world
         zrx, zry = bal.zmp_ref_x, bal.zmp_ref_y
+        in_ssp = adj.swing_side is not None and step is not None
+        problem = self.adjuster.last_problem if in_ssp else None
+        stepping = self.spec.stepping
         self.telemetry = Telemetry(
             time_s=t,
             step_index=k,
@@ -190,5 +193,16 @@ class WalkingController:
             mpc_solve_time_s=sol.solve_time_s,
             stepping_found=adj.step_found,
             stepping_solve_time_s=adj.step_time_s,
+            support_foot_xy=step.support_xy if in_ssp and step is not None else None,
+            swing_t_s=phase.t_in_phase_s if in_ssp else None,
+            t_ssp_range_s=(
+                None
+                if not in_ssp
+                else (phase.duration_s, phase.duration_s)
+                if stepping is None
+                else (stepping.t_ssp_min_s, stepping.t_ssp_max_s)
+            ),
+            step_box_local=None if problem is None else (problem.f_lb, problem.f_ub),
+            step_box_yaw_rad=0.0 if problem is None else problem.frame.yaw_rad,
         )
         return cmd

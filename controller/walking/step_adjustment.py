@@ -91,6 +91,8 @@ class StepAdjuster:
         # (MPC's predicted CP samples, their t0, the QP's step on it at the freeze)
         self._fix_plan: tuple[np.ndarray, float, np.ndarray | None] | None = None
         self._landed_step = -1
+        # The last stepping problem solved (its boxes feed the capture region's drawing).
+        self.last_problem: SteppingProblem | None = None
         self._late_landing: tuple[int, str] | None = None  # (step, side) landed in the air
         self.landings: dict[int, np.ndarray] = {}
         # Step 0 stays in the schedule (a planner keeps at least it): its SSP is the nominal
@@ -130,6 +132,7 @@ class StepAdjuster:
                 self._f_fix = None
                 self._fix_problem = None
                 self._fix_plan = None
+                self.last_problem = None
             t_sw = phase.t_in_phase_s
             t_ssp = phase.duration_s
             frozen = t_sw >= t_ssp - cfg.fix_margin_s
@@ -243,6 +246,7 @@ class StepAdjuster:
             # and the predicted CP change every 20 ms and made F_opt jitter by ~1 cm).
             if frozen:
                 self._fix_problem = problem
+        self.last_problem = problem
         frame = problem.frame
         xi_l = np.array(frame.to_local(*xi.tolist()))
         u0 = np.array(frame.to_local(*step.support_xy))
