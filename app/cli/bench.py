@@ -30,6 +30,11 @@ def cmd_bench(args: argparse.Namespace) -> int:
             )
         )
         return 0
+    if args.recording:
+        from app.bench.recording_cost import run_recording_bench
+
+        print(run_recording_bench(scenario=args.recording_scenario))
+        return 0
     if args.sweep:
         from app.bench.sweep_throughput import run_sweep_bench
 
@@ -82,6 +87,17 @@ def add_bench_parser(sub: Any) -> None:
         action="store_true",
         help="instead: batch trials per second from t = 0 vs forked from the pre-push "
         "history, on 1 and 2 workers (speedup and parallel efficiency)",
+    )
+    bench.add_argument(
+        "--recording",
+        action="store_true",
+        help="instead: what a .rrd recording costs per control tick (with / without, one "
+        "run, interleaved) and its size per minute of sim time",
+    )
+    bench.add_argument(
+        "--recording-scenario",
+        default="paper-fig3a",
+        help="--recording: the episode recorded (default paper-fig3a)",
     )
     add_soak_args(bench)
     bench.set_defaults(func=cmd_bench)

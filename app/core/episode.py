@@ -73,11 +73,20 @@ class EpisodeResult:
         return asdict(self)
 
 
-def _record(recorder: Any, session: Session, tick: int) -> None:
+BUDGET_EVERY_TICKS = 2000  # the real-time budget in the .rrd once per sim second
+
+
+def push_point_xyz(session: Session) -> np.ndarray:
+    """Where the push arrow in a recording points to: the pelvis, where the sim applies
+    every push today (app/core/sim.py). The one place to switch to a push's own point."""
+    return session.sim.pelvis_position()
+
+
+def _record(recorder: Any, session: Session, tick: int, tick_wall_s: float) -> None:
     """Telemetry every tick (the recorder decimates); pushes at 200 Hz and as events."""
     sim = session.sim
     t = sim.time_s
-    recorder.log_tick(session.telemetry)
+    recorder.log_tick(session.telemetry, tick_wall_s)
     for push in sim.pushes:
         if push.start_s <= t < push.start_s + sim.dt_s:
             recorder.log_event(
@@ -88,7 +97,7 @@ def _record(recorder: Any, session: Session, tick: int) -> None:
         elif push.end_s <= t < push.end_s + sim.dt_s:
             recorder.log_event(t, "push_end", f"{push.impulse_ns:g} N s delivered")
     if tick % 10 == 0 and any(p.active(t) for p in sim.pushes):
-        recorder.log_push(t, sim.push_force(t), sim.pelvis_position())
+        recorder.log_push(t, sim.push_force(t), push_point_xyz(session))
 
 
 def _duration(config: EpisodeConfig, session: Session) -> float:
@@ -113,9 +122,11 @@ def run_episode(config: EpisodeConfig) -> EpisodeResult:
     from app.core.recorder import EpisodeRecorder, episode_metadata
 
     with EpisodeRecorder(config.rrd_path, episode_metadata(config.session)) as recorder:
+        recorder.attach_robot(session.sim, None if session.walker is None else session.walker.omega)
         run = EpisodeRun(config, session, recorder)
         run.advance()
         result = run.result()
+        run.log_budget()
         recorder.log_footsteps(session.steps_report())
     return result
 
@@ -199,11 +210,14 @@ class EpisodeRun:
             i = self.ticks_run
             t0 = time.perf_counter()
             session.tick()
-            self.tick_s.append(time.perf_counter() - t0)
+            tick_wall_s = time.perf_counter() - t0
+            self.tick_s.append(tick_wall_s)
             self.ticks_run = i + 1
             tel = session.telemetry
             if recorder is not None:
-                _record(recorder, session, i)
+                _record(recorder, session, i, tick_wall_s)
+                if (i + 1) % BUDGET_EVERY_TICKS == 0:
+                    self.log_budget(wall0)
             if tel is not None and tel is not self._last_tel:
                 self._last_tel = tel
                 err = float(np.linalg.norm(tel.cp_xy - tel.cp_ref_xy))
@@ -233,6 +247,17 @@ class EpisodeRun:
                     recorder.log_event(sim.time_s, "fall", sim.fall_reason or "fell")
                 break
         self.wall_s += time.perf_counter() - wall0
+
+    def log_budget(self, wall0: float | None = None) -> None:
+        """The real-time budget so far into the recording: real-time factor (sim time over
+        the wall time of this run's ticks, the recorder's own cost included), no dropped time
+        (nothing is dropped without pacing), MPC failures by status."""
+        if self.recorder is None:
+            return
+        wall_s = self.wall_s + (0.0 if wall0 is None else time.perf_counter() - wall0)
+        sim_s = self.ticks_run * self.session.sim.dt_s
+        rtf = sim_s / wall_s if wall_s > 0 else math.nan
+        self.recorder.log_budget(self.session.time_s, rtf, 0.0, self.mpc_failure_statuses)
 
     def continue_as(self, config: EpisodeConfig) -> None:
         """Go on as the episode `config`: this run's session plus pushes not yet started.

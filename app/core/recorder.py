@@ -40,6 +40,15 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from app.core.recorder_robot import (
+    ROBOT_PATH,
+    BodyGeoms,
+    RobotSamples,
+    log_robot_geometry,
+    robot_geometry,
+    robot_samples,
+    samples_every,
+)
 from controller.assets import CONTROL_DT_S, SOLE_HALF_XY_M
 from controller.telemetry import Telemetry
 
@@ -72,6 +81,7 @@ _ROW = (
     "df1_x", "df1_y", "f_opt_x", "f_opt_y", "f_fix_x", "f_fix_y", "f_des_x", "f_des_y",
     "dsp_S_x", "dsp_S_y",
     "t_ssp_opt_s", "dsp_s", "ssp_flag", "mpc_solve_s", "stepping_solve_s", "step_index",
+    "tick_mean_s", "tick_max_s",
 )  # fmt: skip
 _C = {name: i for i, name in enumerate(_ROW)}
 _NAN2 = (math.nan, math.nan)
@@ -128,6 +138,7 @@ def _axis_series(ax: str) -> list[Series]:
     ]
 
 
+_PCT = 100.0 / CONTROL_DT_S  # [s] of one tick -> % of its budget
 SERIES: tuple[Series, ...] = (
     *_axis_series("x"),
     *_axis_series("y"),
@@ -137,7 +148,20 @@ SERIES: tuple[Series, ...] = (
     Series("plots/phase/step_index", "step index", _GREY, _col("step_index"), step=True),
     Series("plots/solver/mpc_ms", "CP-MPC solve [ms]", _BLUE, _col("mpc_solve_s", 1e3)),
     Series("plots/solver/stepping_us", "stepping QP [µs]", _ORANGE, _col("stepping_solve_s", 1e6)),
+    # The control tick's wall time (physics + controller) as a share of its 0.5 ms of sim
+    # time, mean and worst over each sample's ticks: above 100 % the loop is slower than
+    # real time. NaN where the caller did not time its ticks (a what-if's ghost).
+    Series("plots/budget/tick_mean", "tick, mean [% of 0.5 ms]", _BLUE, _col("tick_mean_s", _PCT)),
+    Series(
+        "plots/budget/tick_max", "tick, worst [% of 0.5 ms]", _RED, _col("tick_max_s", _PCT), 1.0
+    ),
 )
+# Logged at events and about once a second (`log_budget`), not per sample.
+BUDGET_SERIES = {
+    "rtf": ("plots/budget/rtf", "real-time factor", _GREEN),
+    "dropped": ("plots/budget/dropped_sim_s", "sim time dropped [s]", _BROWN),
+}
+MPC_FAILURES_PATH = "plots/budget/mpc_failures"
 # Ground projections in the 3D view, one point per sample (x column, y column, colour).
 POINTS: tuple[tuple[str, str, str, tuple[int, int, int]], ...] = (
     ("world/robot/cp", "cp_x", "cp_y", _BLUE),
@@ -181,20 +205,53 @@ def default_blueprint() -> rrb.Blueprint:
         grid_columns=2,
         name="Paper figures",
     )
-    below = rrb.Horizontal(
-        rrb.Spatial3DView(origin="world", name="Footsteps, CP, push"),
-        rrb.TextLogView(origin="events", name="Events"),
-        rrb.Tabs(
-            rrb.TextDocumentView(origin="episode", name="Episode"),
-            rrb.TimeSeriesView(origin="plots/solver", name="Solver times"),
-            rrb.TimeSeriesView(origin="plots/dsp/S", name="DSP scaler S"),
+    robot = rrb.Spatial3DView(
+        origin="world",
+        name="Robot, sole forces, capture region, footsteps, push",
+        # About 2.7 m from the robot, slightly from its side, following the pelvis.
+        eye_controls=rrb.EyeControls3D(
+            kind=rrb.Eye3DKind.Orbital,
+            position=(1.6, -2.2, 1.3),
+            look_target=(0.0, 0.0, 0.7),
+            eye_up=(0.0, 0.0, 1.0),
+            tracking_entity=f"{ROBOT_PATH}/pelvis",
         ),
     )
+    below = rrb.Tabs(
+        rrb.TimeSeriesView(origin="plots/budget", name="Real-time budget"),
+        rrb.TimeSeriesView(origin="plots/solver", name="Solver times"),
+        rrb.TextLogView(origin="events", name="Events"),
+        rrb.TextDocumentView(origin="episode", name="Episode"),
+        rrb.TimeSeriesView(origin="plots/dsp/S", name="DSP scaler S"),
+    )
     return rrb.Blueprint(
-        rrb.Vertical(plots, below, row_shares=[3.0, 1.0]),
+        rrb.Horizontal(
+            rrb.Vertical(robot, below, row_shares=[3.0, 1.0]),
+            plots,
+            column_shares=[1.0, 1.2],
+        ),
         rrb.TimePanel(timeline=TIMELINE),
         collapse_panels=True,
     )
+
+
+def push_arrow(force_xyz: np.ndarray, point_xyz: np.ndarray) -> rr.Arrows3D:
+    """The push as drawn: an arrow of PUSH_ARROW_M_PER_N per newton whose head is at the
+    point the force acts on (the pelvis today: the sim pushes there, app/core/sim.py; when a
+    push record carries its own application point, pass that instead)."""
+    vector = force_xyz * PUSH_ARROW_M_PER_N
+    return rr.Arrows3D(
+        origins=[point_xyz - vector],
+        vectors=[vector],
+        colors=[_RED],
+        radii=0.01,
+        labels=[f"{float(np.linalg.norm(force_xyz)):.0f} N"],
+    )
+
+
+def _entity_part(text: str) -> str:
+    """`text` as one entity path part (solver statuses hold spaces and parentheses)."""
+    return "".join(ch if ch.isalnum() or ch in "_-" else "_" for ch in text)[:60] or "unknown"
 
 
 def episode_metadata(config: Any) -> dict[str, Any]:
@@ -251,8 +308,9 @@ def _sample(tel: Telemetry) -> tuple[float, ...]:
 
 def telemetry_row(tel: Telemetry) -> tuple[float, ...]:
     """One recorder sample of `tel` (what `log_tick` buffers), for a run recorded elsewhere:
-    a what-if's ghost samples in its own process and is logged with `log_ghost`."""
-    return _sample(tel)
+    a what-if's ghost samples in its own process and is logged with `log_ghost` (its ticks
+    untimed)."""
+    return (*_sample(tel), math.nan, math.nan)
 
 
 def to_block(samples: Sequence[tuple[float, ...]]) -> Block:
@@ -394,6 +452,16 @@ class EpisodeRecorder:
         self._mpc_failing = False
         self._stepping_failing = False
         self._errors = 0
+        # Wall time of the ticks since the last sample (log_tick's tick_wall_s) [s]
+        self._tick_sum_s = 0.0
+        self._tick_max_s = 0.0
+        self._tick_n = 0
+        # The robot (attach_robot): its geometry, its pose samples, every how many samples
+        self._bodies: list[BodyGeoms] = []
+        self._robot: RobotSamples | None = None
+        self._robot_every = 1
+        self._robot_countdown = 1
+        self._mpc_failures_logged: dict[str, int] = {}
         # Why this recording stopped being written, if it did (the file is then incomplete).
         self.error: str | None = None
         self._rec = rr.RecordingStream(
@@ -430,15 +498,44 @@ class EpisodeRecorder:
             self.log_event(self._last_time_s(), "error", f"{type(exc).__name__}: {exc}")
         self.close()
 
+    def attach_robot(self, sim: Any, omega_per_s: float | None) -> None:
+        """Record the robot of `sim` (app/core/sim.py Sim) from now on: its geoms now
+        (static), its body poses, sole contact forces and capture region (with the LIPM's
+        `omega_per_s`; None: no region) at ROBOT_HZ of sim time. `sim.data` is read at the
+        samples, so attach the sim that is being stepped. Never raises."""
+
+        def attach() -> None:
+            self._bodies = robot_geometry(sim.model)
+            log_robot_geometry(self._rec, self._bodies)
+            self._robot = robot_samples(sim, omega_per_s)
+            self._robot_every = samples_every(self.decimation, CONTROL_DT_S)
+            self._robot_countdown = 1
+
+        if not self._closed:
+            self._safe(attach)
+
     # -- the hot path ------------------------------------------------------------------------
-    def log_tick(self, tel: Telemetry | None) -> None:
-        """Call every control tick. Buffers every `decimation`-th; never raises."""
+    def log_tick(self, tel: Telemetry | None, tick_wall_s: float = math.nan) -> None:
+        """Call every control tick (`tick_wall_s`: its wall time, physics + controller).
+        Buffers every `decimation`-th; never raises."""
+        self._tick_sum_s += tick_wall_s
+        self._tick_n += 1
+        if tick_wall_s > self._tick_max_s:
+            self._tick_max_s = tick_wall_s
         self._countdown -= 1
         if self._countdown > 0 or tel is None or self._closed:
             return
         self._countdown = self.decimation
+        n, total, worst = self._tick_n, self._tick_sum_s, self._tick_max_s
+        self._tick_sum_s, self._tick_max_s, self._tick_n = 0.0, 0.0, 0
         try:
-            self._samples.append(_sample(tel))
+            worst_s = worst if total == total else math.nan  # an untimed tick: NaN, not 0
+            self._samples.append((*_sample(tel), total / n, worst_s))
+            if self._robot is not None:
+                self._robot_countdown -= 1
+                if self._robot_countdown <= 0:
+                    self._robot_countdown = self._robot_every
+                    self._robot.add(float(self._robot.data.time), tel)
             self._watch_solvers(tel)
             if self._push_shown_until_s is not None and tel.time_s > self._push_shown_until_s:
                 self._clear_push(self._push_shown_until_s)
@@ -461,6 +558,12 @@ class EpisodeRecorder:
             self._send_block(to_block(samples))
         except Exception as exc:  # noqa: BLE001 - losing 1 s of plots beats a crash
             self._report(f"{len(samples)} samples dropped", exc)
+        if self._robot is not None:
+            try:
+                self._robot.send(self._rec, TIMELINE, self._bodies)
+            except Exception as exc:  # noqa: BLE001
+                self._robot.clear()
+                self._report("robot samples dropped", exc)
         return True
 
     def _check_written(self) -> None:
@@ -565,6 +668,27 @@ class EpisodeRecorder:
                 )
 
     # -- discrete things (tens of µs each: call them at events or the sample rate) -----------
+    def log_budget(
+        self,
+        time_s: float,
+        realtime_factor: float,
+        dropped_sim_s: float,
+        mpc_failures: Mapping[str, int],
+    ) -> None:
+        """The real-time budget at `time_s` (call about once a second): the real-time
+        factor, sim time dropped so far [s], and MPC failures so far by solver status (one
+        series per status, logged when its count changes)."""
+        if self._closed:
+            return
+        for key, value in (("rtf", realtime_factor), ("dropped", dropped_sim_s)):
+            if math.isfinite(value):
+                self._safe(self._log_at, time_s, BUDGET_SERIES[key][0], rr.Scalars(value))
+        for status, count in mpc_failures.items():
+            if self._mpc_failures_logged.get(status) != count:
+                self._mpc_failures_logged[status] = count
+                path = f"{MPC_FAILURES_PATH}/{_entity_part(status)}"
+                self._safe(self._log_at, time_s, path, rr.Scalars(float(count)))
+
     def log_event(self, time_s: float, kind: str, text: str) -> None:
         """A text line on `events` at `time_s` (push_start/push_end/method_switch/fall/...)."""
         if self._closed:
@@ -587,15 +711,7 @@ class EpisodeRecorder:
         if not (math.isfinite(magnitude_n) and np.all(np.isfinite(pelvis))) or magnitude_n == 0:
             self._clear_push(time_s)
             return
-        vector = force * PUSH_ARROW_M_PER_N
-        arrow = rr.Arrows3D(
-            origins=[pelvis - vector],
-            vectors=[vector],
-            colors=[_RED],
-            radii=0.01,
-            labels=[f"{magnitude_n:.0f} N"],
-        )
-        if self._safe(self._log_at, time_s, "world/push", arrow):
+        if self._safe(self._log_at, time_s, "world/push", push_arrow(force, pelvis)):
             self._push_shown_until_s = time_s + 1.5 * self.decimation * CONTROL_DT_S
 
     def _clear_push(self, time_s: float) -> None:
@@ -680,6 +796,8 @@ class EpisodeRecorder:
             )  # fmt: skip
         for path, _, _, color in POINTS:
             self._rec.log(path, rr.Points3D.from_fields(colors=[color], radii=[0.015]), static=True)
+        for path, name, color in BUDGET_SERIES.values():
+            self._rec.log(path, rr.SeriesLines(colors=[color], names=[name]), static=True)
 
     def _log_at(self, time_s: float, path: str, entity: Any) -> None:
         self._rec.set_time(TIMELINE, duration=float(time_s) if math.isfinite(time_s) else 0.0)

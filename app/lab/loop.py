@@ -32,7 +32,8 @@ from typing import Any
 
 import numpy as np
 
-from app.core.episode import SETTLE_S
+from app.core.contact_forces import sole_contact_forces
+from app.core.episode import SETTLE_S, push_point_xyz
 from app.core.inputs import Input, PushInput, WalkInput
 from app.core.pushes import Push, PushError
 from app.core.session import Session, SessionConfig, scenario_pushes
@@ -66,9 +67,10 @@ from app.lab.rate_limit import TokenBucket
 from app.lab.recording import EpisodeRecording, RecorderFactory, make_recorder
 from app.lab.recordings import list_recordings, recording_file
 from app.lab.scene import support_polygon_xy
-from app.lab.snapshot import LabSnapshot, LoopStats, markers, settings_json
+from app.lab.snapshot import LabSnapshot, LoopStats, budget_info, markers, settings_json
 from app.lab.whatif import GHOST_LINGER_S, GhostRun, WhatIfPool
 from app.lab.whatif_worker import state_sha
+from controller.capture_region import region_of_telemetry, step_box_corners_xy
 from controller.methods import method_names
 from controller.telemetry import Telemetry
 
@@ -76,6 +78,7 @@ log = logging.getLogger(__name__)
 
 # Pushes whose live trace (the what-if plots' live line) is kept: ~250 rows of 8 floats each.
 TRACES_KEPT = 5
+BUDGET_EVERY_WALL_S = 1.0  # the real-time budget into the recording once a wall second
 
 
 def settle_heap() -> float:
@@ -164,6 +167,8 @@ class Lab:
         self._compare_label: str | None = None  # its name in /api/state and the UI
         self._ghost_jobs: list[dict[str, Any]] = []
         self._tick_sent_wall_s = 0.0
+        self._next_budget_wall_s = 0.0
+        self._budget_tel: Telemetry | None = None
         self._paper_next: tuple[str, CompareWith | None] | None = None
         self.paper: str | None = None  # the paper figure this episode runs ("3a", "4a")
         self._paper_ring = PaperRing()
@@ -335,16 +340,22 @@ class Lab:
         stats = self._stats
         stats.tick_s.append(t1 - t0)
         stats.sim_total_s += session.sim.dt_s
+        tel = session.telemetry
+        if tel is not None and tel is not self._budget_tel:
+            self._budget_tel = tel  # refreshed on whole-body ticks only: count each once
+            if (session.ticks - 1) % session.mpc_every_ticks == 0:
+                stats.mpc_s.append(tel.mpc_solve_time_s)
+            if tel.f_opt_xy is not None:
+                stats.stepping_s.append(tel.stepping_solve_time_s)
         if (
             rec is not None
             and rec.first_force_wall_s is None
             and rec.push.start_s <= (session.time_s - session.sim.dt_s)
         ):
             rec.first_force_wall_s = t1
-        tel = session.telemetry
         recorder = self._recording.recorder
         if recorder is not None:
-            recorder.log_tick(tel)  # decimates by itself; never raises
+            recorder.log_tick(tel, t1 - t0)  # decimates by itself; never raises
         if session.ticks % self.config.ring_every_ticks == 0 and tel is not None:
             self._sample(tel)
         if session.sim.fallen and self._fall_wall_s is None:
@@ -360,7 +371,7 @@ class Lab:
         if recorder is not None and self.session.sim.pushes:
             force = self.session.sim.push_force(tel.time_s)
             if np.any(force != 0.0):
-                recorder.log_push(tel.time_s, force, self.session.sim.pelvis_position())
+                recorder.log_push(tel.time_s, force, push_point_xyz(self.session))
         k = tel.step_index
         if k != self._last_step_index:
             if self._last_step_index >= 0:
@@ -406,6 +417,9 @@ class Lab:
 
     def _housekeeping(self, now: float) -> None:
         self._check_recording(now)
+        if now >= self._next_budget_wall_s:
+            self._next_budget_wall_s = now + BUDGET_EVERY_WALL_S
+            self._log_budget()
         if self._whatif.started:
             if now - self._tick_sent_wall_s >= 0.05:  # the worker follows at 20 Hz
                 self._tick_sent_wall_s = now
@@ -766,7 +780,7 @@ class Lab:
         self._last_step_index = -1
         self._planned_landing = None
         self._ring.clear()
-        self._open_recording()
+        self._open_recording(session=session)
         return session
 
     def _reset(self, reason: str) -> None:
@@ -796,8 +810,9 @@ class Lab:
             self._ghost_jobs.append({"rec": rec, "compare": compare, "kind": "what-if"})
 
     # -- recording (app/lab/recording.py) -----------------------------------------------------
-    def _open_recording(self, part: int = 1) -> None:
-        start_s = self.session.time_s if part > 1 else 0.0
+    def _open_recording(self, part: int = 1, session: Session | None = None) -> None:
+        session = session or self.session
+        start_s = session.time_s if part > 1 else 0.0
         meta = {
             "scenario": "walk (live lab)",
             **settings_json(self._settings),
@@ -807,6 +822,9 @@ class Lab:
         }
         label = f"ep{self._episode:03d}-{self._settings['method']}"
         self._recording.open(self.config, part, start_s, label, meta)
+        attach = getattr(self._recording.recorder, "attach_robot", None)
+        if attach is not None:  # the robot's geoms, poses, sole forces, capture region
+            attach(session.sim, None if session.walker is None else session.walker.omega)
 
     def _close_recording(self, reason: str) -> None:
         self._recording.close(reason, self.session)
@@ -824,6 +842,16 @@ class Lab:
             self._open_recording(part)
             return
         rec.check_disk(self.config, now, self.session)
+
+    def _log_budget(self) -> None:
+        """The real-time budget into the recording (app/core/recorder.py `log_budget`)."""
+        log_budget = getattr(self._recording.recorder, "log_budget", None)
+        if log_budget is None:
+            return
+        walker = self.session.walker
+        failures = {} if walker is None else dict(walker.mpc_failure_counts)
+        stats = self._stats
+        log_budget(self.session.time_s, stats.rtf(), stats.dropped_sim_s, failures)
 
     def _not_recording(self, why: str) -> None:
         """The lab runs on without a recording for this episode; /api/state and the UI say
@@ -868,6 +896,13 @@ class Lab:
         active = bool(np.any(force != 0.0))
         contacts = sim.foot_contacts()
         support = support_polygon_xy(model, data, contacts)
+        walker = session.walker
+        capture = None
+        if tel is not None and walker is not None:
+            capture = region_of_telemetry(tel, walker.omega)
+        step_box = None
+        if capture is not None and tel is not None and tel.step_box_local is not None:
+            step_box = step_box_corners_xy(*tel.step_box_local, tel.step_box_yaw_rad)
         pelvis = sim.pelvis_position()
         stats = self._stats
         rtf = stats.rtf()
@@ -887,6 +922,17 @@ class Lab:
             "lag_ms_p99": float(np.percentile(lag, 99) * 1e3),
             "tick_us_p50": float(np.percentile(ticks, 50) * 1e6),
             "dropped_sim_s": stats.dropped_sim_s,
+            "budget": budget_info(
+                stats, sim.dt_s, {} if walker is None else walker.mpc_failure_counts
+            ),
+            "capture_region": None
+            if capture is None
+            else {
+                "region_xy": capture.region_xy.tolist(),
+                "reachable_xy": capture.reachable_xy.tolist(),
+                "capturable_in_reach": capture.capturable_in_reach,
+                "touchdown_in_s": list(capture.t_range_s),
+            },
             "settings": settings_json(self._settings),
             # what this episode runs (paper mode runs its own, whatever the settings say)
             "episode_settings": {
@@ -959,6 +1005,9 @@ class Lab:
             pelvis=pelvis,
             info=info,
             ghost=ghost_frame,
+            contacts=sole_contact_forces(model, data, (sim.foot_body["l"], sim.foot_body["r"])),
+            capture=capture,
+            step_box_xy=step_box,
         )
 
     def state(self) -> dict[str, Any]:

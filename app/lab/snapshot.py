@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from controller.capture_region import CaptureRegion
 from controller.telemetry import Telemetry
 
 MARKERS = ("cp", "cp_ref", "zmp_des", "zmp_meas", "planned", "f_des", "f_fix")
@@ -37,6 +38,12 @@ class LabSnapshot:
     pelvis: np.ndarray
     info: dict[str, Any]
     ghost: Any = None  # the what-if ghost's frame to draw (app/lab/whatif.py GhostFrame)
+    # (2, 2, 3): per sole (left, right) its centre of pressure [m] and the floor's force [N]
+    contacts: np.ndarray | None = None
+    # The one-step capture region (controller/capture_region.py) in single support, else None;
+    # step_box_xy (4, 2): the stepping QP's box on the step, world corners (None: no QP ran)
+    capture: CaptureRegion | None = None
+    step_box_xy: np.ndarray | None = None
 
 
 @dataclass
@@ -50,6 +57,11 @@ class LoopStats:
     tick_s: collections.deque[float] = field(default_factory=lambda: collections.deque(maxlen=2000))
     sim_total_s: float = 0.0
     dropped_sim_s: float = 0.0
+    # The solvers' times: the MPC's at each solve (50 Hz), the stepping QP's whenever it ran
+    mpc_s: collections.deque[float] = field(default_factory=lambda: collections.deque(maxlen=500))
+    stepping_s: collections.deque[float] = field(
+        default_factory=lambda: collections.deque(maxlen=2000)
+    )
 
     def rtf(self) -> float:
         """Real-time factor over the window: sim seconds per wall second."""
@@ -96,4 +108,30 @@ def markers(
         "planned": at(planned),
         "f_des": at(tel.f_des_xy) if tel.phase == "ssp" else None,
         "f_fix": at(tel.f_fix_xy) if tel.phase == "ssp" else None,
+    }
+
+
+def budget_info(
+    stats: LoopStats, control_dt_s: float, mpc_failures: dict[str, int]
+) -> dict[str, Any]:
+    """The real-time budget for /api/state and the UI's panel: solver times (p50, p99, max
+    over the last ~10 s), the tick's share of its budget (sim time per tick), RTF, dropped
+    sim time, MPC failures by status."""
+
+    def pct(values: Any, q: float, scale: float) -> float | None:
+        return float(np.percentile(np.asarray(values), q) * scale) if values else None
+
+    ticks = stats.tick_s
+    return {
+        "mpc_ms_p50": pct(stats.mpc_s, 50, 1e3),
+        "mpc_ms_p99": pct(stats.mpc_s, 99, 1e3),
+        "mpc_ms_max": pct(stats.mpc_s, 100, 1e3),
+        "stepping_us_p50": pct(stats.stepping_s, 50, 1e6),
+        "stepping_us_p99": pct(stats.stepping_s, 99, 1e6),
+        "tick_share_p50": pct(ticks, 50, 1.0 / control_dt_s),
+        "tick_share_p99": pct(ticks, 99, 1.0 / control_dt_s),
+        "tick_share_max": pct(ticks, 100, 1.0 / control_dt_s),
+        "realtime_factor": stats.rtf(),
+        "dropped_sim_s": stats.dropped_sim_s,
+        "mpc_failures": dict(mpc_failures),
     }

@@ -1,0 +1,92 @@
+"""The lab's camera: a default view that frames the robot, presets, reset, following the robot.
+
+Conventions of MuJoCo's viewer (a 45° vertical field of view, the free camera orbiting a
+look-at point) and mjviser: the default view is about 3 m from the pelvis, slightly from the
+robot's side and a little above it, so TOCABI (1.8 m) fills most of the view's height instead
+of a tenth of it (viser's own default: 75° from 3.5 m). Presets look along the robot's axes
+(it faces +x at the start): side (from -y), front (from +x), top (down z). The camera follows
+the pelvis once it moved more than FOLLOW_DEADBAND_M (in-place walking sways ±6 cm, and
+re-aiming every camera every frame cost ~3 % of a core). Cameras are per client (viser);
+the presets move every connected client's, as the GUI is shared.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import viser
+
+FOV_RAD = math.radians(45.0)  # MuJoCo's default fovy
+LOOK_HEIGHT_M = 0.75  # look at the robot's middle, not its feet
+FOLLOW_DEADBAND_M = 0.08
+# Camera offsets from the look-at point [m]: about 3 m away.
+PRESETS: dict[str, tuple[float, float, float]] = {
+    "default": (1.1, -2.7, 0.55),  # slightly from the side (the robot's right), a bit above
+    "side": (0.0, -3.0, 0.1),
+    "front": (3.0, 0.0, 0.1),
+    "top": (-0.02, 0.0, 3.6),  # (a hair off vertical: the orbit needs a horizontal direction)
+}
+
+
+def camera_pose(preset: str, pelvis_xyz: Any) -> tuple[np.ndarray, np.ndarray]:
+    """(position, look_at) of `preset` for a robot whose pelvis is at `pelvis_xyz`."""
+    if preset not in PRESETS:
+        raise ValueError(f"preset={preset!r} is unknown; allowed: {', '.join(PRESETS)}")
+    look = np.array([float(pelvis_xyz[0]), float(pelvis_xyz[1]), LOOK_HEIGHT_M])
+    return look + np.array(PRESETS[preset]), look
+
+
+class CameraUi:
+    """The initial camera (for new clients and viser's own "reset view"), the preset buttons
+    and the following of the robot."""
+
+    def __init__(self, server: viser.ViserServer) -> None:
+        self.server = server
+        position, look = camera_pose("default", (0.0, 0.0, 0.0))
+        cam = server.initial_camera
+        cam.fov = FOV_RAD
+        cam.position = tuple(position)
+        cam.look_at = tuple(look)
+        self._pelvis = np.zeros(3)
+
+    def build_controls(self, follow_initially: bool = True) -> Any:
+        """The view buttons (Reset view, Side, Front, Top) and the follow checkbox; returns
+        the checkbox."""
+        gui = self.server.gui
+        views = gui.add_button_group("View", ("Reset view", "Side", "Front", "Top"))
+        views.on_click(lambda e: self.show(str(e.target.value)))
+        self.follow = gui.add_checkbox("Camera follows robot", initial_value=follow_initially)
+        return self.follow
+
+    def show(self, label: str) -> None:
+        """Move every client's camera to a preset (viser's thread pool: camera only)."""
+        preset = "default" if label.lower().startswith("reset") else label.lower()
+        position, look = camera_pose(preset, self._pelvis)
+        for client in self.server.get_clients().values():
+            with client.atomic():
+                client.camera.fov = FOV_RAD
+                client.camera.look_at = look
+                client.camera.position = position
+                client.camera.up_direction = (0.0, 0.0, 1.0)
+
+    def follow_robot(self, pelvis_xyz: Any) -> None:
+        """Shift every client's camera with the pelvis beyond the deadband (keeping each
+        user's own angle and distance)."""
+        self._pelvis = np.asarray(pelvis_xyz, dtype=float).copy()
+        target = np.array([self._pelvis[0], self._pelvis[1], LOOK_HEIGHT_M])
+        for client in self.server.get_clients().values():
+            cam = client.camera
+            look = np.asarray(cam.look_at)
+            shift = target - look
+            if float(np.linalg.norm(shift[:2])) < FOLLOW_DEADBAND_M:
+                continue
+            shift[2] = 0.0
+            with client.atomic():
+                cam.look_at = look + shift
+                cam.position = np.asarray(cam.position) + shift
+
+    def track(self, pelvis_xyz: Any) -> None:
+        """Remember where the robot is (for the presets) without moving any camera."""
+        self._pelvis = np.asarray(pelvis_xyz, dtype=float).copy()
