@@ -128,6 +128,8 @@ def budget_info(
         "mpc_ms_max": pct(stats.mpc_s, 100, 1e3),
         "stepping_us_p50": pct(stats.stepping_s, 50, 1e6),
         "stepping_us_p99": pct(stats.stepping_s, 99, 1e6),
+        # the mean is what decides the real-time factor; p99 falls on the MPC's ticks (1 in 40)
+        "tick_share_mean": float(np.mean(np.asarray(ticks)) / control_dt_s) if ticks else None,
         "tick_share_p50": pct(ticks, 50, 1.0 / control_dt_s),
         "tick_share_p99": pct(ticks, 99, 1.0 / control_dt_s),
         "tick_share_max": pct(ticks, 100, 1.0 / control_dt_s),

@@ -38,7 +38,10 @@ from app.lab.commands import (
 )
 from app.lab.loop import Lab
 from app.lab.scene import closed_loop_segments, robot_geom_batches, unit_mesh
+from app.lab.scene_capture import CaptureScene
 from app.lab.snapshot import LabSnapshot
+from app.lab.ui_budget import BudgetUi
+from app.lab.ui_camera import CameraUi
 from app.lab.ui_paper import PaperUi
 from app.lab.ui_whatif import WhatIfUi
 from controller.footsteps import StepLimits
@@ -51,9 +54,6 @@ log = logging.getLogger(__name__)
 # (headless) Chromium on the same 2 cores that came out of the simulation's time (15 Hz
 # measured no better than 20 in `pushlab bench --lab`).
 FRAME_HZ = 20.0
-# The camera follows the robot's pelvis beyond this horizontal offset [m]: in-place walking
-# sways ±6 cm, and re-aiming every camera every frame cost ~3 % of a core.
-FOLLOW_DEADBAND_M = 0.08
 STATUS_HZ = 5.0
 ARROW_M_PER_N = 0.002  # push arrow length per newton (225 N -> 0.45 m)
 ARROW_MAX_M = 1.5
@@ -71,7 +71,9 @@ LEGEND = (
     "**Scene**: CP measured <span style='color:#dc1e1e'>●</span> / reference "
     "<span style='color:#ff9696'>●</span>; ZMP desired <span style='color:#14aa3c'>●</span> / "
     "measured <span style='color:#1e5ae6'>●</span>; support polygon (blue line); next footstep "
-    "planned (grey) / adjusted (yellow) / frozen (orange); push (red arrow). A what-if's "
+    "planned (grey) / adjusted (yellow) / frozen (orange); push (red arrow); **capture "
+    "region** (green outline: landings that stop the robot in one step; thick dark green: "
+    "those inside the stepping QP's step box, grey); sole forces (orange arrows). A what-if's "
     "**ghost** is the translucent violet robot, its CP, ZMP and footstep the same colours, "
     "translucent."
 )
@@ -100,6 +102,9 @@ class LabUi:
         self._geoms = robot_geom_batches(lab.session.sim.model)
         self.whatif = WhatIfUi(self.server, lab, self._geoms, self._submit, self._set_md)
         self.paper = PaperUi(self.server, lab, self._submit, self._set_md, self.whatif)
+        self.camera = CameraUi(self.server)
+        self.capture = CaptureScene(self.server)
+        self.budget = BudgetUi(self.server)
         self._build_scene()
         self._build_gui()
 
@@ -127,8 +132,6 @@ class LabUi:
         # No shadow maps: they render the scene once more per light, and in a software-
         # rendered browser on the lab's own 2 cores that frame time comes out of the sim's.
         scene.configure_default_lights(enabled=True, cast_shadow=False)
-        self.server.initial_camera.position = (1.5, -1.9, 1.25)
-        self.server.initial_camera.look_at = (0.0, 0.0, 0.6)
         scene.add_grid(
             "/floor",
             width=8.0,
@@ -220,6 +223,7 @@ class LabUi:
                 f"/convention/label_{deg}", f"push θ={deg}°", position=(tip[0], tip[1], tip[2])
             )
         self.whatif.build_scene()
+        self.capture.build()
 
     def _draw(self, snap: LabSnapshot) -> None:
         poses = self._geoms.poses(snap.geom_xpos, snap.geom_xmat)
@@ -259,6 +263,7 @@ class LabUi:
                 self.arrow.visible = False
             self._draw_preview(snap)
             self.whatif.draw(snap)
+            self.capture.draw(snap)
 
     def _draw_preview(self, snap: LabSnapshot) -> None:
         d = push_direction_xy(float(self.direction.value))
@@ -268,17 +273,10 @@ class LabUi:
         self.preview.points = np.array([[tail, head]])
 
     def _follow(self, snap: LabSnapshot) -> None:
-        target = np.array([snap.pelvis[0], snap.pelvis[1], 0.7])
-        for client in self.server.get_clients().values():
-            cam = client.camera
-            look = np.asarray(cam.look_at)
-            shift = target - look
-            if float(np.linalg.norm(shift[:2])) < FOLLOW_DEADBAND_M:
-                continue
-            shift[2] = 0.0
-            with client.atomic():
-                cam.look_at = look + shift
-                cam.position = np.asarray(cam.position) + shift
+        if self.follow.value:
+            self.camera.follow_robot(snap.pelvis)
+        else:
+            self.camera.track(snap.pelvis)
 
     # -- GUI ---------------------------------------------------------------------------------
     def _build_gui(self) -> None:
@@ -373,7 +371,8 @@ class LabUi:
                 float(info["speed"]),
                 marks=((0.125, "⅛"), (0.25, "¼"), (0.5, "½"), (1.0, "1")),
             )
-            self.follow = gui.add_checkbox("Camera follows robot", initial_value=True)
+            self.follow = self.camera.build_controls()
+            self.capture.build_controls()
             self.sim_note = gui.add_markdown("")
         self.play.on_click(
             lambda e: (
@@ -397,6 +396,9 @@ class LabUi:
 
         with tabs.add_tab("Paper"):
             self.paper.build()
+
+        with tabs.add_tab("Budget"):
+            self.budget.build()
 
         with tabs.add_tab("Recording"):
             self.recording_md = gui.add_markdown("")
@@ -495,8 +497,7 @@ class LabUi:
                 if snap.seq != self._last_seq:
                     self._last_seq = snap.seq
                     self._draw(snap)
-                    if self.follow.value:
-                        self._follow(snap)
+                    self._follow(snap)
                 now = time.perf_counter()
                 if now - self._last_status >= 1.0 / STATUS_HZ:
                     self._last_status = now
@@ -547,6 +548,7 @@ class LabUi:
         self._set_md(self.last_push, _push_text(info["last_push"]))
         self.whatif.update(info)
         self.paper.update(info)
+        self.budget.update(info)
         pending = info["pending"]
         note = (
             "A switch defines a new episode: *now* restarts with a fresh robot standing (2 s, "

@@ -23,9 +23,9 @@ LOOK_HEIGHT_M = 0.75  # look at the robot's middle, not its feet
 FOLLOW_DEADBAND_M = 0.08
 # Camera offsets from the look-at point [m]: about 3 m away.
 PRESETS: dict[str, tuple[float, float, float]] = {
-    "default": (1.1, -2.7, 0.55),  # slightly from the side (the robot's right), a bit above
-    "side": (0.0, -3.0, 0.1),
-    "front": (3.0, 0.0, 0.1),
+    "default": (2.0, -1.9, 0.9),  # in front, slightly from the robot's right, above
+    "side": (0.0, -3.0, 0.5),
+    "front": (3.0, 0.0, 0.5),
     "top": (-0.02, 0.0, 3.6),  # (a hair off vertical: the orbit needs a horizontal direction)
 }
 
@@ -50,6 +50,9 @@ class CameraUi:
         cam.position = tuple(position)
         cam.look_at = tuple(look)
         self._pelvis = np.zeros(3)
+        # viser 1.1.1 does not hand the initial fov to a client that connects later
+        # (measured: the client kept 75°), so each new client gets the default view here.
+        server.on_client_connect(lambda client: self._default_view(client))
 
     def build_controls(self, follow_initially: bool = True) -> Any:
         """The view buttons (Reset view, Side, Front, Top) and the follow checkbox; returns
@@ -63,13 +66,20 @@ class CameraUi:
     def show(self, label: str) -> None:
         """Move every client's camera to a preset (viser's thread pool: camera only)."""
         preset = "default" if label.lower().startswith("reset") else label.lower()
-        position, look = camera_pose(preset, self._pelvis)
         for client in self.server.get_clients().values():
-            with client.atomic():
-                client.camera.fov = FOV_RAD
-                client.camera.look_at = look
-                client.camera.position = position
-                client.camera.up_direction = (0.0, 0.0, 1.0)
+            self._set(client, preset)
+
+    def _default_view(self, client: Any) -> None:
+        self._set(client, "default")
+
+    def _set(self, client: Any, preset: str) -> None:
+        position, look = camera_pose(preset, self._pelvis)
+        with client.atomic():
+            client.camera.fov = FOV_RAD
+            client.camera.up_direction = (0.0, 0.0, 1.0)
+            # viser translates look_at with the position: position first, then look_at
+            client.camera.position = position
+            client.camera.look_at = look
 
     def follow_robot(self, pelvis_xyz: Any) -> None:
         """Shift every client's camera with the pelvis beyond the deadband (keeping each
@@ -83,9 +93,8 @@ class CameraUi:
             if float(np.linalg.norm(shift[:2])) < FOLLOW_DEADBAND_M:
                 continue
             shift[2] = 0.0
-            with client.atomic():
-                cam.look_at = look + shift
-                cam.position = np.asarray(cam.position) + shift
+            # Moving the position translates look_at with it (viser), keeping the angle.
+            cam.position = np.asarray(cam.position) + shift
 
     def track(self, pelvis_xyz: Any) -> None:
         """Remember where the robot is (for the presets) without moving any camera."""
