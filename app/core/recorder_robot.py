@@ -60,7 +60,7 @@ def robot_geometry(model: mujoco.MjModel) -> list[BodyGeoms]:
         geoms = np.flatnonzero(model.geom_bodyid == b)
         kinds: dict[str, list[int]] = {"box": [], "cyl": []}
         for i in geoms:
-            t = model.geom_type[i]
+            t = int(model.geom_type[i])  # (a numpy int is not `in` a tuple of mjtGeom)
             if t == g.mjGEOM_BOX:
                 kinds["box"].append(int(i))
             elif t in (g.mjGEOM_CYLINDER, g.mjGEOM_CAPSULE):
