@@ -25,6 +25,7 @@ import collections
 import dataclasses
 import gc
 import logging
+import math
 import threading
 import time
 from pathlib import Path
@@ -79,6 +80,9 @@ log = logging.getLogger(__name__)
 # Pushes whose live trace (the what-if plots' live line) is kept: ~250 rows of 8 floats each.
 TRACES_KEPT = 5
 BUDGET_EVERY_WALL_S = 1.0  # the real-time budget into the recording once a wall second
+# /api/state's and the UI's budget (percentiles of ~4500 timings, ~0.3 ms) at 2 Hz, not at the
+# snapshot's 30 Hz: the loop thread's time is the simulation's.
+BUDGET_INFO_EVERY_WALL_S = 0.5
 
 
 def settle_heap() -> float:
@@ -169,6 +173,8 @@ class Lab:
         self._tick_sent_wall_s = 0.0
         self._next_budget_wall_s = 0.0
         self._budget_tel: Telemetry | None = None
+        self._budget_info: dict[str, Any] | None = None
+        self._budget_info_wall_s = -math.inf
         self._paper_next: tuple[str, CompareWith | None] | None = None
         self.paper: str | None = None  # the paper figure this episode runs ("3a", "4a")
         self._paper_ring = PaperRing()
@@ -843,6 +849,16 @@ class Lab:
             return
         rec.check_disk(self.config, now, self.session)
 
+    def _budget_now(self) -> dict[str, Any]:
+        """The budget (snapshot.py `budget_info`), recomputed every BUDGET_INFO_EVERY_WALL_S."""
+        now = time.perf_counter()
+        if self._budget_info is None or now - self._budget_info_wall_s >= BUDGET_INFO_EVERY_WALL_S:
+            walker = self.session.walker
+            failures = {} if walker is None else walker.mpc_failure_counts
+            self._budget_info = budget_info(self._stats, self.session.sim.dt_s, failures)
+            self._budget_info_wall_s = now
+        return self._budget_info
+
     def _log_budget(self) -> None:
         """The real-time budget into the recording (app/core/recorder.py `log_budget`)."""
         log_budget = getattr(self._recording.recorder, "log_budget", None)
@@ -922,9 +938,7 @@ class Lab:
             "lag_ms_p99": float(np.percentile(lag, 99) * 1e3),
             "tick_us_p50": float(np.percentile(ticks, 50) * 1e6),
             "dropped_sim_s": stats.dropped_sim_s,
-            "budget": budget_info(
-                stats, sim.dt_s, {} if walker is None else walker.mpc_failure_counts
-            ),
+            "budget": self._budget_now(),
             "capture_region": None
             if capture is None
             else {

@@ -38,6 +38,7 @@ class CaptureScene:
     def __init__(self, server: viser.ViserServer) -> None:
         self.server = server
         self.show_contacts = True
+        self._frame = 0
 
     def build(self) -> None:
         scene = self.server.scene
@@ -78,14 +79,24 @@ class CaptureScene:
         return box
 
     def draw(self, snap: LabSnapshot) -> None:
-        """Update from `snap` (inside the caller's `server.atomic()`)."""
+        """Update from `snap` (inside the caller's `server.atomic()`), every other frame: each
+        handle update is a message to every browser and a re-upload there, and on the lab's
+        own cores that time is the simulation's; 10 Hz is plenty for outlines on the floor."""
+        self._frame += 1
+        if self._frame % 2:
+            return
         cap = snap.capture
         region = np.zeros((0, 2)) if cap is None else cap.region_xy
         reach = np.zeros((0, 2)) if cap is None else cap.reachable_xy
         box = np.zeros((0, 2)) if snap.step_box_xy is None else snap.step_box_xy
-        self.region.points = closed_loop_segments(region, REGION_SEGMENTS, z=_Z_M)
-        self.reachable.points = closed_loop_segments(reach, REGION_SEGMENTS, z=_Z_M + 0.002)
-        self.box.points = closed_loop_segments(box, 4, z=_Z_M)
+        for handle, poly, n, z in (
+            (self.region, region, REGION_SEGMENTS, _Z_M),
+            (self.reachable, reach, REGION_SEGMENTS, _Z_M + 0.002),
+            (self.box, box, 4, _Z_M),
+        ):
+            segments = closed_loop_segments(poly, n, z=z).astype(np.float32)
+            if not np.array_equal(segments, handle.points):  # unchanged: nothing sent
+                handle.points = segments
         forces = snap.contacts
         for side, handle in enumerate(self.contacts):
             show = self.show_contacts and forces is not None

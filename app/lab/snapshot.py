@@ -116,23 +116,29 @@ def budget_info(
 ) -> dict[str, Any]:
     """The real-time budget for /api/state and the UI's panel: solver times (p50, p99, max
     over the last ~10 s), the tick's share of its budget (sim time per tick), RTF, dropped
-    sim time, MPC failures by status."""
+    sim time, MPC failures by status. (~0.3 ms: the loop calls it at BUDGET_HZ, not per
+    snapshot.)"""
 
-    def pct(values: Any, q: float, scale: float) -> float | None:
-        return float(np.percentile(np.asarray(values), q) * scale) if values else None
+    def pcts(values: Any, scale: float) -> list[float | None]:
+        if len(values) == 0:
+            return [None, None, None]
+        return [float(v) * scale for v in np.percentile(np.fromiter(values, float), (50, 99, 100))]
 
-    ticks = stats.tick_s
+    mpc = pcts(stats.mpc_s, 1e3)
+    stepping = pcts(stats.stepping_s, 1e6)
+    ticks = np.fromiter(stats.tick_s, float)
+    share = pcts(ticks, 1.0 / control_dt_s)
     return {
-        "mpc_ms_p50": pct(stats.mpc_s, 50, 1e3),
-        "mpc_ms_p99": pct(stats.mpc_s, 99, 1e3),
-        "mpc_ms_max": pct(stats.mpc_s, 100, 1e3),
-        "stepping_us_p50": pct(stats.stepping_s, 50, 1e6),
-        "stepping_us_p99": pct(stats.stepping_s, 99, 1e6),
+        "mpc_ms_p50": mpc[0],
+        "mpc_ms_p99": mpc[1],
+        "mpc_ms_max": mpc[2],
+        "stepping_us_p50": stepping[0],
+        "stepping_us_p99": stepping[1],
         # the mean is what decides the real-time factor; p99 falls on the MPC's ticks (1 in 40)
-        "tick_share_mean": float(np.mean(np.asarray(ticks)) / control_dt_s) if ticks else None,
-        "tick_share_p50": pct(ticks, 50, 1.0 / control_dt_s),
-        "tick_share_p99": pct(ticks, 99, 1.0 / control_dt_s),
-        "tick_share_max": pct(ticks, 100, 1.0 / control_dt_s),
+        "tick_share_mean": float(ticks.mean() / control_dt_s) if len(ticks) else None,
+        "tick_share_p50": share[0],
+        "tick_share_p99": share[1],
+        "tick_share_max": share[2],
         "realtime_factor": stats.rtf(),
         "dropped_sim_s": stats.dropped_sim_s,
         "mpc_failures": dict(mpc_failures),

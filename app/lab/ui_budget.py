@@ -17,6 +17,7 @@ import viser
 import viser.uplot
 
 HISTORY_POINTS = 300  # at the UI's 5 Hz status rate: one minute
+PLOT_EVERY_UPDATES = 5  # the plot redrawn at 1 Hz (a message and a redraw in every browser)
 
 
 def _fmt(value: float | None, digits: int = 2) -> str:
@@ -29,7 +30,7 @@ def budget_markdown(b: dict[str, Any]) -> str:
     fail = ", ".join(f"{n}× {s}" for s, n in failures.items()) if failures else "none"
     share = {
         k: None if b[k] is None else 100.0 * b[k]
-        for k in ("tick_share_p50", "tick_share_p99", "tick_share_max")
+        for k in ("tick_share_mean", "tick_share_p50", "tick_share_p99", "tick_share_max")
     }
     return "\n".join(
         [
@@ -61,6 +62,7 @@ class BudgetUi:
             maxlen=HISTORY_POINTS
         )
         self._last_md = ""
+        self._updates = 0
 
     def build(self) -> None:
         gui = self.server.gui
@@ -102,6 +104,7 @@ class BudgetUi:
                 100.0 * b["realtime_factor"],
             )
         )
-        if len(self._t) >= 2:
+        self._updates += 1
+        if len(self._t) >= 2 and self._updates % PLOT_EVERY_UPDATES == 0:
             rows = np.array(self._rows)
             self.plot.data = (np.array(self._t), rows[:, 0], rows[:, 1], rows[:, 2])
