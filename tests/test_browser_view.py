@@ -13,6 +13,7 @@ import os
 import threading
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -91,12 +92,11 @@ def test_the_default_view_frames_the_robot_and_the_capture_region_is_drawn(stack
     wait_for(lambda: len(ui.server.get_clients()) == 1, 30)
     # In single support of an adjustable step (of the 14 in place).
     wait_for(lambda: lab.state()["step_index"] >= 2, 90)
-    wait_for(lambda: lab.state()["capture_region"] is not None, 30)
     # viser's "software WebGL" notice (headless Chromium) covers a corner of the view
     notice = page.locator(".mantine-Notification-root button")
     if notice.count():
         notice.first.click()
-    state = lab.state()
+    state = wait_for(lambda: (s := lab.state())["capture_region"] is not None and s, 30)
     region = np.array(state["capture_region"]["region_xy"])
     assert len(region) >= 4
     assert state["capture_region"]["capturable_in_reach"] is True  # an unpushed step
@@ -138,26 +138,27 @@ def test_view_presets_move_the_camera_and_the_contact_toggle_hides_the_arrows(st
         seen[:] = [pos, look]
         return abs(d[0]) < 0.2 and d[1] < -2.5
 
-    # A click on the software-rendered page under load is sometimes lost (seen once in
-    # four runs: the camera never moved); a user clicks again.
-    for _ in range(3):
-        page.get_by_role("button", name="Side", exact=True).click()
-        try:
-            wait_for(side_view, 15)
-            break
-        except AssertionError:
-            continue
-    assert side_view(), f"camera at {seen}"
+    def click_until(button: str, done: Any) -> None:
+        # A click on the software-rendered page under load is sometimes lost (seen in about
+        # one run in four: the camera never moved); a user clicks again.
+        for _ in range(3):
+            page.get_by_role("button", name=button, exact=True).click()
+            try:
+                wait_for(done, 15)
+                return
+            except AssertionError:
+                continue
+        raise AssertionError(f"{button}: camera at {seen}")
+
+    click_until("Side", side_view)
     page.screenshot(path=str(SCREENSHOT_DIR / "lab-view-side.png"))
-    page.get_by_role("button", name="Top", exact=True).click()
-    wait_for(lambda: np.asarray(client.camera.position)[2] > 4.0, 20)
-    page.get_by_role("button", name="Reset view", exact=True).click()
+    click_until("Top", lambda: np.asarray(client.camera.position)[2] > 4.0)
 
     def default_view() -> bool:
         d = np.asarray(client.camera.position) - np.asarray(client.camera.look_at)
         return 2.7 < float(np.linalg.norm(d)) < 3.1 and d[0] > 1.5 and d[1] < -1.5
 
-    wait_for(default_view, 20)
+    click_until("Reset view", default_view)
     assert any(h.visible for h in ui.capture.contacts)  # a loaded sole has its arrow
     page.get_by_text("Sole contact forces (arrows)").click()
     wait_for(lambda: not any(h.visible for h in ui.capture.contacts), 20)

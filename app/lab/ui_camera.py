@@ -13,6 +13,7 @@ the presets move every connected client's, as the GUI is shared.
 from __future__ import annotations
 
 import math
+import time
 from typing import Any
 
 import numpy as np
@@ -21,6 +22,7 @@ import viser
 FOV_RAD = math.radians(45.0)  # MuJoCo's default fovy
 LOOK_HEIGHT_M = 0.75  # look at the robot's middle, not its feet
 FOLLOW_DEADBAND_M = 0.08
+NEW_CLIENT_SETTLE_S = 1.0  # a new browser's view is set this long after its first report
 # Camera offsets from the look-at point [m]: about 3 m away.
 PRESETS: dict[str, tuple[float, float, float]] = {
     "default": (2.0, -1.9, 0.9),  # in front, slightly from the robot's right, above
@@ -50,9 +52,7 @@ class CameraUi:
         cam.position = tuple(position)
         cam.look_at = tuple(look)
         self._pelvis = np.zeros(3)
-        # viser 1.1.1 does not hand the initial fov to a client that connects later
-        # (measured: the client kept 75°), so each new client gets the default view here.
-        server.on_client_connect(lambda client: self._default_view(client))
+        self._seen: dict[int, float] = {}  # client id -> when its camera first reported
 
     def build_controls(self, follow_initially: bool = True) -> Any:
         """The view buttons (Reset view, Side, Front, Top) and the follow checkbox; returns
@@ -69,8 +69,28 @@ class CameraUi:
         for client in self.server.get_clients().values():
             self._set(client, preset)
 
-    def _default_view(self, client: Any) -> None:
-        self._set(client, "default")
+    def _new_clients(self) -> None:
+        """Give each new browser the default view once it has settled: viser 1.1.1 does not
+        hand the initial fov to a client (measured: it kept 75°), and a camera set from the
+        connect callback was sometimes overwritten by the client's own first report (about
+        one browser in three), so the view is set NEW_CLIENT_SETTLE_S after the client's
+        camera first reported, from the UI thread."""
+        now = time.monotonic()
+        clients = self.server.get_clients()
+        for cid in list(self._seen):
+            if cid not in clients:
+                del self._seen[cid]
+        for cid, client in clients.items():
+            first = self._seen.get(cid)
+            if first is None:
+                try:
+                    client.camera.position  # noqa: B018 - raises until the client reported
+                except AssertionError:
+                    continue
+                self._seen[cid] = now
+            elif first != -1.0 and now - first >= NEW_CLIENT_SETTLE_S:
+                self._seen[cid] = -1.0  # done
+                self._set(client, "default")
 
     def _set(self, client: Any, preset: str) -> None:
         position, look = camera_pose(preset, self._pelvis)
@@ -85,6 +105,7 @@ class CameraUi:
         """Shift every client's camera with the pelvis beyond the deadband (keeping each
         user's own angle and distance)."""
         self._pelvis = np.asarray(pelvis_xyz, dtype=float).copy()
+        self._new_clients()
         target = np.array([self._pelvis[0], self._pelvis[1], LOOK_HEIGHT_M])
         for client in self.server.get_clients().values():
             cam = client.camera
@@ -97,5 +118,6 @@ class CameraUi:
             cam.position = np.asarray(cam.position) + shift
 
     def track(self, pelvis_xyz: Any) -> None:
-        """Remember where the robot is (for the presets) without moving any camera."""
+        """Remember where the robot is (for the presets) without following it."""
         self._pelvis = np.asarray(pelvis_xyz, dtype=float).copy()
+        self._new_clients()
