@@ -106,5 +106,5 @@ class BudgetUi:
         )
         self._updates += 1
         if len(self._t) >= 2 and self._updates % PLOT_EVERY_UPDATES == 0:
-            rows = np.array(self._rows)
+            rows = np.nan_to_num(np.array(self._rows))  # uPlot draws nothing once a NaN is in
             self.plot.data = (np.array(self._t), rows[:, 0], rows[:, 1], rows[:, 2])
