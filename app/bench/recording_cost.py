@@ -108,8 +108,10 @@ def run_recording_bench(scenario: str = "paper-fig3a", repeats: int = 3) -> str:
         r = statistics.median(inside[name])
         share = statistics.median(rs / ts for rs, ts in zip(inside[name], loop[name], strict=True))
         mb = size_b.get(name)
-        size = f"{mb / 1e6:>10.2f}{mb / 1e6 / (sim_s / 60.0):>8.2f}" if mb else f"{'-':>10}{'-':>8}"
+        size_txt = (
+            f"{mb / 1e6:>10.2f}{mb / 1e6 / (sim_s / 60.0):>8.2f}" if mb else f"{'-':>10}{'-':>8}"
+        )
         lines.append(
-            f"{name:<34}{t * 1e6:>10.1f}{t / base:>7.3f}{r * 1e6:>14.1f}{share:>7.1%}{size}"
+            f"{name:<34}{t * 1e6:>10.1f}{t / base:>7.3f}{r * 1e6:>14.1f}{share:>7.1%}{size_txt}"
         )
     return "\n".join(lines)

@@ -98,12 +98,12 @@ class CaptureScene:
             if not np.array_equal(segments, handle.points):  # unchanged: nothing sent
                 handle.points = segments
         forces = snap.contacts
-        for side, handle in enumerate(self.contacts):
+        for side, arrow in enumerate(self.contacts):
             show = self.show_contacts and forces is not None
             if show and forces is not None:
                 cop, f = forces[side]
                 show = float(np.linalg.norm(f)) >= CONTACT_MIN_N
                 if show:
-                    handle.points = np.array([[cop, cop + f * CONTACT_M_PER_N]])
-            if handle.visible != show:
-                handle.visible = show
+                    arrow.points = np.array([[cop, cop + f * CONTACT_M_PER_N]])
+            if arrow.visible != show:
+                arrow.visible = show
