@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from controller.capture_region import CaptureRegion
 from controller.telemetry import Telemetry
 
 MARKERS = ("cp", "cp_ref", "zmp_des", "zmp_meas", "planned", "f_des", "f_fix")
@@ -37,6 +38,12 @@ class LabSnapshot:
     pelvis: np.ndarray
     info: dict[str, Any]
     ghost: Any = None  # the what-if ghost's frame to draw (app/lab/whatif.py GhostFrame)
+    # (2, 2, 3): per sole (left, right) its centre of pressure [m] and the floor's force [N]
+    contacts: np.ndarray | None = None
+    # The one-step capture region (controller/capture_region.py) in single support, else None;
+    # step_box_xy (4, 2): the stepping QP's box on the step, world corners (None: no QP ran)
+    capture: CaptureRegion | None = None
+    step_box_xy: np.ndarray | None = None
 
 
 @dataclass
@@ -50,6 +57,11 @@ class LoopStats:
     tick_s: collections.deque[float] = field(default_factory=lambda: collections.deque(maxlen=2000))
     sim_total_s: float = 0.0
     dropped_sim_s: float = 0.0
+    # The solvers' times: the MPC's at each solve (50 Hz), the stepping QP's whenever it ran
+    mpc_s: collections.deque[float] = field(default_factory=lambda: collections.deque(maxlen=500))
+    stepping_s: collections.deque[float] = field(
+        default_factory=lambda: collections.deque(maxlen=2000)
+    )
 
     def rtf(self) -> float:
         """Real-time factor over the window: sim seconds per wall second."""
@@ -96,4 +108,38 @@ def markers(
         "planned": at(planned),
         "f_des": at(tel.f_des_xy) if tel.phase == "ssp" else None,
         "f_fix": at(tel.f_fix_xy) if tel.phase == "ssp" else None,
+    }
+
+
+def budget_info(
+    stats: LoopStats, control_dt_s: float, mpc_failures: dict[str, int]
+) -> dict[str, Any]:
+    """The real-time budget for /api/state and the UI's panel: solver times (p50, p99, max
+    over the last ~10 s), the tick's share of its budget (sim time per tick), RTF, dropped
+    sim time, MPC failures by status. (~0.3 ms: the loop calls it at BUDGET_HZ, not per
+    snapshot.)"""
+
+    def pcts(values: Any, scale: float) -> list[float | None]:
+        if len(values) == 0:
+            return [None, None, None]
+        return [float(v) * scale for v in np.percentile(np.fromiter(values, float), (50, 99, 100))]
+
+    mpc = pcts(stats.mpc_s, 1e3)
+    stepping = pcts(stats.stepping_s, 1e6)
+    ticks = np.fromiter(stats.tick_s, float)
+    share = pcts(ticks, 1.0 / control_dt_s)
+    return {
+        "mpc_ms_p50": mpc[0],
+        "mpc_ms_p99": mpc[1],
+        "mpc_ms_max": mpc[2],
+        "stepping_us_p50": stepping[0],
+        "stepping_us_p99": stepping[1],
+        # the mean is what decides the real-time factor; p99 falls on the MPC's ticks (1 in 40)
+        "tick_share_mean": float(ticks.mean() / control_dt_s) if len(ticks) else None,
+        "tick_share_p50": share[0],
+        "tick_share_p99": share[1],
+        "tick_share_max": share[2],
+        "realtime_factor": stats.rtf(),
+        "dropped_sim_s": stats.dropped_sim_s,
+        "mpc_failures": dict(mpc_failures),
     }
