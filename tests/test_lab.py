@@ -250,3 +250,31 @@ def test_pacing_builds_no_backlog_when_slower_than_real_time(lab):
     owed = cfg.max_backlog_s + cfg.max_burst_wall_s * lab.speed + 0.01
     assert advanced <= wall * lab.speed + owed
     assert info["realtime_factor"] > 0.0
+
+
+def test_the_lab_runs_its_episodes_at_the_whole_body_rate_it_is_given(tmp_path):
+    """`pushlab serve --wholebody-hz 2000`: the paper's rate for every episode (a reset and
+    paper mode too), reported in /api/state; a rate the controller has not is refused."""
+    from app.lab.commands import PaperCommand
+
+    lab = Lab(unlimited(recordings_dir=str(tmp_path), wholebody_hz=2000.0))
+    lab.start()
+    try:
+        wait_for(lambda: lab.state()["time_s"] > 0.2, 30)
+        assert lab.state()["wholebody_hz"] == 2000.0
+        assert lab.session.config.wholebody_hz == 2000.0
+        for cmd in (ResetCommand("rate test"), PaperCommand("4a")):
+            ticket = lab.submit(cmd)
+            assert ticket.wait(30) and ticket.error is None
+            assert lab.session.config.wholebody_hz == 2000.0
+        assert lab.state()["paper"] == "4a" and lab.last_error is None
+    finally:
+        lab.stop()
+    proc = subprocess.run(
+        [sys.executable, "-m", "app.cli", "serve", "--wholebody-hz", "250"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 2 and "wholebody_hz=250.0 is not allowed" in proc.stderr
+    assert "2000, 1000, 500 Hz" in proc.stderr

@@ -393,7 +393,11 @@ def _pct(a: list[float], q: float) -> float:
 
 
 def _start_server(
-    tmp: Path, api_port: int, viser_port: int, whatif_nice: int | None = None
+    tmp: Path,
+    api_port: int,
+    viser_port: int,
+    whatif_nice: int | None = None,
+    wholebody_hz: float | None = None,
 ) -> subprocess.Popen[bytes]:
     home = tmp / "home"
     env = dict(os.environ)
@@ -415,6 +419,8 @@ def _start_server(
     ]
     if whatif_nice is not None:
         cmd += ["--whatif-nice", str(whatif_nice)]
+    if wholebody_hz is not None:
+        cmd += ["--wholebody-hz", f"{wholebody_hz:g}"]
     return start_server(cmd, tmp, env)
 
 
@@ -488,7 +494,10 @@ def _set_compare_with(http: _Http, page: Any, whatif: str) -> None:
 
 
 def run_lab_bench(
-    seconds: float = 60.0, whatif: str | None = None, whatif_nice: int | None = None
+    seconds: float = 60.0,
+    whatif: str | None = None,
+    whatif_nice: int | None = None,
+    wholebody_hz: float | None = None,
 ) -> str:
     """Run the live lab for `seconds` of wall time with one browser connected; the report.
     `whatif`: every push also a what-if on this controller ("krause", "dsp-flipped", ...)."""
@@ -499,7 +508,7 @@ def run_lab_bench(
     http = _Http(f"http://127.0.0.1:{api_port}")
     browser_problem = _browser_problem()
     load0 = os.getloadavg()[0]
-    proc = _start_server(tmp, api_port, viser_port, whatif_nice)
+    proc = _start_server(tmp, api_port, viser_port, whatif_nice, wholebody_hz)
     rc: int | None = None
     shutdown_s = float("nan")
     pushes: list[_PushResult] = []
@@ -601,6 +610,7 @@ def run_lab_bench(
         load=(load0, load1),
         whatif=whatif,
         whatif_nice=whatif_nice,
+        wholebody_hz=wholebody_hz,
     )
     shutil.rmtree(tmp, ignore_errors=True)
     return report
@@ -627,6 +637,7 @@ def _report(
     load: tuple[float, float],
     whatif: str | None = None,
     whatif_nice: int | None = None,
+    wholebody_hz: float | None = None,
 ) -> str:
     speed = sampler.speed
     segs = _segments(sampler.probes)
@@ -683,6 +694,8 @@ def _report(
         f"(asked {seconds:g} s), speed x{speed:g}, {os.cpu_count()} CPUs, "
         f"load average {load[0]:.2f} -> {load[1]:.2f}",
         f"browser: {browser_note}",
+        "whole-body layer: "
+        + ("serve's default rate" if wholebody_hz is None else f"{wholebody_hz:g} Hz"),
         "what-ifs: "
         + (
             f"every push also on {whatif!r} (the GUI's 'Compare with', set before the window), "

@@ -26,7 +26,10 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
         print(
             run_lab_bench(
-                seconds=args.lab_seconds, whatif=args.whatif, whatif_nice=args.whatif_nice
+                seconds=args.lab_seconds,
+                whatif=args.whatif,
+                whatif_nice=args.whatif_nice,
+                wholebody_hz=args.lab_wholebody_hz,
             )
         )
         return 0
@@ -81,6 +84,13 @@ def add_bench_parser(sub: Any) -> None:
         default=None,
         metavar="N",
         help="--lab --whatif: `pushlab serve --whatif-nice N` (default: serve's)",
+    )
+    bench.add_argument(
+        "--lab-wholebody-hz",
+        type=float,
+        default=None,
+        metavar="HZ",
+        help="--lab: `pushlab serve --wholebody-hz HZ` (default: serve's)",
     )
     bench.add_argument(
         "--sweep",

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from typing import Any
 
-from app.cli.args import default_of
+from app.cli.args import add_wholebody_arg, default_of
+from app.core.session import ScenarioError, SessionConfig
 from app.lab import serve as lab_serve
 from app.lab.serve import ServeConfig
 
@@ -60,10 +62,16 @@ def add_serve_parser(subparsers: Any) -> None:
         f"CPU for the live loop, lower lets ghosts keep up on a busy machine "
         f"(default {d['whatif_nice']})",
     )
+    add_wholebody_arg(p)
     p.set_defaults(func=cmd_serve)
 
 
 def cmd_serve(args: argparse.Namespace) -> int:
+    try:  # refused before anything starts: the rate names the allowed ones
+        SessionConfig(wholebody_hz=args.wholebody_hz)
+    except ScenarioError as exc:
+        print(f"pushlab serve: {exc}", file=sys.stderr)
+        return 2
     config = ServeConfig(
         host=args.host,
         port=args.port,
@@ -73,5 +81,6 @@ def cmd_serve(args: argparse.Namespace) -> int:
         max_recordings=args.keep_recordings,
         max_recordings_mb=args.recordings_max_mb,
         whatif_nice=args.whatif_nice,
+        wholebody_hz=args.wholebody_hz,
     )
     return lab_serve.serve(config, announce=lambda text: print(text, flush=True))

@@ -18,6 +18,9 @@ class LabConfig:
     method: str = SessionConfig.method
     dsp_scaler: bool = SessionConfig.dsp_scaler
     t_dsp_s: float = SessionConfig.t_dsp_s
+    # The whole-body layer's rate for every episode (paper mode and what-ifs too): README,
+    # "Rates"; `pushlab serve --wholebody-hz`
+    wholebody_hz: float = SessionConfig.wholebody_hz
     recordings_dir: str = "recordings"
     record: bool = True
     speed: float = 1.0

@@ -740,7 +740,10 @@ class Lab:
             # As `pushlab run --scenario paper-fig3a|paper-fig4a` builds it (app/cli/run.py).
             scenario = PAPER_FIGURES[self._paper_next[0]]
             paper = SessionConfig(
-                scenario=scenario, method="proposed", dsp_scaler=self._paper_next[0] == "4a"
+                scenario=scenario,
+                method="proposed",
+                dsp_scaler=self._paper_next[0] == "4a",
+                wholebody_hz=self.config.wholebody_hz,
             )
             return dataclasses.replace(paper, pushes=scenario_pushes(scenario, paper))
         walk = self._walk if self._walk.mode != "stop" else WalkCommand()
@@ -754,6 +757,7 @@ class Lab:
             vx_mps=walk.vx_mps if moving else 0.0,
             vy_mps=walk.vy_mps if moving else 0.0,
             yaw_rate_radps=walk.yaw_rate_radps if moving else 0.0,
+            wholebody_hz=self.config.wholebody_hz,
         )
 
     def _new_session(self) -> Session:
@@ -958,6 +962,7 @@ class Lab:
                 "dsp_scaler": session.config.dsp_scaler,
             },
             "pending": settings_json(self._pending),
+            "wholebody_hz": session.config.wholebody_hz,  # `pushlab serve --wholebody-hz`
             "walking": {
                 "mode": self._walk.mode,
                 "vx_mps": self._walk.vx_mps,

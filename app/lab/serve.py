@@ -34,6 +34,7 @@ class ServeConfig:
     max_recordings: int = LabConfig.max_recordings  # retention: the newest N lab recordings
     max_recordings_mb: float = LabConfig.max_recordings_mb  # ... holding at most this much
     whatif_nice: int = LabConfig.whatif_nice  # the what-if worker's nice level
+    wholebody_hz: float = LabConfig.wholebody_hz  # the whole-body layer's rate
 
 
 def serve(config: ServeConfig, announce: Any = None) -> int:
@@ -59,6 +60,7 @@ def serve(config: ServeConfig, announce: Any = None) -> int:
             max_recordings_mb=config.max_recordings_mb,
             whatif_warm=True,  # the what-if worker ready before the first push
             whatif_nice=config.whatif_nice,
+            wholebody_hz=config.wholebody_hz,
         )
     )
     ui: LabUi | None = None
