@@ -2,8 +2,9 @@
 error, ΔF₁, the stepping QP's F_opt and the limits that held a solution on its bound
 (docs/fidelity.md, "one back step here, two in the paper").
 
-Usage: python docs/fidelity_steps.py [METHOD [FORCE_N [SECTION.FIELD=VALUE ...]]]
+Usage: python docs/fidelity_steps.py [METHOD [FORCE_N [THETA_DEG REMAINING]]] [SECTION.FIELD=VALUE]
 e.g.   python docs/fidelity_steps.py proposed 375
+       python docs/fidelity_steps.py krause 534 60 0.7   (a 0.2 s push toward θ at 70 % left)
 """
 
 from __future__ import annotations
@@ -14,15 +15,23 @@ import sys
 import numpy as np
 
 from app.core.overrides import parse_overrides
-from app.core.session import Session, SessionConfig, scenario_pushes
+from app.core.session import Session, SessionConfig, paper_push_start_s, scenario_pushes
 
 
 def main(argv: list[str]) -> None:
-    method = argv[0] if argv else "proposed"
-    base = SessionConfig(scenario="paper-fig3a", method=method, overrides=parse_overrides(argv[2:]))
-    pushes = scenario_pushes("paper-fig3a", base)
-    if len(argv) > 1:
-        pushes = (dataclasses.replace(pushes[0], force_n=float(argv[1])),)
+    args = [a for a in argv if "=" not in a]
+    method = args[0] if args else "proposed"
+    overrides = parse_overrides([a for a in argv if "=" in a])
+    # A push of your own: on the in-place walk, as the sweeps push it (app/batch/trials.py).
+    scenario = "walk-in-place" if len(args) > 3 else "paper-fig3a"
+    base = SessionConfig(scenario=scenario, method=method, overrides=overrides)
+    pushes = scenario_pushes("paper-fig3a", dataclasses.replace(base, scenario="paper-fig3a"))
+    if len(args) > 1:
+        pushes = (dataclasses.replace(pushes[0], force_n=float(args[1])),)
+    if len(args) > 3:
+        theta, remaining = float(args[2]), float(args[3])
+        start = paper_push_start_s(base, remaining)
+        pushes = (dataclasses.replace(pushes[0], direction_deg=theta, start_s=start),)
     s = Session(dataclasses.replace(base, pushes=pushes))
     per: dict[int, dict] = {}
     for _ in range(int(9.2 / s.sim.dt_s)):
