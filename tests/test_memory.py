@@ -87,7 +87,13 @@ def test_thirty_episodes_leave_no_threads_and_no_memory_behind(tmp_path):
     assert last.threads == warm.threads, "an episode left threads behind (a rerun stream?)"
     assert last.fds <= warm.fds, "an episode left files open"
     assert python_heap_mb < PYTHON_HEAP_MARGIN_MB, "Python objects kept from episode to episode"
-    assert growth < RSS_MARGIN_MB, f"RSS by episode after the warm-up: {rss}"
+    # The trend over the 20 episodes, not two single samples: RSS alternates by ~3 MB from
+    # one episode to the next once the suite's process is large (CI on 24ece5b+: 736.2 ->
+    # 741.5 MB end to end, +5.3 MB, from a low sample to a high one, while the fit was
+    # +58 ± 58 kB/episode). The leaks injected above grow it by 7-177 MB either way; the
+    # 300 kB malloc leak measured again with this bound: fit +616 ± 95 kB/episode, fails.
+    fitted_mb = slope.slope * (len(rss) - 1)
+    assert fitted_mb < RSS_MARGIN_MB, f"RSS by episode after the warm-up: {rss}"
 
 
 def test_a_long_episode_continues_in_new_files_each_complete(tmp_path):
