@@ -24,7 +24,9 @@ def load(path: Path) -> dict:
 
 
 def method_of(variant: str) -> str:
-    return variant.split(" ")[0]
+    """The variant without its nominal DSP ("proposed +DSP Tdsp=0.3s" -> "proposed +DSP"):
+    a sweep of one T_dsp matches the baseline's row of that T_dsp's method and scaler."""
+    return variant.split(" Tdsp=")[0]
 
 
 def limit_counts(res: dict, variant: str, case: str, key: str) -> Counter[str]:
@@ -41,7 +43,12 @@ def fmt(c: Counter[str]) -> str:
 
 def main(argv: list[str]) -> None:
     base = load(Path(argv[0]))
-    base_area = {(method_of(a["variant"]), a["case"]): a["area_ns2"] for a in base["areas"]}
+    # The baseline's rows at the default nominal DSP (0.3 s) when it sweeps several.
+    base_area = {
+        (method_of(a["variant"]), a["case"]): a["area_ns2"]
+        for a in base["areas"]
+        if "Tdsp=" not in a["variant"] or "Tdsp=0.3s" in a["variant"]
+    }
     print("| sweep | variant | case | DP area [(N s)²] | vs baseline | wall [s] |")
     print("|---|---|---|---:|---:|---:|")
     for item in argv[1:]:
