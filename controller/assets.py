@@ -47,21 +47,13 @@ def _sole_half_xy_m(root: ET.Element) -> tuple[float, float]:
     return x, y
 
 
-def _site_pos_m(root: ET.Element, name: str) -> tuple[float, float, float]:
-    """A site's position in its body's frame [m] (the ankle-roll link for the feet's sites)."""
-    site = root.find(f".//site[@name='{name}']")
-    if site is None:
-        raise ValueError(f"{ROBOT_XML} has no site {name!r}")
-    x, y, z = (float(v) for v in site.get("pos", "0 0 0").split())
-    return x, y, z
-
-
-def _body_pos_m(root: ET.Element, name: str) -> tuple[float, float, float]:
-    """A body's position in its parent's frame [m]."""
-    body = root.find(f".//body[@name='{name}']")
-    if body is None:
-        raise ValueError(f"{ROBOT_XML} has no body {name!r}")
-    x, y, z = (float(v) for v in body.get("pos", "0 0 0").split())
+def _pos_m(root: ET.Element, tag: str, name: str) -> tuple[float, float, float]:
+    """A site's or body's position in its parent body's frame [m] (the ankle-roll link for
+    the feet's sites)."""
+    element = root.find(f".//{tag}[@name='{name}']")
+    if element is None:
+        raise ValueError(f"{ROBOT_XML} has no {tag} {name!r}")
+    x, y, z = (float(v) for v in element.get("pos", "0 0 0").split())
     return x, y, z
 
 
@@ -71,10 +63,10 @@ def _leg_lengths_m(root: ET.Element) -> tuple[float, float]:
     the one before): refused otherwise, by name."""
     for side in "lr":
         for link in ("hip_roll_link", "thigh", "ankle_roll_link", "foot"):
-            if _body_pos_m(root, f"{side}_{link}") != (0.0, 0.0, 0.0):
+            if _pos_m(root, "body", f"{side}_{link}") != (0.0, 0.0, 0.0):
                 raise ValueError(f"{ROBOT_XML}: body {side}_{link} is not at its parent's origin")
-    _, _, knee_z = _body_pos_m(root, "l_shank")
-    _, _, ankle_z = _body_pos_m(root, "l_ankle_pitch_link")
+    _, _, knee_z = _pos_m(root, "body", "l_shank")
+    _, _, ankle_z = _pos_m(root, "body", "l_ankle_pitch_link")
     return -knee_z, -ankle_z
 
 
@@ -87,8 +79,8 @@ CONTROL_DT_S = float(_option.get("timestep", "nan") if _option is not None else 
 SOLE_HALF_XY_M = _sole_half_xy_m(_ROOT)
 # - the sole centre on the ground and the foot F/T sensor, in the ankle frame [m] (left; the
 #   right foot mirrors it).
-SOLE_IN_ANKLE_M = _site_pos_m(_ROOT, "l_sole_site")
-FOOT_FT_IN_ANKLE_M = _site_pos_m(_ROOT, "l_foot_ft")
+SOLE_IN_ANKLE_M = _pos_m(_ROOT, "site", "l_sole_site")
+FOOT_FT_IN_ANKLE_M = _pos_m(_ROOT, "site", "l_foot_ft")
 # - the legs: the hip point in the pelvis frame per side, thigh and shank lengths [m].
-HIP_IN_PELVIS_M = {s: _body_pos_m(_ROOT, f"{s}_hip_yaw_link") for s in ("l", "r")}
+HIP_IN_PELVIS_M = {s: _pos_m(_ROOT, "body", f"{s}_hip_yaw_link") for s in ("l", "r")}
 THIGH_M, SHANK_M = _leg_lengths_m(_ROOT)

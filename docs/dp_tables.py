@@ -1,8 +1,8 @@
 """Markdown tables of a `pushlab sweep` output (results.json) for docs/disturbance-polygons.md:
 per timing case, the endured impulse per direction and the DP area of each controller, and the
-comparisons; with OLD_DIR, the older sweep's area beside each.
+comparisons.
 
-Usage: python docs/dp_tables.py DIR [OLD_DIR]
+Usage: python docs/dp_tables.py DIR
 """
 
 from __future__ import annotations
@@ -16,26 +16,15 @@ def load(path: str) -> dict:
     return json.loads((Path(path) / "results.json").read_text())
 
 
-def old_areas(path: str) -> dict[tuple[str, str], float]:
-    """(variant, case) -> area, from results.json or, for sweeps that kept only results.csv,
-    nothing."""
-    p = Path(path) / "results.json"
-    if not p.exists():
-        return {}
-    return {(a["variant"], a["case"]): a["area_ns2"] for a in json.loads(p.read_text())["areas"]}
-
-
 def main(argv: list[str]) -> None:
     res = load(argv[0])
-    old = old_areas(argv[1]) if len(argv) > 1 else {}
     cases = list(dict.fromkeys(d["case"] for d in res["directions"]))
     dirs = sorted({d["direction_deg"] for d in res["directions"]})
     for case in cases:
         print(f"**{case}** — largest endured impulse [N s] by push direction θ [deg]\n")
         head = " | ".join(f"{d:g}" for d in dirs)
-        extra = " | before [(N s)²]" if old else ""
-        print(f"| controller | {head} | DP area [(N s)²]{extra} |")
-        print("|---|" + "---:|" * (len(dirs) + 1 + bool(old)))
+        print(f"| controller | {head} | DP area [(N s)²] |")
+        print("|---|" + "---:|" * (len(dirs) + 1))
         for a in res["areas"]:
             if a["case"] != case:
                 continue
@@ -47,8 +36,7 @@ def main(argv: list[str]) -> None:
                     key=lambda d: d["direction_deg"],
                 )
             )
-            before = f" | {old[(v, case)]:.0f}" if (v, case) in old else (" | —" if old else "")
-            print(f"| {v} | {cells} | {a['area_ns2']:.0f}{before} |")
+            print(f"| {v} | {cells} | {a['area_ns2']:.0f} |")
         print()
     for c in res["comparisons"]:
         pct = "n/a" if c["percent_larger"] is None else f"{c['percent_larger']:+.1f} %"

@@ -4,8 +4,10 @@ check against lives in oracles.py (numpy only, no code of app/ or controller/)."
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import socket
+import threading
 import time
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -29,6 +31,27 @@ def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return int(s.getsockname()[1])
+
+
+@contextlib.contextmanager
+def api_server(lab: Any, port: int | None = None, viser_url: str | None = None) -> Any:
+    """uvicorn serving the lab's API (app/lab/api.py) in this process on `port` (a free one
+    by default), as `pushlab serve` runs it; yields its base URL, stops it on exit."""
+    import uvicorn
+
+    from app.lab.api import create_app
+
+    port = free_port() if port is None else port
+    app = create_app(lab) if viser_url is None else create_app(lab, viser_url=viser_url)
+    srv = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning"))
+    thread = threading.Thread(target=srv.run, daemon=True)
+    thread.start()
+    wait_for(lambda: srv.started, 20)
+    try:
+        yield f"http://127.0.0.1:{port}"
+    finally:
+        srv.should_exit = True
+        thread.join(10)
 
 
 def wait_for(pred, timeout_s: float = 20.0, period_s: float = 0.05):  # noqa: ANN001, ANN201

@@ -7,7 +7,6 @@ import json
 import signal
 import subprocess
 import sys
-import threading
 import time
 import urllib.error
 import urllib.request
@@ -15,12 +14,10 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-import uvicorn
 
-from app.lab.api import create_app
 from app.lab.config import LabConfig
 from app.lab.loop import Lab
-from tests.helpers import ROOT, free_port
+from tests.helpers import ROOT, api_server, free_port
 
 
 @pytest.fixture(scope="module")
@@ -28,19 +25,8 @@ def server(tmp_path_factory):
     rec = tmp_path_factory.mktemp("rec")
     lab = Lab(LabConfig(recordings_dir=str(rec)))
     lab.start()
-    port = free_port()
-    srv = uvicorn.Server(
-        uvicorn.Config(create_app(lab), host="127.0.0.1", port=port, log_level="warning")
-    )
-    thread = threading.Thread(target=srv.run, daemon=True)
-    thread.start()
-    t0 = time.perf_counter()
-    while not srv.started:
-        assert time.perf_counter() - t0 < 20, "uvicorn did not start"
-        time.sleep(0.05)
-    yield f"http://127.0.0.1:{port}", lab
-    srv.should_exit = True
-    thread.join(10)
+    with api_server(lab) as base:
+        yield base, lab
     lab.stop()
 
 

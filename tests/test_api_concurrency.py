@@ -18,28 +18,18 @@ from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import pytest
-import uvicorn
 
-from app.lab.api import create_app
 from app.lab.config import LabConfig
 from app.lab.loop import Lab
-from tests.helpers import free_port, wait_for
+from tests.helpers import api_server, wait_for
 
 
 @pytest.fixture
 def server(tmp_path):
     lab = Lab(LabConfig(recordings_dir=str(tmp_path / "rec")))
     lab.start()
-    port = free_port()
-    srv = uvicorn.Server(
-        uvicorn.Config(create_app(lab), host="127.0.0.1", port=port, log_level="warning")
-    )
-    thread = threading.Thread(target=srv.run, daemon=True)
-    thread.start()
-    wait_for(lambda: srv.started, 20)
-    yield f"http://127.0.0.1:{port}", lab
-    srv.should_exit = True
-    thread.join(10)
+    with api_server(lab) as base:
+        yield base, lab
     lab.stop()
 
 

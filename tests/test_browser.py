@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import json
 import os
-import threading
 import time
 import urllib.request
 from pathlib import Path
@@ -15,7 +14,7 @@ from pathlib import Path
 import pytest
 
 from app.bench.browser import HOW_TO_INSTALL, find_chromium, launch_chromium
-from tests.helpers import free_port, wait_for
+from tests.helpers import api_server, free_port, wait_for
 
 # Chromium and the live lab for ~25 s: out of the fast loop (pytest -m "not slow").
 pytestmark = pytest.mark.slow
@@ -41,9 +40,6 @@ def get_json(url: str) -> dict:
 @pytest.fixture(scope="module")
 def lab_stack(tmp_path_factory):
     """Lab + viser UI + FastAPI in this process, as `pushlab serve` runs them."""
-    import uvicorn
-
-    from app.lab.api import create_app
     from app.lab.config import LabConfig
     from app.lab.loop import Lab
     from app.lab.ui import LabUi
@@ -55,20 +51,8 @@ def lab_stack(tmp_path_factory):
     ui = LabUi(lab, port=free_port(), api_url=api)
     ui.start()
     viser_url = f"http://127.0.0.1:{ui.port}/"
-    srv = uvicorn.Server(
-        uvicorn.Config(
-            create_app(lab, viser_url=viser_url),
-            host="127.0.0.1",
-            port=api_port,
-            log_level="warning",
-        )
-    )
-    thread = threading.Thread(target=srv.run, daemon=True)
-    thread.start()
-    wait_for(lambda: srv.started, 20)
-    yield {"lab": lab, "ui": ui, "api": api, "viser": viser_url}
-    srv.should_exit = True
-    thread.join(10)
+    with api_server(lab, api_port, viser_url):
+        yield {"lab": lab, "ui": ui, "api": api, "viser": viser_url}
     ui.stop()
     lab.stop()
 

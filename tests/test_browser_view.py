@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import math
 import os
-import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -19,7 +18,7 @@ import numpy as np
 import pytest
 
 from app.bench.browser import HOW_TO_INSTALL, find_chromium, launch_chromium
-from tests.helpers import free_port, wait_for
+from tests.helpers import api_server, free_port, wait_for
 
 pytestmark = pytest.mark.slow
 
@@ -28,9 +27,6 @@ SCREENSHOT_DIR = Path(os.environ.get("PUSHLAB_SCREENSHOT_DIR", "/tmp/pushlab-scr
 
 @pytest.fixture(scope="module")
 def stack(tmp_path_factory):
-    import uvicorn
-
-    from app.lab.api import create_app
     from app.lab.config import LabConfig
     from app.lab.loop import Lab
     from app.lab.ui import LabUi
@@ -42,15 +38,9 @@ def stack(tmp_path_factory):
     api_port = free_port()
     ui = LabUi(lab, port=free_port(), api_url=f"http://127.0.0.1:{api_port}")
     ui.start()
-    srv = uvicorn.Server(
-        uvicorn.Config(create_app(lab), host="127.0.0.1", port=api_port, log_level="warning")
-    )
-    thread = threading.Thread(target=srv.run, daemon=True)
-    thread.start()
-    wait_for(lambda: srv.started, 20)
     from playwright.sync_api import sync_playwright
 
-    with sync_playwright() as p:
+    with api_server(lab, api_port), sync_playwright() as p:
         ctx = launch_chromium(p, tmp_path_factory.mktemp("chromium-profile"))
         page = ctx.new_page()
         page.set_viewport_size({"width": 1600, "height": 1000})
@@ -58,8 +48,6 @@ def stack(tmp_path_factory):
         page.wait_for_selector("canvas", timeout=30000)
         yield {"lab": lab, "ui": ui, "page": page}
         ctx.close()
-    srv.should_exit = True
-    thread.join(10)
     ui.stop()
     lab.stop()
 

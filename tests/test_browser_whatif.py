@@ -9,7 +9,7 @@ import time
 
 import pytest
 
-from tests.helpers import wait_for
+from tests.helpers import api_server, wait_for
 from tests.test_browser import SCREENSHOT_DIR, browser_context, chromium, get_json  # noqa: F401 (fixtures)
 
 pytestmark = pytest.mark.slow
@@ -18,11 +18,6 @@ pytestmark = pytest.mark.slow
 @pytest.fixture(scope="module")
 def lab_stack(tmp_path_factory):
     """Lab + viser UI + FastAPI in this process, as `pushlab serve` runs them (worker warm)."""
-    import threading
-
-    import uvicorn
-
-    from app.lab.api import create_app
     from app.lab.config import LabConfig
     from app.lab.loop import Lab
     from app.lab.ui import LabUi
@@ -37,15 +32,8 @@ def lab_stack(tmp_path_factory):
     api = f"http://127.0.0.1:{api_port}"
     ui = LabUi(lab, port=free_port(), api_url=api)
     ui.start()
-    srv = uvicorn.Server(
-        uvicorn.Config(create_app(lab), host="127.0.0.1", port=api_port, log_level="warning")
-    )
-    thread = threading.Thread(target=srv.run, daemon=True)
-    thread.start()
-    wait_for(lambda: srv.started, 20)
-    yield {"lab": lab, "ui": ui, "api": api, "viser": f"http://127.0.0.1:{ui.port}/"}
-    srv.should_exit = True
-    thread.join(10)
+    with api_server(lab, api_port):
+        yield {"lab": lab, "ui": ui, "api": api, "viser": f"http://127.0.0.1:{ui.port}/"}
     ui.stop()
     lab.stop()
 

@@ -26,16 +26,14 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-import uvicorn
 
 from app.bench.browser import CHROMIUM, launch_chromium
-from app.lab.api import create_app
 from app.lab.commands import PlayCommand, PushCommand, ResetCommand
 from app.lab.config import LabConfig
 from app.lab.loop import Lab
 from app.lab.recordings import prune_recordings
 from controller.walking import WalkingController
-from tests.helpers import free_port, wait_for
+from tests.helpers import api_server, free_port, wait_for
 
 RERUN = Path(sys.executable).with_name("rerun")
 
@@ -68,23 +66,6 @@ def advancing(base: str) -> None:
     _, s0, _ = call(base, "GET", "/api/state")
     wait_for(lambda: call(base, "GET", "/api/state")[1]["time_s"] > s0["time_s"] + 0.05, 30)
     assert call(base, "GET", "/api/state")[1]["loop_alive"]
-
-
-@contextlib.contextmanager
-def api_server(lab: Lab):
-    """uvicorn serving the lab's API in this process, on a free port."""
-    port = free_port()
-    srv = uvicorn.Server(
-        uvicorn.Config(create_app(lab), host="127.0.0.1", port=port, log_level="warning")
-    )
-    thread = threading.Thread(target=srv.run, daemon=True)
-    thread.start()
-    wait_for(lambda: srv.started, 20)
-    try:
-        yield f"http://127.0.0.1:{port}"
-    finally:
-        srv.should_exit = True
-        thread.join(10)
 
 
 def start_serve(tmp_path: Path, preexec: Any = None) -> tuple[subprocess.Popen[bytes], str]:

@@ -15,13 +15,11 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-import uvicorn
 
-from app.lab.api import create_app
 from app.lab.commands import PushCommand, ResetCommand
 from app.lab.config import LabConfig
 from app.lab.loop import Lab
-from tests.helpers import free_port, wait_for
+from tests.helpers import api_server, free_port, wait_for
 
 pytestmark = pytest.mark.slow  # a live lab for ~30 s
 
@@ -35,15 +33,8 @@ def served(tmp_path: Path) -> Any:
     )
     lab.start()
     port = free_port()
-    srv = uvicorn.Server(
-        uvicorn.Config(create_app(lab), host="127.0.0.1", port=port, log_level="warning")
-    )
-    thread = threading.Thread(target=srv.run, daemon=True)
-    thread.start()
-    wait_for(lambda: srv.started, 20)
-    yield lab, port, tmp_path / "rec"
-    srv.should_exit = True
-    thread.join(10)
+    with api_server(lab, port):
+        yield lab, port, tmp_path / "rec"
     lab.stop()
 
 

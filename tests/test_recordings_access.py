@@ -11,19 +11,15 @@ from __future__ import annotations
 
 import json
 import os
-import threading
-import time
 import urllib.error
 import urllib.request
 from pathlib import Path
 
 import pytest
-import uvicorn
 
-from app.lab.api import create_app
 from app.lab.config import LabConfig
 from app.lab.loop import Lab
-from tests.helpers import free_port
+from tests.helpers import api_server
 
 SECRET = b"not a recording: outside the folder"
 
@@ -107,19 +103,8 @@ def test_recordings_lists_only_what_can_be_downloaded(lab: Lab) -> None:
 # --- through the API ----------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def base(lab: Lab) -> str:
-    port = free_port()
-    srv = uvicorn.Server(
-        uvicorn.Config(create_app(lab), host="127.0.0.1", port=port, log_level="warning")
-    )
-    thread = threading.Thread(target=srv.run, daemon=True)
-    thread.start()
-    t0 = time.perf_counter()
-    while not srv.started:
-        assert time.perf_counter() - t0 < 20, "uvicorn did not start"
-        time.sleep(0.05)
-    yield f"http://127.0.0.1:{port}"
-    srv.should_exit = True
-    thread.join(10)
+    with api_server(lab) as url:
+        yield url
 
 
 def _get(url: str) -> tuple[int, bytes]:

@@ -24,7 +24,7 @@ from app.core.session import Session, SessionConfig
 from app.lab.commands import CompareWith, LabError, PlayCommand, PushCommand, ReplayCommand
 from app.lab.loop import Lab
 from app.lab.whatif_worker import FAULT_ENV
-from tests.helpers import ROOT, free_port, unlimited, wait_for
+from tests.helpers import ROOT, api_server, unlimited, wait_for
 from tests.test_api import call
 from tests.test_recorder import _entities, _series, _verify
 
@@ -89,24 +89,10 @@ def test_a_push_arriving_after_its_start_is_refused() -> None:
 @pytest.fixture(scope="module")
 def api(tmp_path_factory):
     """The REST API on a real uvicorn (the worker is never needed: every request is bad)."""
-    import threading
-
-    import uvicorn
-
-    from app.lab.api import create_app
-
     lab = Lab(unlimited(recordings_dir=str(tmp_path_factory.mktemp("rec")), record=False))
     lab.start()
-    port = free_port()
-    srv = uvicorn.Server(
-        uvicorn.Config(create_app(lab), host="127.0.0.1", port=port, log_level="warning")
-    )
-    thread = threading.Thread(target=srv.run, daemon=True)
-    thread.start()
-    wait_for(lambda: srv.started, 20)
-    yield f"http://127.0.0.1:{port}", lab
-    srv.should_exit = True
-    thread.join(10)
+    with api_server(lab) as base:
+        yield base, lab
     lab.stop()
 
 

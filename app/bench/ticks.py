@@ -50,6 +50,15 @@ def bench_standing_tick(seconds: float) -> np.ndarray:
     return out
 
 
+def _reference_physics() -> tuple[Sim, np.ndarray, int]:
+    """A second, standing model whose bare mj_step is timed after each walking tick (physics
+    at the same moments as the loop): the sim, its standing torque, and how often [ticks] it
+    is reset so it never drifts from standing."""
+    ref = Sim()
+    torque = StandingController(Robot(), ref.data.qpos[7:].copy()).tick(ref.measure()).torque
+    return ref, torque, int(round(1.0 / ref.dt_s))
+
+
 def bench_walking(seconds: float, wholebody_hz: float) -> dict[str, np.ndarray]:
     """The full walking loop (proposed method), in place, from the 2 s stand into walking.
 
@@ -66,10 +75,7 @@ def bench_walking(seconds: float, wholebody_hz: float) -> dict[str, np.ndarray]:
     # Skip the stand; time walking ticks (SSP and DSP alike).
     while session.time_s < 2.0:
         session.tick()
-    ref = Sim()
-    ref_ctrl = StandingController(Robot(), ref.data.qpos[7:].copy())
-    ref_torque = ref_ctrl.tick(ref.measure()).torque
-    ref_every = int(round(1.0 / ref.dt_s))
+    ref, ref_torque, ref_every = _reference_physics()
     n = int(seconds / session.sim.dt_s)
     mpc_every = session.mpc_every_ticks
     tick = np.empty(n)
@@ -169,9 +175,7 @@ def bench_stages(seconds: float, wholebody_hz: float) -> tuple[dict[str, float],
     totals = dict.fromkeys((label for label, _, _ in STAGES), 0.0)
     for label, owner, method in STAGES:
         _timed(owners[owner], method, totals, label)
-    ref = Sim()
-    ref_torque = StandingController(Robot(), ref.data.qpos[7:].copy()).tick(ref.measure()).torque
-    ref_every = int(round(1.0 / ref.dt_s))
+    ref, ref_torque, ref_every = _reference_physics()
     n = int(seconds / session.sim.dt_s)
     clock, mj_step = time.thread_time, mujoco.mj_step
     whole = phys = 0.0

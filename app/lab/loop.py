@@ -1037,13 +1037,11 @@ class Lab:
         )
 
     def _push_point(self, t_s: float) -> np.ndarray:
-        """Where the arrow ends: the acting push's point, else the pelvis CoM (the preview's
-        anchor)."""
+        """Where the arrow ends: the acting push's point (as the recordings have it), else the
+        pelvis CoM (the preview's anchor)."""
+        point = push_point_xyz(self.session, t_s)
         sim = self.session.sim
-        active = sim.active_push(t_s)
-        if active is None:
-            return sim.data.xipos[sim.pelvis_id].copy()
-        return sim.push_point(active)
+        return sim.data.xipos[sim.pelvis_id].copy() if point is None else point
 
     def state(self) -> dict[str, Any]:
         """GET /api/state: the last snapshot's info, plus whether the loop thread is alive."""

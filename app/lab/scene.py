@@ -17,6 +17,8 @@ import mujoco
 import numpy as np
 import trimesh
 
+from controller.capture_region import convex_hull_xy
+
 log = logging.getLogger(__name__)
 
 PRIMITIVES = ("box", "cylinder", "sphere")
@@ -118,28 +120,6 @@ def robot_geom_batches(model: mujoco.MjModel) -> GeomBatches:
             )
         )
     return GeomBatches(tuple(batches), tuple(skipped))
-
-
-def convex_hull_xy(points: np.ndarray) -> np.ndarray:
-    """Counter-clockwise convex hull (Andrew's monotone chain) of (N, 2) points."""
-    pts = sorted({(float(x), float(y)) for x, y in np.asarray(points, dtype=float)})
-    if len(pts) <= 2:
-        return np.array(pts, dtype=float).reshape(-1, 2)
-
-    def cross(o: tuple[float, float], a: tuple[float, float], b: tuple[float, float]) -> float:
-        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
-
-    lower: list[tuple[float, float]] = []
-    for p in pts:
-        while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 0:
-            lower.pop()
-        lower.append(p)
-    upper: list[tuple[float, float]] = []
-    for p in reversed(pts):
-        while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0:
-            upper.pop()
-        upper.append(p)
-    return np.array(lower[:-1] + upper[:-1], dtype=float)
 
 
 def sole_corners_xy(model: mujoco.MjModel, data: mujoco.MjData, geom_name: str) -> np.ndarray:
