@@ -32,7 +32,7 @@ def method_of(variant: str) -> str:
 def limit_counts(res: dict, variant: str, case: str, key: str) -> Counter[str]:
     out: Counter[str] = Counter()
     for d in res["directions"]:
-        if d["variant"] == variant and d["case"] == case and d[key]:
+        if d["variant"] == variant and d["case"] == case and d.get(key):
             out.update(n for n, s in d[key].items() if s >= MIN_BOUND_S)
     return out
 
@@ -71,6 +71,18 @@ def main(argv: list[str]) -> None:
         v, case = a["variant"], a["case"]
         endured = limit_counts(base, v, case, "limits_bound_s_at_answer")
         fell = limit_counts(base, v, case, "limits_bound_s_first_fall_above")
+        print(f"| {case} | {v} | {fmt(endured)} | {fmt(fell)} |")
+    if not any("limits_bound_pushed_step_s_at_answer" in d for d in base["directions"]):
+        return  # a baseline swept before the pushed step's log existed
+    print()
+    print("The same over the pushed step only (the push to its first landing):")
+    print()
+    print("| case | method | strongest push endured | weakest push that felled it |")
+    print("|---|---|---|---|")
+    for a in base["areas"]:
+        v, case = a["variant"], a["case"]
+        endured = limit_counts(base, v, case, "limits_bound_pushed_step_s_at_answer")
+        fell = limit_counts(base, v, case, "limits_bound_pushed_step_s_first_fall_above")
         print(f"| {case} | {v} | {fmt(endured)} | {fmt(fell)} |")
 
 

@@ -82,6 +82,12 @@ def test_local_pool_bisects_every_direction_and_rechecks_below(local_run) -> Non
         if not d["at_cap"]:
             assert fall == at[min(f for f in failed if f > d["force_n"])]
             assert fall.get("zmp_x", 0.0) + fall.get("zmp_y", 0.0) > 0.0, fall
+        # The pushed step's log: the same trials', a part of the whole log's time.
+        steps_at = {e["force_n"]: e["limits_bound_pushed_step_s"] for e in eps}
+        assert d["limits_bound_pushed_step_s_at_answer"] == steps_at.get(d["force_n"], {})
+        for f, step in steps_at.items():
+            for name, t in step.items():
+                assert 0.0 < t <= at[f][name] + 1e-9, (f, name)
     # Three directions 120° apart: a triangle of three sectors ½ r_i r_j sin 120° (closed
     # form, not app/batch/polygons.py).
     (area,) = res["areas"]

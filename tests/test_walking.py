@@ -71,6 +71,17 @@ def test_fig3a_logs_which_limits_bind_after_the_push(fig3a):
     assert bound["zmp_x"] == pytest.approx(0.280, abs=0.02)
     assert bound["step_x"] == pytest.approx(0.174, abs=0.02)
     assert bound["step_y"] == pytest.approx(0.106, abs=0.02)
+    # Over the pushed step alone (the push to step 4's landing, 0.26 s): the ankle on its box
+    # for nearly all of it and the landing on its x box; the y box binds only in step 5.
+    # Measured 2026-12-17: zmp_x 0.264 s, step_x 0.174 s.
+    step = fig3a.limits_bound_pushed_step_s
+    assert set(step) == {"zmp_x", "step_x"}, step
+    assert step["zmp_x"] == pytest.approx(0.264, abs=0.02)
+    assert step["step_x"] == pytest.approx(bound["step_x"], abs=1e-9)
+    pushed = next(s for s in fig3a.steps if s["start_s"] + s["t_ssp_s"] > fig3a.push["start_s"])
+    window_s = pushed["start_s"] + pushed["t_ssp_s"] - fig3a.push["start_s"]
+    # within one whole-body tick (2 ms at 500 Hz) of the step's own landing time
+    assert max(step.values()) <= window_s + 0.002 + 1e-9
 
 
 @pytest.mark.slow

@@ -323,6 +323,8 @@ def _assemble(
                 "fell_at_s": out.fell_at_s,
                 # which bounds the solutions sat on after the push, for how long [s]
                 "limits_bound_s": out.limits_bound_s,
+                # the same over the pushed step: from the push to its first landing
+                "limits_bound_pushed_step_s": out.limits_bound_pushed_step_s,
             }
         )
     directions = []
@@ -336,6 +338,7 @@ def _assemble(
         # and in the weakest one that felled the robot (docs/fidelity.md reads these).
         fall_above = min((f for f, ok in tried if not ok and f > answer), default=None)
         limits_at = {f: known[used[(cell, f)]].limits_bound_s for f, _ in tried}
+        step_limits_at = {f: known[used[(cell, f)]].limits_bound_pushed_step_s for f, _ in tried}
         directions.append(
             {
                 "variant": labels[cell.variant],
@@ -355,6 +358,10 @@ def _assemble(
                 "limits_bound_s_at_answer": limits_at.get(answer, {}),
                 "limits_bound_s_first_fall_above": (
                     None if fall_above is None else limits_at[fall_above]
+                ),
+                "limits_bound_pushed_step_s_at_answer": step_limits_at.get(answer, {}),
+                "limits_bound_pushed_step_s_first_fall_above": (
+                    None if fall_above is None else step_limits_at[fall_above]
                 ),
             }
         )

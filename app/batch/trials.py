@@ -110,6 +110,9 @@ class TrialOutcome:
     # sim time [s] each limit bound from the push on (EpisodeResult.limits_bound_s; {} in
     # cache lines written before it was logged)
     limits_bound_s: dict[str, float] = dataclasses.field(default_factory=dict)
+    # the same over the pushed step (EpisodeResult.limits_bound_pushed_step_s; {} in cache
+    # lines written before it)
+    limits_bound_pushed_step_s: dict[str, float] = dataclasses.field(default_factory=dict)
 
 
 def _outcome(out: EpisodeOutput, t0: float) -> TrialOutcome:
@@ -123,6 +126,7 @@ def _outcome(out: EpisodeOutput, t0: float) -> TrialOutcome:
         out.forked,
         out.history_built,
         dict(r.limits_bound_s),
+        dict(r.limits_bound_pushed_step_s),
     )
 
 
@@ -158,6 +162,7 @@ class TrialCache:
                         rec.get("forked", False),
                         rec.get("history_built", False),
                         dict(rec.get("limits_bound_s") or {}),
+                        dict(rec.get("limits_bound_pushed_step_s") or {}),
                     )
                 except (json.JSONDecodeError, KeyError, TypeError):
                     log.warning("%s:%d: unreadable cache line skipped", path, n)

@@ -65,6 +65,9 @@ class EpisodeResult:
     # Sim time [s] from the first push on that each limit bound the MPC's or the stepping QP's
     # solution (controller/walking/limits.py names them), e.g. {"zmp_x": 0.12, "step_x": 0.3}
     limits_bound_s: dict[str, float]
+    # The same over the pushed step only: from the push to the first landing after it (the
+    # first SSP that ends), where what stopped a method is decided (docs/fidelity.md)
+    limits_bound_pushed_step_s: dict[str, float]
     # Heading change of the pelvis over the episode, unwrapped [rad] (several turns > 2π)
     heading_turned_rad: float | None
     # sha256 of the final MjData.qpos + qvel bytes: two runs that agree here ended in the
@@ -181,6 +184,11 @@ class EpisodeRun:
         self.turned_rad = 0.0
         self.stepping_failures = 0
         self.limits_bound_s: dict[str, float] = {}
+        self.limits_bound_pushed_step_s: dict[str, float] = {}
+        # The pushed step's window: "before" the push, "open" from it to the first landing
+        # after it (the controller's phase leaves "ssp"), then "closed".
+        self._pushed_step = "before"
+        self._phase_last: str | None = None
         self.mpc_times_s: list[float] = []
         self.step_times_s: list[float] = []
         self.tick_s: list[float] = []
@@ -252,15 +260,28 @@ class EpisodeRun:
                 if push_dir is not None:
                     disp = float((sim.pelvis_position() - self.pelvis_at_push) @ push_dir)
                     self.peak_m = max(self.peak_m, disp)
-                if tel is not None and tel.limits:
-                    bound = self.limits_bound_s
-                    for name in tel.limits:
-                        bound[name] = bound.get(name, 0.0) + sim.dt_s
+                if tel is not None:
+                    self._log_limits(tel.limits, tel.phase, sim.dt_s)
+            if tel is not None:
+                self._phase_last = tel.phase
             if sim.fallen:
                 if recorder is not None:
                     recorder.log_event(sim.time_s, "fall", sim.fall_reason or "fell")
                 break
         self.wall_s += time.perf_counter() - wall0
+
+    def _log_limits(self, limits: tuple[str, ...], phase: str, dt_s: float) -> None:
+        """Count one tick after the push: the limits on their bound, over the whole rest of
+        the episode and, until the pushed step lands, over that step."""
+        if self._pushed_step == "before":
+            self._pushed_step = "open"
+        elif self._pushed_step == "open" and self._phase_last == "ssp" and phase != "ssp":
+            self._pushed_step = "closed"  # this tick is the landing's: the next step's
+        for name in limits:
+            self.limits_bound_s[name] = self.limits_bound_s.get(name, 0.0) + dt_s
+            if self._pushed_step == "open":
+                step = self.limits_bound_pushed_step_s
+                step[name] = step.get(name, 0.0) + dt_s
 
     def log_budget(self, wall0: float | None = None) -> None:
         """The real-time budget so far into the recording: real-time factor (sim time over
@@ -374,6 +395,9 @@ class EpisodeRun:
             mpc_failure_statuses=dict(self.mpc_failure_statuses),
             stepping_failures=self.stepping_failures,
             limits_bound_s={k: round(v, 6) for k, v in sorted(self.limits_bound_s.items())},
+            limits_bound_pushed_step_s={
+                k: round(v, 6) for k, v in sorted(self.limits_bound_pushed_step_s.items())
+            },
             heading_turned_rad=self.turned_rad if session.walker is not None else None,
             final_state_sha256=hashlib.sha256(b"".join(self.final_qpos_qvel())).hexdigest(),
             timing=timing,
