@@ -5,12 +5,20 @@ flags measured to work on this kind of machine (stack notes): without the backgr
 flags Chromium keeps hitting the closed network at every start. Which Chromium:
 $PUSHLAB_CHROMIUM if set, else `chromium` (or `chromium-browser`) on PATH, else Debian's
 /usr/bin/chromium — for any user, not only root.
+
+Run as root, Chromium raises its display-critical threads (the browser's main and IO
+threads, the compositors) to nice −8, above the lab's loop at 0: measured here, `ps -L` on a
+headless Chromium drawing WebGL. An ordinary user's Chromium cannot (that needs
+CAP_SYS_NICE) and runs them at 0. With the browser on the lab's own cores, that root-only
+boost takes the lab's time, so by default the browser is started as an ordinary user's
+would be: without CAP_SYS_NICE (util-linux `setpriv`), nothing else changed.
 """
 
 from __future__ import annotations
 
 import os
 import shutil
+import stat
 from pathlib import Path
 from typing import Any
 
@@ -48,13 +56,38 @@ def find_chromium() -> str | None:
 CHROMIUM = find_chromium() or DEBIAN_CHROMIUM
 
 
-def launch_chromium(playwright: Any, profile_dir: Path | str) -> Any:
-    """A persistent Chromium context with a fresh profile in `profile_dir` (1100 x 750)."""
+def _without_nice_boost(executable: str, profile_dir: Path) -> str:
+    """A launcher next to the profile that runs `executable` without CAP_SYS_NICE (as an
+    ordinary user's browser runs), or `executable` itself when that is already so (not root)
+    or cannot be done (no setpriv)."""
+    setpriv = shutil.which("setpriv")
+    if os.geteuid() != 0 or setpriv is None:
+        return executable
+    launcher = profile_dir.parent / f"{profile_dir.name}-chromium-as-user.sh"
+    launcher.write_text(
+        "#!/bin/sh\n"
+        f'exec {setpriv} --inh-caps=-sys_nice --bounding-set=-sys_nice {executable} "$@"\n'
+    )
+    launcher.chmod(launcher.stat().st_mode | stat.S_IXUSR)
+    return str(launcher)
+
+
+def launch_chromium(
+    playwright: Any, profile_dir: Path | str, *, root_nice_boost: bool = False
+) -> Any:
+    """A persistent Chromium context with a fresh profile in `profile_dir` (1100 x 750).
+
+    root_nice_boost: let a Chromium run as root raise its threads to nice −8 (its own
+    default as root; the module doc says why the default is not to)."""
     executable = find_chromium()
     if executable is None:
         raise FileNotFoundError(f"no Chromium found: {HOW_TO_INSTALL}")
+    profile = Path(profile_dir)
+    profile.mkdir(parents=True, exist_ok=True)
+    if not root_nice_boost:
+        executable = _without_nice_boost(executable, profile)
     return playwright.chromium.launch_persistent_context(
-        str(profile_dir),
+        str(profile),
         executable_path=executable,
         args=CHROMIUM_ARGS,
         headless=True,

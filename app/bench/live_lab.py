@@ -493,14 +493,25 @@ def _set_compare_with(http: _Http, page: Any, whatif: str) -> None:
     time.sleep(2.0)
 
 
+def _browser_priority(root_boost: bool) -> str:
+    if os.geteuid() != 0:
+        return "run as this ordinary user (its threads at nice 0, as on a desktop)"
+    if root_boost:
+        return "run as root, its display threads raised to nice -8 (above the lab's loop)"
+    return "run as root without CAP_SYS_NICE (its threads at nice 0, as an ordinary user's)"
+
+
 def run_lab_bench(
     seconds: float = 60.0,
     whatif: str | None = None,
     whatif_nice: int | None = None,
     wholebody_hz: float | None = None,
+    browser_root_boost: bool = False,
 ) -> str:
     """Run the live lab for `seconds` of wall time with one browser connected; the report.
-    `whatif`: every push also a what-if on this controller ("krause", "dsp-flipped", ...)."""
+    `whatif`: every push also a what-if on this controller ("krause", "dsp-flipped", ...).
+    `browser_root_boost`: let a Chromium run as root raise its threads to nice −8 above the
+    lab (app/bench/browser.py; by default it runs as an ordinary user's would)."""
     if not seconds > 0:
         raise ValueError(f"seconds={seconds} must be > 0")
     tmp = Path(tempfile.mkdtemp(prefix="pushlab-lab-bench-"))
@@ -529,7 +540,9 @@ def run_lab_bench(
                 from playwright.sync_api import sync_playwright
 
                 pw = stack.enter_context(sync_playwright())
-                ctx = launch_chromium(pw, tmp / "chromium-profile")
+                ctx = launch_chromium(
+                    pw, tmp / "chromium-profile", root_nice_boost=browser_root_boost
+                )
                 stack.callback(ctx.close)
                 page = ctx.new_page()
                 page.set_default_timeout(60_000)
@@ -611,6 +624,7 @@ def run_lab_bench(
         whatif=whatif,
         whatif_nice=whatif_nice,
         wholebody_hz=wholebody_hz,
+        browser_priority=_browser_priority(browser_root_boost),
     )
     shutil.rmtree(tmp, ignore_errors=True)
     return report
@@ -638,6 +652,7 @@ def _report(
     whatif: str | None = None,
     whatif_nice: int | None = None,
     wholebody_hz: float | None = None,
+    browser_priority: str = "",
 ) -> str:
     speed = sampler.speed
     segs = _segments(sampler.probes)
@@ -693,7 +708,7 @@ def _report(
         f"pushlab bench --lab: the live lab over {wall_window_s:.1f} s of wall time "
         f"(asked {seconds:g} s), speed x{speed:g}, {os.cpu_count()} CPUs, "
         f"load average {load[0]:.2f} -> {load[1]:.2f}",
-        f"browser: {browser_note}",
+        f"browser: {browser_note}" + (f"; {browser_priority}" if browser_priority else ""),
         "whole-body layer: "
         + ("serve's default rate" if wholebody_hz is None else f"{wholebody_hz:g} Hz"),
         "what-ifs: "

@@ -30,6 +30,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
                 whatif=args.whatif,
                 whatif_nice=args.whatif_nice,
                 wholebody_hz=args.lab_wholebody_hz,
+                browser_root_boost=args.lab_browser_root_boost,
             )
         )
         return 0
@@ -91,6 +92,13 @@ def add_bench_parser(sub: Any) -> None:
         default=None,
         metavar="HZ",
         help="--lab: `pushlab serve --wholebody-hz HZ` (default: serve's)",
+    )
+    bench.add_argument(
+        "--lab-browser-root-boost",
+        action="store_true",
+        help="--lab, run as root: let Chromium raise its display threads to nice -8, above the "
+        "lab's loop (its default as root; an ordinary user's Chromium cannot, so by default the "
+        "bench starts it without CAP_SYS_NICE)",
     )
     bench.add_argument(
         "--sweep",
