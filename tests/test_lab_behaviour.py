@@ -155,22 +155,26 @@ def test_a_push_that_is_ridden_out_is_recovered_with_the_steps_the_recording_sho
     t, ex = _series(path, "plots/cp/x/error")
     _, ey = _series(path, "plots/cp/y/error")
     ts, k = _series(path, "plots/phase/step_index")
+    t_ssp, ssp = _series(path, "plots/phase/ssp_flag")
     err = np.hypot(ex, ey)
     after = t >= end
     assert err[after][0] >= CP_RECOVERED_M  # it was pushed off its reference
-    back = np.flatnonzero(err[after] < CP_RECOVERED_M)
+    # Recovered: back within 3 cm with both feet down (the SSP flag of the sample at or
+    # before each CP sample is 0).
+    in_ssp = ssp[np.maximum(np.searchsorted(t_ssp, t, side="right") - 1, 0)] == 1.0
+    back = np.flatnonzero((err < CP_RECOVERED_M) & ~in_ssp & after)
     assert back.size  # and came back to it (measured: at 3.01 s, one step after)
-    t_rec = t[after][back[0]]
+    t_rec = t[back[0]]
     in_push = (t >= start) & (t <= end + PUSH_SETTLE_S)
     assert rec["max_cp_error_m"] == pytest.approx(err[in_push].max(), abs=3e-3)
-    window = (ts >= start) & (ts <= t_rec)
-    touchdowns = int(np.count_nonzero(np.diff(k[window]) > 0))
-    assert rec["steps_taken"] == touchdowns >= 1
+    # Landings: the SSP flag falling from 1 to 0 between the push and the recovery.
+    window = (t_ssp >= start) & (t_ssp <= t_rec)
+    landings = int(np.count_nonzero(np.diff(ssp[window]) < 0))
+    assert rec["steps_taken"] == landings >= 1
     # Step shift: the stepping QP's target (f_des, from the .rrd) against each step's plan,
     # over the SSPs from the push to the end of settling; the landings stay within it.
     _, fx = _series(path, "plots/step/f_des/x")
     _, fy = _series(path, "plots/step/f_des/y")
-    _, ssp = _series(path, "plots/phase/ssp_flag")
     planned = {s["index"]: s["planned_xy"] for s in steps}
     shifts = [
         np.hypot(fx[i] - planned[int(k[i])][0], fy[i] - planned[int(k[i])][1])
@@ -184,6 +188,22 @@ def test_a_push_that_is_ridden_out_is_recovered_with_the_steps_the_recording_sho
         if s["landed_xy"] is not None and s["start_s"] + s["t_ssp_s"] + s["t_dsp_s"] > start
     ]
     assert 0.0 < max(landed) <= rec["max_step_shift_m"]
+
+
+@pytest.mark.slow
+def test_a_push_in_single_support_counts_the_landing_of_the_step_it_hit(paused):
+    """200 N x 0.2 s sideways (90°) at 50 % of an SSP: the stepping QP moves that step 5 cm
+    and the CP is back within 3 cm once it has landed. Counted by step-index changes (before
+    2026-12-17) this read "0 steps" beside a 5 cm step shift; it is one landing. Measured:
+    1 step, shift 5.0 cm, max CP error 5.0 cm."""
+    p = paused()
+    p.run_until(2.3)
+    push = p.submit(PushCommand(200.0, 90.0, 0.2, "ssp", 0.5))["push"]
+    p.run_until(push["start_s"] + 0.2 + PUSH_SETTLE_S + 0.1)
+    rec = p.push_record(push["id"])
+    assert rec["outcome"] == "recovered"
+    assert rec["steps_taken"] == 1
+    assert rec["max_step_shift_m"] == pytest.approx(0.05, abs=0.005)
 
 
 @pytest.mark.slow

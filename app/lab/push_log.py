@@ -35,8 +35,11 @@ class PushRecord:
     support_at_start: str | None = None
     first_force_wall_s: float | None = None
     outcome: str = "scheduled"  # scheduled|acting|settling|recovered|fell|reset|superseded
-    # Touchdowns from the push's start until the CP is back within CP_RECOVERED_M of its
-    # reference after the push (0: recovered within the step it hit).
+    # Landings (a single support ending) from the push's start until, after the push, the CP
+    # is back within CP_RECOVERED_M of its reference with both feet down. Not in a single
+    # support: a stepping QP that moved the swing foot has the CP near its reference while
+    # that foot is still in the air, and the robot has not recovered until it lands. A push
+    # in a single support counts its own step's landing; 0: ridden out without a step.
     steps_taken: int = 0
     max_cp_error_m: float = 0.0
     max_step_shift_m: float = 0.0  # largest move of a landing away from its plan [m]
@@ -55,6 +58,7 @@ class PushRecord:
     ghost_ids: list[int] = field(default_factory=list)
     trace: list[tuple[float, ...]] = field(default_factory=list, repr=False)
     _last_step: int | None = None
+    _last_phase: str | None = None
 
     def to_dict(self) -> dict[str, Any]:
         latency = (
@@ -107,9 +111,10 @@ class PushRecord:
             return f"push {self.id}: fell"
         err = float(np.hypot(*(tel.cp_xy - tel.cp_ref_xy)))
         self.max_cp_error_m = max(self.max_cp_error_m, err)
+        if self._last_phase == "ssp" and tel.phase != "ssp" and self.recovered_at_s is None:
+            self.steps_taken += 1  # a landing (the pushed step's own counts)
+        self._last_phase = tel.phase
         if tel.step_index != self._last_step:
-            if self.recovered_at_s is None:
-                self.steps_taken += 1
             if schedule is not None and self._last_step is not None:
                 dsp = _dsp_after_s(schedule, self._last_step)
                 if dsp is not None:
@@ -123,7 +128,7 @@ class PushRecord:
         if t >= self.push.end_s:
             if self.outcome == "acting":
                 self.outcome = "settling"
-            if self.recovered_at_s is None and err < CP_RECOVERED_M:
+            if self.recovered_at_s is None and err < CP_RECOVERED_M and tel.phase != "ssp":
                 self.recovered_at_s = t
             if t >= self.push.end_s + PUSH_SETTLE_S:
                 self.outcome = "recovered"
