@@ -176,6 +176,9 @@ class Lab:
         self._budget_tel: Telemetry | None = None
         self._budget_info: dict[str, Any] | None = None
         self._budget_info_wall_s = -math.inf
+        # /api/state's lag and tick percentiles, refreshed with the budget (2 Hz): at the
+        # snapshot's 30 Hz they were ~3 % of the loop thread's samples (py-spy, soak)
+        self._timing_pct: dict[str, float] = {}
         self._paper_next: tuple[str, CompareWith | None] | None = None
         self.paper: str | None = None  # the paper figure this episode runs ("3a", "4a")
         self._paper_ring = PaperRing()
@@ -862,6 +865,14 @@ class Lab:
             failures = {} if walker is None else walker.mpc_failure_counts
             self._budget_info = budget_info(self._stats, self.session.sim.dt_s, failures)
             self._budget_info_wall_s = now
+            stats = self._stats
+            lag = np.array(stats.lag_s) if stats.lag_s else np.zeros(1)
+            ticks = np.array(stats.tick_s) if stats.tick_s else np.zeros(1)
+            self._timing_pct = {
+                "lag_ms_p50": float(np.percentile(lag, 50) * 1e3),
+                "lag_ms_p99": float(np.percentile(lag, 99) * 1e3),
+                "tick_us_p50": float(np.percentile(ticks, 50) * 1e6),
+            }
         return self._budget_info
 
     def _log_budget(self) -> None:
@@ -929,8 +940,7 @@ class Lab:
         pelvis = sim.pelvis_position()
         stats = self._stats
         rtf = stats.rtf()
-        lag = np.array(stats.lag_s) if stats.lag_s else np.zeros(1)
-        ticks = np.array(stats.tick_s) if stats.tick_s else np.zeros(1)
+        budget = self._budget_now()  # with the lag and tick percentiles, at its 2 Hz
         self._seq += 1
         last_push = self._pushes[-1].to_dict() if self._pushes else None
         ghost_info, ghost_frame = self._ghost_view(t)
@@ -941,11 +951,9 @@ class Lab:
             "playing": self.playing,
             "speed": self.speed,
             "realtime_factor": rtf,
-            "lag_ms_p50": float(np.percentile(lag, 50) * 1e3),
-            "lag_ms_p99": float(np.percentile(lag, 99) * 1e3),
-            "tick_us_p50": float(np.percentile(ticks, 50) * 1e6),
+            **self._timing_pct,
             "dropped_sim_s": stats.dropped_sim_s,
-            "budget": self._budget_now(),
+            "budget": budget,
             "capture_region": None
             if capture is None
             else {
