@@ -49,22 +49,28 @@ class Robot:
 
     @staticmethod
     def to_pinocchio(qpos: np.ndarray, qvel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """MuJoCo layout -> pinocchio layout (quaternion order, base velocity frame).
-
-        Compiled (:func:`to_pinocchio` is the Python reference): this runs every whole-body
-        tick, and numpy's per-call overhead on 3-vectors made it the costliest line of the
-        state update (20 µs in numpy, ~2 µs in plain floats, ~0.5 µs compiled).
-        """
-        return to_pinocchio_compiled(
-            np.asarray(qpos, dtype=np.float64), np.asarray(qvel, dtype=np.float64)
+        """MuJoCo layout -> pinocchio layout (quaternion order, base velocity frame), as new
+        arrays (:func:`to_pinocchio` is the Python reference)."""
+        q, v = np.empty(len(qpos)), np.empty(len(qvel))
+        to_pinocchio_into_compiled(
+            np.asarray(qpos, dtype=np.float64), np.asarray(qvel, dtype=np.float64), q, v
         )
+        return q, v
 
     def update(self, qpos: np.ndarray, qvel: np.ndarray) -> None:
         """Forward kinematics, frame placements, CoM and joint Jacobians on the measured state
-        (each computed once per tick: the later calls read pinocchio's data)."""
-        self.q, self.v = self.to_pinocchio(qpos, qvel)
+        (each computed once per tick: the later calls read pinocchio's data).
+
+        The state is converted into :attr:`q` / :attr:`v` in place by the compiled
+        :func:`to_pinocchio_into` (float64 arrays, as `Sim.measure` gives): numpy on
+        3-vectors cost 20 µs a tick; new arrays from the compiled code ~1.9 µs (numba boxes
+        each one), writing into the same two ~0.6 µs. So ``q`` / ``v`` are the robot's own
+        arrays, overwritten by every update: whoever keeps them copies them.
+        """
+        q, v = self.q, self.v
+        to_pinocchio_into_compiled(qpos, qvel, q, v)
         model, data = self.model, self.data
-        pin.forwardKinematics(model, data, self.q, self.v)
+        pin.forwardKinematics(model, data, q, v)
         pin.updateFramePlacements(model, data)
         pin.centerOfMass(model, data, pin.KinematicLevel.VELOCITY, False)
         pin.computeJointJacobians(model, data)
@@ -117,23 +123,33 @@ class Robot:
         return np.array(pin.jacobianCenterOfMass(self.model, self.data, self.q, False))
 
 
-def to_pinocchio(qpos: np.ndarray, qvel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """:meth:`Robot.to_pinocchio`'s Python reference (of :data:`to_pinocchio_compiled`)."""
-    q = qpos.copy()
-    w, x, y, z = q[3], q[4], q[5], q[6]
+def to_pinocchio_into(qpos: np.ndarray, qvel: np.ndarray, q: np.ndarray, v: np.ndarray) -> None:
+    """MuJoCo layout (qpos, qvel) -> pinocchio layout written into (q, v): the quaternion
+    (w, x, y, z) -> (x, y, z, w), the base linear velocity from world into the base frame.
+    The Python reference of :data:`to_pinocchio_into_compiled`."""
+    for i in range(qpos.shape[0]):
+        q[i] = qpos[i]
+    for i in range(qvel.shape[0]):
+        v[i] = qvel[i]
+    w, x, y, z = qpos[3], qpos[4], qpos[5], qpos[6]
     q[3], q[4], q[5], q[6] = x, y, z, w
-    v = qvel.copy()
-    vx, vy, vz = v[0], v[1], v[2]
+    vx, vy, vz = qvel[0], qvel[1], qvel[2]
     # Base linear velocity into the base frame: Rᵀ v, R from the unit quaternion.
     v[0] = (1 - 2 * (y * y + z * z)) * vx + 2 * (x * y + w * z) * vy + 2 * (x * z - w * y) * vz
     v[1] = 2 * (x * y - w * z) * vx + (1 - 2 * (x * x + z * z)) * vy + 2 * (y * z + w * x) * vz
     v[2] = 2 * (x * z + w * y) * vx + 2 * (y * z - w * x) * vy + (1 - 2 * (x * x + y * y)) * vz
+
+
+def to_pinocchio(qpos: np.ndarray, qvel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:meth:`Robot.to_pinocchio`'s Python reference."""
+    q, v = np.empty_like(qpos), np.empty_like(qvel)
+    to_pinocchio_into(qpos, qvel, q, v)
     return q, v
 
 
-to_pinocchio_compiled = compiled(to_pinocchio)
+to_pinocchio_into_compiled = compiled(to_pinocchio_into)
 
 
 @on_warm_up
 def _warm_up() -> None:
-    to_pinocchio_compiled(np.zeros(40), np.zeros(39))
+    to_pinocchio_into_compiled(np.zeros(40), np.zeros(39), np.zeros(40), np.zeros(39))

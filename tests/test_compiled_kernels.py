@@ -20,7 +20,7 @@ from controller.assets import HIP_IN_PELVIS_M, SHANK_M, SOLE_IN_ANKLE_M, THIGH_M
 from controller.gravity import contact_wrench_torque, foot_wrench
 from controller.ik import ankle_pose_compiled, ankle_pose_flat, leg_ik_closed_form, leg_ik_compiled
 from controller.joint_pd import gains_for, pd_torque
-from controller.robot import Robot, to_pinocchio, to_pinocchio_compiled
+from controller.robot import Robot, to_pinocchio_into, to_pinocchio_into_compiled
 from controller.stepping import SteppingQp
 from controller.swing import swing_pose_compiled, swing_pose_floats
 from controller.walking.contact import contact_torques, contact_torques_compiled
@@ -177,11 +177,16 @@ def test_servo_torque_compiled_is_pd_torque_bit_for_bit():
 
 def test_to_pinocchio_compiled_is_bit_for_bit_and_pinocchio_agrees(robot_states):
     robot, states = robot_states
+    q, v = np.full(40, np.nan), np.full(39, np.nan)  # the compiled kernel writes every entry
     for qpos, qvel in states:
-        q, v = to_pinocchio_compiled(qpos, qvel)
-        q_ref, v_ref = to_pinocchio(qpos, qvel)
+        to_pinocchio_into_compiled(qpos, qvel, q, v)
+        q_ref, v_ref = np.full(40, np.nan), np.full(39, np.nan)
+        to_pinocchio_into(qpos, qvel, q_ref, v_ref)
         assert np.array_equal(q, q_ref) and np.array_equal(v, v_ref)
-        assert not np.shares_memory(q, qpos) and not np.shares_memory(v, qvel)
+        assert np.array_equal(Robot.to_pinocchio(qpos, qvel)[1], v)
+        # Robot.update converts into the robot's own arrays, the same values
+        robot.update(qpos, qvel)
+        assert np.array_equal(robot.q, q) and np.array_equal(robot.v, v)
         # pinocchio's quaternion: the base velocity in the base frame is Rᵀ v_world
         rot = pin.Quaternion(*q[3:7][[3, 0, 1, 2]]).toRotationMatrix()
         np.testing.assert_allclose(v[:3], rot.T @ qvel[:3], atol=1e-12)

@@ -78,21 +78,23 @@ class Estimator:
         self._v_com_f = (0.0, 0.0)
         self._next_zmp_meas_s = 0.0
         self._zmp_meas = np.full(2, np.nan)
+        self._pelvis_frame = robot.frame_ids["pelvis"]
 
     def update(self, meas: Measurement) -> Estimate:
         robot = self.robot
         robot.update(meas.qpos, meas.qvel)
+        data = robot.data
         feet = read_feet(robot)
         # CoM xy and CP = c + v_f / ω (floats), v_f the CoM velocity low-passed at 3 Hz.
-        cx, cy = robot.data.com[0][:2].tolist()
-        vx, vy = robot.data.vcom[0][:2].tolist()
+        cx, cy, _ = data.com[0].tolist()
+        vx, vy, _ = data.vcom[0].tolist()
         a = self._alpha_lpf
         fx, fy = self._v_com_f
         fx += a * (vx - fx)
         fy += a * (vy - fy)
         self._v_com_f = (fx, fy)
         xix, xiy = cx + fx / self.omega, cy + fy / self.omega
-        ph = robot.frame_pose("pelvis").homogeneous.tolist()
+        ph = data.oMf[self._pelvis_frame].homogeneous.tolist()
         t = meas.time_s
         if t >= self._next_zmp_meas_s:  # telemetry only: 200 Hz is plenty
             self._next_zmp_meas_s = t + self.config.zmp_measure_period_s
@@ -117,14 +119,14 @@ class Estimator:
 
 # A foot is planned by its sole centre on the ground (the ZMP reference sits there).
 def read_feet(robot: Robot) -> Feet:
-    """Both soles' sites (the pose look-ups are ~4 µs each: read once per tick)."""
-    xy, yaw = {}, {}
-    for side, frame in (("l", "l_sole_site"), ("r", "r_sole_site")):
-        # One homogeneous matrix per foot: pinocchio's SE3 accessors cost ~2 µs each.
-        (m00, _, _, x), (m10, _, _, y), _, _ = robot.frame_pose(frame).homogeneous.tolist()
-        xy[side] = (x, y)
-        yaw[side] = math.atan2(m10, m00)
-    return Feet(xy, yaw, mean_yaw(yaw["l"], yaw["r"]))
+    """Both soles' sites (read once per tick). One homogeneous matrix per foot, straight from
+    pinocchio's frame placements: its SE3 accessors cost ~0.8 µs each, a `frame_pose` call
+    0.4 µs more."""
+    oMf, ids = robot.data.oMf, robot.frame_ids
+    (l00, _, _, lx), (l10, _, _, ly), _, _ = oMf[ids["l_sole_site"]].homogeneous.tolist()
+    (r00, _, _, rx), (r10, _, _, ry), _, _ = oMf[ids["r_sole_site"]].homogeneous.tolist()
+    yaw_l, yaw_r = math.atan2(l10, l00), math.atan2(r10, r00)
+    return Feet({"l": (lx, ly), "r": (rx, ry)}, {"l": yaw_l, "r": yaw_r}, mean_yaw(yaw_l, yaw_r))
 
 
 def measured_zmp(robot: Robot, meas: Measurement) -> np.ndarray:
