@@ -255,6 +255,16 @@ class MpcSolution(NamedTuple):
     solve_time_s: float
 
 
+def _stacked_columns(top: FloatArray, bottom: FloatArray) -> FloatArray:
+    """``np.vstack([top, bottom])`` in column-major order, as each axis' piqp solve reads a
+    column: one array instead of a stack and its Fortran copy."""
+    n = top.shape[0]
+    out = np.empty((n + bottom.shape[0], top.shape[1]), order="F")
+    out[:n] = top
+    out[n:] = bottom
+    return out
+
+
 def _check_shape(name: str, value: np.ndarray, shape: tuple[int, ...]) -> None:
     if value.shape != shape:
         raise ValueError(f"{name} has shape {value.shape}, expected {shape}")
@@ -376,15 +386,19 @@ class DenseBoxMpc:
             if inactive.any():
                 df_lb, df_ub = df_lb.copy(), df_ub.copy()
                 df_lb[inactive], df_ub[inactive] = -1.0, 1.0
-            z_lb, z_ub = np.vstack([lb, df_lb]), np.vstack([ub, df_ub])
+            z_lb, z_ub = _stacked_columns(lb, df_lb), _stacked_columns(ub, df_ub)
         else:
-            z_lb, z_ub = lb, ub
+            z_lb, z_ub = np.asfortranarray(lb), np.asfortranarray(ub)
         # NaN or inf in the data, or NaN in the bounds, cannot be solved (+-inf bounds mean
-        # "no limit" and are allowed). One reduction per array: each numpy call costs ~us.
+        # "no limit" and are allowed). One reduction per array: each numpy call costs ~us
+        # (more in this code, run once per 40 ticks and so never in the cache).
         data_ok = np.isfinite(xi0.sum() + xi_ref.sum() + sel.sum() + prev.sum())
-        if not data_ok or np.isnan(z_lb).any() or np.isnan(z_ub).any():
-            return self._fallback("non-finite input", t0, *arrays)
-        if (z_lb > z_ub).any():  # the caller's bug, not a numerical failure: say so
+        # lb <= ub everywhere is False at a NaN too: one test for the usual case, and only
+        # when it fails the two that tell the reasons apart.
+        if not data_ok or not (z_lb <= z_ub).all():
+            if not data_ok or np.isnan(z_lb).any() or np.isnan(z_ub).any():
+                return self._fallback("non-finite input", t0, *arrays)
+            # the caller's bug, not a numerical failure: say so
             return self._fallback("inconsistent bounds (lower > upper)", t0, *arrays)
         try:
             sol = self._solve_qp(xi0, xi_ref, sel, prev, z_lb, z_ub, t0)
@@ -414,7 +428,7 @@ class DenseBoxMpc:
             self._s_f = sel.copy()
         assert self._hess_f is not None
         grad = self._gradient(sel, xi0, xi_ref, prev)
-        z_lb_f = np.asfortranarray(z_lb)  # columns contiguous: one copy for both axes
+        z_lb_f = np.asfortranarray(z_lb)  # columns contiguous (`solve` built them so)
         z_ub_f = np.asfortranarray(z_ub)
         grad_f = np.asfortranarray(grad)
         z = np.empty((cfg.n_vars, 2), order="F")

@@ -54,12 +54,16 @@ class SupportFrame:
     rotate (n, 2) arrays of row vectors.
     """
 
-    __slots__ = ("c", "s", "yaw_rad")
+    __slots__ = ("_m_local", "_m_world", "c", "s", "yaw_rad")
 
     def __init__(self, yaw_rad: float) -> None:
         self.yaw_rad = float(yaw_rad)
         self.c = math.cos(self.yaw_rad)
         self.s = math.sin(self.yaw_rad)
+        # The 2x2 matrices of rows_to_local / rows_to_world, made on first use: an MPC solve
+        # rotates seven arrays in one frame (each np.array ~1-3 µs in that cold code).
+        self._m_local: FloatArray | None = None
+        self._m_world: FloatArray | None = None
 
     def to_local(self, x: float, y: float) -> tuple[float, float]:
         c, s = self.c, self.s
@@ -71,10 +75,16 @@ class SupportFrame:
 
     def rows_to_local(self, v: FloatArray) -> FloatArray:
         # row vector v_local = R^T v  <=>  v @ R with R = [[c, -s], [s, c]]
-        return np.asarray(v) @ np.array(((self.c, -self.s), (self.s, self.c)))
+        m = self._m_local
+        if m is None:
+            m = self._m_local = np.array(((self.c, -self.s), (self.s, self.c)))
+        return np.asarray(v) @ m
 
     def rows_to_world(self, v: FloatArray) -> FloatArray:
-        return np.asarray(v) @ np.array(((self.c, self.s), (-self.s, self.c)))
+        m = self._m_world
+        if m is None:
+            m = self._m_world = np.array(((self.c, self.s), (-self.s, self.c)))
+        return np.asarray(v) @ m
 
     def box_extent_world(self, half_x: float, half_y: float) -> tuple[float, float]:
         """Half-extents along world x and y of a ±(half_x, half_y) box of this frame."""

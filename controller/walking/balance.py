@@ -135,6 +135,7 @@ class Balance:
             instant_cp=cfg.instant_cp,
         )
         self._com0_xy = com0_xy[:2].copy()
+        self._zmp_half = np.array([cfg.zmp_half_x_m, cfg.zmp_half_y_m])  # read only
         self._c_ref = (float(com0_xy[0]), float(com0_xy[1]))
         self._zmp_prev = com0_xy[:2].copy()
         self._plan: MpcPlan | None = None
@@ -192,7 +193,7 @@ class Balance:
         n = cfg.mpc_horizon
         ref = sample_references(sched, t, n, cfg.mpc_ts_s, self.omega, self._com0_xy)
         zmp_ref_l = frame.rows_to_local(ref.zmp_ref_xy[:n])
-        half = np.array([cfg.zmp_half_x_m, cfg.zmp_half_y_m])
+        half = self._zmp_half
         n_steps = sched.n_steps
         s_f = selection_matrix(ref.step_index[:n], ref.in_ssp[:n], k, 1, n_steps - 2)
         df_lb, df_ub = df_bounds(cfg, sched, k, frame, feet, phase, liftoff)
@@ -217,12 +218,13 @@ class Balance:
             cp_pred_xy=frame.rows_to_world(sol.cp_pred_xy),
         )
         self._zmp_prev = sol.zmp_xy[0].copy()
-        # The tick interpolates between the first two samples: keep them as floats.
+        # The tick interpolates between the first two samples: keep them as floats
+        # (x0, y0, x1, y1), the first two rows of each C-ordered (n, 2) array.
         p, z, r = sol.zmp_xy, ref.zmp_ref_xy, ref.cp_ref_xy
         first = (
-            tuple(p[0].tolist()) + tuple(p[1].tolist()),
-            tuple(z[0].tolist()) + tuple(z[1].tolist()),
-            tuple(r[0].tolist()) + tuple(r[1].tolist()),
+            tuple(p[:2].ravel().tolist()),
+            tuple(z[:2].ravel().tolist()),
+            tuple(r[:2].ravel().tolist()),
         )
         box = frame.box_extent_world(cfg.zmp_half_x_m, cfg.zmp_half_y_m)
         return MpcPlan(sol, ref, t, frame, first, box, limits)  # type: ignore[arg-type]
