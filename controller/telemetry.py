@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 
-@dataclass
+@dataclass(slots=True)  # made every whole-body tick: slots make that ~0.3 µs cheaper
 class Telemetry:
     """One control tick's record. Positions [m] in world xy, times [s].
 

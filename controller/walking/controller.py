@@ -170,18 +170,19 @@ class WalkingController:
         in_ssp = adj.swing_side is not None and step is not None
         problem = self.adjuster.last_problem if in_ssp else None
         stepping = self.spec.stepping
-        # The 2-vectors as rows of one array (one numpy call instead of seven).
-        rows = np.array(
-            (
-                (bal.cp_ref_x, bal.cp_ref_y),
-                (est.com_x, est.com_y),
-                (bal.com_ref_x, bal.com_ref_y),
-                (bal.zmp_des_x, bal.zmp_des_y),
-                (zrx, zry),
-                (zrx - hx, zry - hy),
-                (zrx + hx, zry + hy),
-            )
-        )
+        # The 2-vectors as rows of one array: one numpy call instead of seven, on a flat
+        # tuple (half the cost of a nested one). One pair a line:
+        # fmt: off
+        rows = np.array((
+            bal.cp_ref_x, bal.cp_ref_y,
+            est.com_x, est.com_y,
+            bal.com_ref_x, bal.com_ref_y,
+            bal.zmp_des_x, bal.zmp_des_y,
+            zrx, zry,
+            zrx - hx, zry - hy,
+            zrx + hx, zry + hy,
+        )).reshape(7, 2)
+        # fmt: on
         self.telemetry = Telemetry(
             t,
             k,
