@@ -35,7 +35,14 @@ class Sim:
         self.model.opt.noslip_iterations = self.config.noslip_iterations
         self.data = mujoco.MjData(self.model)
         self.dt_s = float(self.model.opt.timestep)
+        # Views of the MjData arrays every tick reads or writes, made once: MjData allocates
+        # them with itself and never moves them (only the contact list lives in the arena,
+        # so it is read through the binding). Right after mj_step the binding's attribute
+        # look-ups run cold (~0.4 µs each, a few times what they cost in a tight loop).
+        d = self.data
+        self._qpos, self._qvel, self._ctrl, self._sensordata = d.qpos, d.qvel, d.ctrl, d.sensordata
         self.pelvis_id = self.model.body("pelvis").id
+        self._pelvis_xpos = d.xpos[self.pelvis_id]  # a view of its row
         self.floor_geom = self.model.geom("floor").id
         self.foot_body = {s: self.model.body(f"{s}_foot").id for s in ("l", "r")}
         self._sensor = {
@@ -162,7 +169,7 @@ class Sim:
     def step(self, torque: np.ndarray) -> None:
         """Apply joint torques [N m] (clipped to the motors' limits) for one timestep."""
         # MuJoCo clamps ctrl to the motors' ctrlrange itself (ctrllimited, clampctrl on).
-        self.data.ctrl[:] = torque
+        self._ctrl[:] = torque
         if self.pushes:
             # xfrc_applied acts at the body's CoM, in world coordinates: the paper's push.
             # Written only when the set of active pushes changes (pushes last ~400 ticks),
@@ -181,17 +188,18 @@ class Sim:
                 self.fell_at_s = self.time_s
 
     def _update_contacts(self) -> None:
-        ncon = self.data.ncon
+        data = self.data
         bits = 0
-        if ncon:
+        if data.ncon:
             # A handful of contacts: a Python loop beats numpy's fancy indexing + reduce here.
+            # (data.contact holds the ncon contacts of this step, no more.)
             lut = self._geom_bits
-            for g1, g2 in self.data.contact.geom[:ncon].tolist():
+            for g1, g2 in data.contact.geom.tolist():
                 bits |= lut[g1] | lut[g2]
         self._contact_bits = bits
 
     def _fall_check(self) -> str | None:
-        z = float(self.data.xpos[self.pelvis_id][2])
+        z = float(self._pelvis_xpos[2])
         if z < FALL_PELVIS_HEIGHT_M:
             return f"pelvis at {z:.3f} m, below {FALL_PELVIS_HEIGHT_M} m"
         if self._contact_bits & CONTACT_OTHER:
@@ -215,8 +223,7 @@ class Sim:
         # negate so standing on a foot reads fz > 0 (the foot pushing up on the leg). Both
         # feet's wrenches are read (and negated) in one call where they are adjacent, as in
         # the model; positional arguments: the read-out runs every tick (~1.5 µs, was ~2.4).
-        d = self.data
-        sd = d.sensordata
+        sd = self._sensordata
         a_l = self._wrench_adr["l"]
         if self._wrenches_adjacent:
             w = -sd[a_l : a_l + 12]  # negation makes a copy
@@ -226,9 +233,9 @@ class Sim:
             wrench_l, wrench_r = -sd[a_l : a_l + 6], -sd[a_r : a_r + 6]
         bits = self._contact_bits
         return Measurement(
-            float(d.time),
-            d.qpos.copy(),
-            d.qvel.copy(),
+            float(self.data.time),
+            self._qpos.copy(),
+            self._qvel.copy(),
             wrench_l,
             wrench_r,
             bool(bits & CONTACT_LEFT),
