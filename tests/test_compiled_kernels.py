@@ -145,8 +145,10 @@ def test_contact_torques_compiled_matches_python_and_the_array_code(robot_states
             res = rng.uniform(-0.05, 0.05, 2)
             args = (float(share_l), float(fx), float(fy), fz, float(res[0]), float(res[1]))
             args += (jac_l, jac_r, jac_com)
-            fast = contact_torques_compiled(*args)
-            worst_ref = max(worst_ref, float(np.max(np.abs(fast - contact_torques(*args)))))
+            fast, ref = np.full(33, np.nan), np.full(33, np.nan)  # every entry is written
+            contact_torques_compiled(*args, fast)
+            contact_torques(*args, ref)
+            worst_ref = max(worst_ref, float(np.max(np.abs(fast - ref))))
             # the controller's code before it was compiled: Σ Jᵀ w on foot wrenches
             frames, wrenches = [], []
             for frame, sh in (("l_sole_site", share_l), ("r_sole_site", 1.0 - share_l)):
@@ -171,8 +173,10 @@ def test_servo_torque_compiled_is_pd_torque_bit_for_bit():
         hold = pd_torque(kp, kd, q_ref + dt * qd_ref, qpos[7:], qvel[6:] - qd_ref, tau_ff)
         for is_hold, want in ((False, track), (True, hold)):
             args = (kp, kd, q_ref, qd_ref, tau_ff, is_hold, dt, qpos, qvel)
-            assert np.array_equal(servo_torque_compiled(*args), want)
-            assert np.array_equal(servo_torque(*args), want)
+            fast, ref = np.full(33, np.nan), np.full(33, np.nan)  # every entry is written
+            servo_torque_compiled(*args, fast)
+            servo_torque(*args, ref)
+            assert np.array_equal(fast, want) and np.array_equal(ref, want)
 
 
 def test_to_pinocchio_compiled_is_bit_for_bit_and_pinocchio_agrees(robot_states):

@@ -136,7 +136,10 @@ class ContactFeedforward:
         robot = self.robot
         jac_l = robot.frame_jacobian("l_sole_site") if "l" in loaded else _NO_JACOBIAN
         jac_r = robot.frame_jacobian("r_sole_site") if "r" in loaded else _NO_JACOBIAN
-        return contact_torques_compiled(
+        # A fresh array each tick (the servo holds it), filled by the kernel: an array made
+        # and returned by numba costs a call into its unpickler (~1-3 µs in the tick).
+        tau = np.empty(robot.n_joints)
+        contact_torques_compiled(
             share_l,
             fx,
             fy,
@@ -146,7 +149,9 @@ class ContactFeedforward:
             jac_l,
             jac_r,
             robot.com_jacobian_cached(),
+            tau,
         )
+        return tau
 
 
 _NO_JACOBIAN = np.zeros((6, 39))  # read only: a foot not loaded
@@ -162,8 +167,10 @@ def contact_torques(
     jac_l: np.ndarray,
     jac_r: np.ndarray,
     jac_com: np.ndarray,
-) -> np.ndarray:
-    """τ = m g J_com,z − Σ Jᵀ w over the loaded feet (33,) [N m] (the reference of
+    tau: np.ndarray,
+) -> None:
+    """τ = m g J_com,z − Σ Jᵀ w over the loaded feet (33,) [N m], written into ``tau`` (the
+    reference of
     :data:`contact_torques_compiled`): each loaded sole carries its share of the force
     (fx, fy, fz) at the CoP residual (res_x, res_y) from its origin, as
     `controller.gravity.foot_wrench` and `contact_wrench_torque` compute it. ``jac_l`` /
@@ -189,11 +196,9 @@ def contact_torques(
                 + w4 * jac[4, j]
                 + w5 * jac[5, j]
             )
-    tau = np.empty(n - 6)
     for j in range(n - 6):
         # the gravity torques of the whole weight fz through the CoM Jacobian
         tau[j] = fz * jac_com[2, j + 6] - jtw[j + 6]
-    return tau
 
 
 contact_torques_compiled = compiled(contact_torques)
@@ -203,4 +208,6 @@ contact_torques_compiled = compiled(contact_torques)
 def _warm_up() -> None:
     jac = np.zeros((6, 39))
     for share in (1.0, 0.0, 0.5):
-        contact_torques_compiled(share, 1.0, 1.0, 1.0, 0.0, 0.0, jac, jac, np.zeros((3, 39)))
+        contact_torques_compiled(
+            share, 1.0, 1.0, 1.0, 0.0, 0.0, jac, jac, np.zeros((3, 39)), np.empty(33)
+        )

@@ -36,8 +36,9 @@ class Servo:
         tau_ff: np.ndarray,
     ) -> Command:
         """A whole-body tick: PD on the new reference; it is held until the next one."""
-        tau = servo_torque_compiled(
-            self.kp, self.kd, q_ref, qd_ref, tau_ff, False, 0.0, meas.qpos, meas.qvel
+        tau = np.empty(len(self.kp))
+        servo_torque_compiled(
+            self.kp, self.kd, q_ref, qd_ref, tau_ff, False, 0.0, meas.qpos, meas.qvel, tau
         )
         self._held = (meas.time_s, q_ref, qd_ref, tau_ff)
         return Command(torque=tau)
@@ -47,8 +48,10 @@ class Servo:
         feed-forward (first-order hold), the contact feed-forward held."""
         assert self._held is not None
         t0, q_ref, qd_ref, tau_ff = self._held
-        tau = servo_torque_compiled(
-            self.kp, self.kd, q_ref, qd_ref, tau_ff, True, meas.time_s - t0, meas.qpos, meas.qvel
+        tau = np.empty(len(self.kp))
+        dt_s = meas.time_s - t0
+        servo_torque_compiled(
+            self.kp, self.kd, q_ref, qd_ref, tau_ff, True, dt_s, meas.qpos, meas.qvel, tau
         )
         return Command(torque=tau)
 
@@ -63,16 +66,17 @@ def servo_torque(
     dt_s: float,
     qpos: np.ndarray,
     qvel: np.ndarray,
-) -> np.ndarray:
+    tau: np.ndarray,
+) -> None:
     """`pd_torque` toward q_ref (advanced by dt_s along qd_ref when ``hold``), damping
-    toward qd_ref, on the joints of the MuJoCo-layout state (the reference of
-    :data:`servo_torque_compiled`: one pass instead of five array operations)."""
+    toward qd_ref, on the joints of the MuJoCo-layout state, written into ``tau`` (the
+    reference of :data:`servo_torque_compiled`: one pass instead of five array operations;
+    the caller makes ``tau``, as an array made and returned by numba costs a call into its
+    unpickler)."""
     n = q_ref.shape[0]
-    tau = np.empty(n)
     for j in range(n):
         q_now = q_ref[j] + dt_s * qd_ref[j] if hold else q_ref[j]
         tau[j] = kp[j] * (q_now - qpos[7 + j]) - kd[j] * (qvel[6 + j] - qd_ref[j]) + tau_ff[j]
-    return tau
 
 
 servo_torque_compiled = compiled(servo_torque)
@@ -82,4 +86,6 @@ servo_torque_compiled = compiled(servo_torque)
 def _warm_up() -> None:
     z33 = np.zeros(33)
     for hold in (False, True):
-        servo_torque_compiled(z33, z33, z33, z33, z33, hold, 0.0, np.zeros(40), np.zeros(39))
+        servo_torque_compiled(
+            z33, z33, z33, z33, z33, hold, 0.0, np.zeros(40), np.zeros(39), np.empty(33)
+        )
