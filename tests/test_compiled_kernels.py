@@ -16,14 +16,22 @@ import pinocchio as pin
 import pytest
 
 from controller import stepping
-from controller.assets import HIP_IN_PELVIS_M, SHANK_M, SOLE_IN_ANKLE_M, THIGH_M
+from controller.assets import (
+    FOOT_FT_IN_ANKLE_M,
+    HIP_IN_PELVIS_M,
+    SHANK_M,
+    SOLE_IN_ANKLE_M,
+    THIGH_M,
+)
 from controller.gravity import contact_wrench_torque, foot_wrench
 from controller.ik import ankle_pose_compiled, ankle_pose_flat, leg_ik_closed_form, leg_ik_compiled
 from controller.joint_pd import gains_for, pd_torque
 from controller.robot import Robot, to_pinocchio_into, to_pinocchio_into_compiled
 from controller.stepping import SteppingQp
 from controller.swing import swing_pose_compiled, swing_pose_floats
+from controller.types import Measurement
 from controller.walking.contact import contact_torques, contact_torques_compiled
+from controller.walking.estimate import measured_zmp
 from controller.walking.leg_targets import (
     leg_joint_refs,
     leg_joint_refs_compiled,
@@ -194,6 +202,45 @@ def test_to_pinocchio_compiled_is_bit_for_bit_and_pinocchio_agrees(robot_states)
         # pinocchio's quaternion: the base velocity in the base frame is Rᵀ v_world
         rot = pin.Quaternion(*q[3:7][[3, 0, 1, 2]]).toRotationMatrix()
         np.testing.assert_allclose(v[:3], rot.T @ qvel[:3], atol=1e-12)
+
+
+def _measured_zmp_arrays(robot, meas) -> np.ndarray:
+    """`measured_zmp` as it was, on pinocchio's SE3 and numpy 3-vectors (the reference)."""
+    d = FOOT_FT_IN_ANKLE_M[2] - SOLE_IN_ANKLE_M[2]
+    num, fz_sum = np.zeros(2), 0.0
+    for side, w, touching in (
+        ("l", meas.wrench_left, meas.contact_left),
+        ("r", meas.wrench_right, meas.contact_right),
+    ):
+        if not touching or w[2] < 10.0:
+            continue
+        px, py = -(w[4] + d * w[0]) / w[2], (w[3] - d * w[1]) / w[2]
+        pose = robot.frame_pose(f"{side}_foot")
+        site = pose.translation + pose.rotation @ np.array(FOOT_FT_IN_ANKLE_M)
+        num += w[2] * (site[:2] + (pose.rotation @ np.array([px, py, 0.0]))[:2])
+        fz_sum += w[2]
+    return num / fz_sum if fz_sum > 0 else np.full(2, np.nan)
+
+
+def test_measured_zmp_in_floats_matches_the_array_code(robot_states):
+    robot, states = robot_states
+    rng = np.random.default_rng(22)
+    worst, n_loaded = 0.0, 0
+    for qpos, qvel in states:
+        robot.update(qpos, qvel)
+        for contacts in ((True, True), (True, False), (False, True), (False, False)):
+            wl, wr = rng.normal(0.0, 20.0, (2, 6)) + (0.0, 0.0, 300.0, 0.0, 0.0, 0.0)
+            if rng.uniform() < 0.2:
+                wl[2] = 5.0  # below the 10 N a loaded foot needs
+            meas = Measurement(0.0, qpos, qvel, wl, wr, *contacts)
+            fast, ref = measured_zmp(robot, meas), _measured_zmp_arrays(robot, meas)
+            assert np.array_equal(np.isnan(fast), np.isnan(ref))
+            if not np.isnan(ref).any():
+                n_loaded += 1
+                worst = max(worst, float(np.max(np.abs(fast - ref))))
+    assert n_loaded > 20
+    assert worst <= 1e-12  # the same sums, the rotations in another order
+    print(f"measured ZMP: floats vs arrays {worst:.1e} m")
 
 
 def test_stepping_closed_form_compiled_is_the_python_bit_for_bit(monkeypatch):

@@ -130,21 +130,33 @@ def read_feet(robot: Robot) -> Feet:
 
 
 def measured_zmp(robot: Robot, meas: Measurement) -> np.ndarray:
-    """ZMP [m] from the ankle force/torque sensors (sole plane 0.0685 m below them)."""
+    """ZMP [m] from the ankle force/torque sensors (sole plane 0.0685 m below them).
+
+    In plain floats: with numpy on 3-vectors this cost ~20 µs a call (cold code, run every
+    10th tick at 2 kHz); the rotations are summed in another order than numpy's, so the
+    result moves by rounding (1e-16 m, tests/test_compiled_kernels.py; telemetry only).
+    """
     d = FOOT_FT_IN_ANKLE_M[2] - SOLE_IN_ANKLE_M[2]  # the sensor's height above the sole
-    num = np.zeros(2)
-    fz_sum = 0.0
+    sx, sy, sz = FOOT_FT_IN_ANKLE_M  # the sensor in the foot frame
+    oMf, ids = robot.data.oMf, robot.frame_ids
+    num_x = num_y = fz_sum = 0.0
     for side, w, touching in (
         ("l", meas.wrench_left, meas.contact_left),
         ("r", meas.wrench_right, meas.contact_right),
     ):
-        if not touching or w[2] < 10.0:
+        if not touching:
             continue
-        px = -(w[4] + d * w[0]) / w[2]
-        py = (w[3] - d * w[1]) / w[2]
-        pose = robot.frame_pose(f"{side}_foot")
-        site = pose.translation + pose.rotation @ np.array(FOOT_FT_IN_ANKLE_M)
-        p_world = site[:2] + (pose.rotation @ np.array([px, py, 0.0]))[:2]
-        num += w[2] * p_world
-        fz_sum += w[2]
-    return num / fz_sum if fz_sum > 0 else np.full(2, np.nan)
+        fx, fy, fz, tx, ty, _ = w.tolist()
+        if fz < 10.0:
+            continue
+        px = -(ty + d * fx) / fz  # the CoP in the foot frame, on the sole plane
+        py = (tx - d * fy) / fz
+        foot = oMf[ids[f"{side}_foot"]].homogeneous.tolist()
+        (r00, r01, r02, x), (r10, r11, r12, y) = foot[0], foot[1]
+        # world xy of the sensor (x, y + R s) plus the CoP turned into the world (R (px, py, 0))
+        wx = x + (r00 * sx + r01 * sy + r02 * sz) + (r00 * px + r01 * py)
+        wy = y + (r10 * sx + r11 * sy + r12 * sz) + (r10 * px + r11 * py)
+        num_x += fz * wx
+        num_y += fz * wy
+        fz_sum += fz
+    return np.array((num_x / fz_sum, num_y / fz_sum)) if fz_sum > 0 else np.full(2, np.nan)
