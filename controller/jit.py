@@ -34,6 +34,23 @@ def compiled(fn: F) -> F:
     return numba.njit(cache=True, nogil=True)(fn)  # type: ignore[return-value]
 
 
+def entry_point(kernel: F, *example_args: Any) -> F:
+    """The machine code of ``kernel`` (a :func:`compiled` one) for the types of
+    ``example_args``, compiled (or loaded from the cache) now if need be.
+
+    Calling it skips numba's dispatch, which types every argument on every call: ~1 µs a
+    call with nested tuples of floats (`leg_joint_refs`: 2.3 µs -> 1.3 µs), ~0.2-0.4 µs
+    with a few floats. Its arguments are converted to those types as numba converts them
+    (numbers are coerced; a tuple of another length, an array of another dtype raise
+    TypeError), so it is for call sites whose argument types never change.
+    """
+    from numba.core.typing.typeof import Purpose, typeof
+
+    sig = tuple(typeof(a, Purpose.argument) for a in example_args)
+    kernel.compile(sig)  # type: ignore[attr-defined]
+    return kernel.overloads[sig].entry_point  # type: ignore[attr-defined, no-any-return]
+
+
 def on_warm_up(fn: Callable[[], None]) -> Callable[[], None]:
     """Register a function that calls some kernels once with the types the tick uses."""
     _WARM_UPS.append(fn)

@@ -24,15 +24,23 @@ from controller.assets import (
     THIGH_M,
 )
 from controller.gravity import contact_wrench_torque, foot_wrench
-from controller.ik import ankle_pose_compiled, ankle_pose_flat, leg_ik_closed_form, leg_ik_compiled
+from controller.ik import (
+    ankle_pose_compiled,
+    ankle_pose_flat,
+    leg_ik_closed_form,
+    leg_ik_compiled,
+    rot_z_rows,
+)
 from controller.joint_pd import gains_for, pd_torque
 from controller.robot import Robot, to_pinocchio_into, to_pinocchio_into_compiled
 from controller.stepping import SteppingQp
 from controller.swing import swing_pose_compiled, swing_pose_floats
 from controller.types import Measurement
+from controller.walking.config import WalkingConfig
 from controller.walking.contact import contact_torques, contact_torques_compiled
 from controller.walking.estimate import measured_zmp
 from controller.walking.leg_targets import (
+    LegTargets,
     leg_joint_refs,
     leg_joint_refs_compiled,
     pelvis_ahead,
@@ -121,6 +129,40 @@ def test_leg_joint_refs_compiled_matches_python(refresh):
         # a velocity is a difference over h = 5 ms: an ulp of the angles is 200 ulp of it
         worst = max(worst, 0.005 * float(np.max(np.abs(qd_fast - qd_ref))))
     assert worst <= 1e-12
+
+
+def test_the_leg_stage_calls_the_same_machine_code_without_dispatch():
+    """LegTargets calls its kernels' entry points (controller/jit.py `entry_point`): the same
+    code as the dispatchers, bit for bit; arguments of another structure are refused."""
+    legs = LegTargets(WalkingConfig(), np.zeros(33), 0.9)
+    rng = np.random.default_rng(23)
+    for _ in range(100):
+        side = "l" if rng.uniform() < 0.5 else "r"
+        lo = 0 if side == "l" else 6
+        swing = _floats(rng.uniform(0.0, 0.6, 2)) + _floats(rng.uniform(-1.0, 1.0, 6))
+        swing += (0.055,)
+        assert legs._swing_pose(*swing) == swing_pose_compiled(*swing)
+        pos, rot = _pelvis(rng)
+        twist = _floats(rng.normal(0.0, 1.0, 6))
+        assert legs._pelvis_ahead(pos, rot, twist, 0.005) == pelvis_ahead_compiled(
+            pos, rot, twist, 0.005
+        )
+        now, nxt = _pelvis(rng), _pelvis(rng)
+        sole_now, sole_next = _sole(rng, side), _sole(rng, side)
+        out = []
+        for fn in (legs._leg_joint_refs, leg_joint_refs_compiled):
+            q, qd = np.full(33, 7.0), np.full(33, 7.0)
+            fn(
+                HIP_IN_PELVIS_M[side], THIGH_M, SHANK_M, SOLE_IN_ANKLE_M,
+                now, sole_now, nxt, sole_next, 0.005, True, lo, q, qd,
+            )  # fmt: skip
+            out.append((q, qd))
+        (q_a, qd_a), (q_b, qd_b) = out
+        assert np.array_equal(q_a, q_b) and np.array_equal(qd_a, qd_b)
+    with pytest.raises(TypeError):
+        legs._swing_pose(0.1, 0.6, 0.0, 0.1, 0.1, 0.1, 0.0, 0.0, (0.055,))
+    with pytest.raises(TypeError):  # a 3-tuple pelvis position of 2
+        legs._pelvis_ahead((0.0, 0.9), rot_z_rows(0.0), (0.0,) * 6, 0.005)
 
 
 @pytest.fixture(scope="module")

@@ -12,7 +12,7 @@ from controller.assets import HIP_IN_PELVIS_M, SHANK_M, SOLE_IN_ANKLE_M, THIGH_M
 from controller.footsteps import Phase
 from controller.frames import yaw_toward
 from controller.ik import Rot3, Vec3, ankle_pose_compiled, leg_ik_compiled, rot_z_rows
-from controller.jit import compiled, on_warm_up
+from controller.jit import compiled, entry_point, on_warm_up
 from controller.swing import swing_pose_compiled
 from controller.types import Measurement
 from controller.walking.balance import BalanceRef
@@ -106,6 +106,21 @@ def leg_joint_refs(
 leg_joint_refs_compiled = compiled(leg_joint_refs)
 
 
+def _example_args() -> dict[str, tuple]:
+    """Arguments of the tick's types for each kernel of this stage: floats, tuples of floats,
+    the two (33,) float arrays."""
+    rot = rot_z_rows(0.0)
+    pel = ((0.0, 0.0, 0.9), rot)
+    sole = (0.0, 0.1, 0.0, 0.0)
+    q = np.zeros(33)
+    legs = (HIP_IN_PELVIS_M["l"], THIGH_M, SHANK_M, SOLE_IN_ANKLE_M, pel, sole, pel, sole)
+    return {
+        "swing_pose": (0.1, 0.6, 0.0, 0.1, 0.1, 0.1, 0.0, 0.0, 0.055),
+        "pelvis_ahead": (pel[0], rot, (0.0, 0.0, 0.0, 0.0, 0.0, 0.0), 0.005),
+        "leg_joint_refs": (*legs, 0.005, True, 0, q, q),
+    }
+
+
 class LegTargets:
     """Owns the stand pose, the pelvis height, the stance feet's hold poses and the held
     joint velocity feed-forward."""
@@ -117,6 +132,12 @@ class LegTargets:
         self._qd_ref = np.zeros(len(self.q_stand))
         self._ff_swing_side: str | None = None
         self._stance_hold: dict[str, tuple[float, float, float]] = {}
+        # The kernels' machine code for the tick's argument types: numba's dispatch typed the
+        # nested pose tuples on every call, 1 µs of each leg's 2.3 µs (controller/jit.py).
+        args = _example_args()
+        self._swing_pose = entry_point(swing_pose_compiled, *args["swing_pose"])
+        self._pelvis_ahead = entry_point(pelvis_ahead_compiled, *args["pelvis_ahead"])
+        self._leg_joint_refs = entry_point(leg_joint_refs_compiled, *args["leg_joint_refs"])
 
     def update(
         self,
@@ -174,15 +195,15 @@ class LegTargets:
                 lx, ly = lift.xy.tolist()
                 fx, fy = f_des.tolist()
                 t_sw, t_ssp = phase.t_in_phase_s, phase.duration_s
-                sole_now = swing_pose_compiled(
+                sole_now = self._swing_pose(
                     t_sw, t_ssp, lx, ly, fx, fy, lift.yaw_rad, target_yaw, cfg.swing_height_m
                 )
                 pel_now = (pelvis_meas_pos, pelvis_meas_rot)
                 if refresh_ff:
-                    pel_next = pelvis_ahead_compiled(
+                    pel_next = self._pelvis_ahead(
                         pelvis_meas_pos, pelvis_meas_rot, est.pelvis_twist, h
                     )
-                    sole_next = swing_pose_compiled(
+                    sole_next = self._swing_pose(
                         t_sw + h,
                         t_ssp,
                         lx,
@@ -220,13 +241,13 @@ class LegTargets:
                     # step's start, and the other foot left the floor at once).
                     pel_now = (pelvis_meas_pos, pelvis_meas_rot)
                     if refresh_ff:
-                        pel_next = pelvis_ahead_compiled(
+                        pel_next = self._pelvis_ahead(
                             pelvis_meas_pos, pelvis_meas_rot, est.pelvis_twist, h
                         )
                     else:
                         pel_next = pel_now
                 sole_now = sole_next = (sx, sy, 0.0, syaw)
-            leg_joint_refs_compiled(
+            self._leg_joint_refs(
                 HIP_IN_PELVIS_M[side],
                 THIGH_M,
                 SHANK_M,
@@ -248,13 +269,7 @@ class LegTargets:
 
 @on_warm_up
 def _warm_up() -> None:
-    rot = rot_z_rows(0.0)
-    pel = ((0.0, 0.0, 0.9), rot)
-    sole = swing_pose_compiled(0.1, 0.6, 0.0, 0.1, 0.1, 0.1, 0.0, 0.0, 0.055)
-    pel_next = pelvis_ahead_compiled(pel[0], rot, (0.0, 0.0, 0.0, 0.0, 0.0, 0.0), 0.005)
-    q, qd = np.zeros(33), np.zeros(33)
-    for refresh in (True, False):
-        leg_joint_refs_compiled(
-            HIP_IN_PELVIS_M["l"], THIGH_M, SHANK_M, SOLE_IN_ANKLE_M, pel, sole, pel_next, sole,
-            0.005, refresh, 0, q, qd,
-        )  # fmt: skip
+    args = _example_args()
+    swing_pose_compiled(*args["swing_pose"])
+    pelvis_ahead_compiled(*args["pelvis_ahead"])
+    leg_joint_refs_compiled(*args["leg_joint_refs"])
