@@ -60,13 +60,13 @@ import logging
 import math
 import time
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 import piqp
 from numba.extending import register_jitable
 
-from controller.jit import compiled, on_warm_up
+from controller.jit import compiled, entry_point, on_warm_up
 from controller.lipm import FloatArray
 
 _LOG = logging.getLogger(__name__)
@@ -243,6 +243,17 @@ class SteppingQp:
         self._tau_min = math.exp(self.omega * cfg.t_ssp_min_s)
         self._tau_max = math.exp(self.omega * cfg.t_ssp_max_s)
         self._piqp = _PiqpStepping(self._weights) if backend == "piqp" else None
+        self._closed_form = _closed_form_entry(self._weights)
+
+    # The closed form's entry point is machine code, which does not pickle: made again.
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        del state["_closed_form"]
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._closed_form = _closed_form_entry(self._weights)
 
     def solve(
         self,
@@ -315,7 +326,7 @@ class SteppingQp:
             if tau_nom != tau_nom:
                 result, reason = None, STATUS_OVERFLOW
             elif self._piqp is None:
-                result = _closed_form_compiled(
+                result = self._closed_form(
                     axis_x, axis_y, self._weights, tau_lb, self._tau_max, tau_nom
                 )
                 reason = STATUS_SOLVED if result is not None else STATUS_INFEASIBLE
@@ -587,6 +598,14 @@ def _axis_knots(axis: _Axis, w: _Weights) -> tuple[float, float]:
 
 
 _closed_form_compiled = compiled(_closed_form)
+
+
+def _closed_form_entry(weights: _Weights) -> Any:
+    """`_closed_form_compiled`'s machine code for its argument types, floats and tuples of
+    them (controller/jit.py `entry_point`): numba's dispatch typed the nested tuples on every
+    solve, 0.35 µs of its 0.7 µs."""
+    axis = (0.0,) * 8
+    return entry_point(_closed_form_compiled, axis, axis, weights, 1.0, 2.0, 1.5)
 
 
 @on_warm_up

@@ -293,7 +293,7 @@ def test_stepping_closed_form_compiled_is_the_python_bit_for_bit(monkeypatch):
         qp = SteppingQp(cfg, OMEGA)
         fast = qp.solve(*args)
         with monkeypatch.context() as patch:
-            patch.setattr(stepping, "_closed_form_compiled", stepping._closed_form)
+            patch.setattr(qp, "_closed_form", stepping._closed_form)
             ref = qp.solve(*args)
         assert (fast.found, fast.status) == (ref.found, ref.status)
         assert np.array_equal(fast.step_xy, ref.step_xy)

@@ -368,11 +368,11 @@ def test_closed_form_matches_piqp_qpsolvers_and_kkt_on_3000_random_instances(mon
         qp = SteppingQp(cfg, OMEGA)
         # The Python closed form (the compiled one cannot be patched): its two routes.
         with monkeypatch.context() as patch:
-            patch.setattr(stepping, "_closed_form_compiled", stepping._closed_form)
+            patch.setattr(qp, "_closed_form", stepping._closed_form)
             patch.setattr(stepping, "_newton_solution", lambda *args: stepping._NO_NEWTON)
             walked = qp.solve(*args)
         with monkeypatch.context() as patch:
-            patch.setattr(stepping, "_closed_form_compiled", stepping._closed_form)
+            patch.setattr(qp, "_closed_form", stepping._closed_form)
             patch.setattr(stepping, "_tau_by_breakpoints", counted_walk)
             walks_before = n_walks[0]
             sol = qp.solve(*args)
