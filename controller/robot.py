@@ -58,8 +58,9 @@ class Robot:
         return q, v
 
     def update(self, qpos: np.ndarray, qvel: np.ndarray) -> None:
-        """Forward kinematics, frame placements, CoM and joint Jacobians on the measured state
-        (each computed once per tick: the later calls read pinocchio's data).
+        """Forward kinematics, CoM and joint Jacobians on the measured state (each computed
+        once per tick: the later calls read pinocchio's data). The frames are placed when
+        asked for (:meth:`frame_pose`): the tick reads 3-5 of the model's 80.
 
         The state is converted into :attr:`q` / :attr:`v` in place by the compiled
         :func:`to_pinocchio_into` (float64 arrays, as `Sim.measure` gives): numpy on
@@ -71,7 +72,6 @@ class Robot:
         to_pinocchio_into_compiled(qpos, qvel, q, v)
         model, data = self.model, self.data
         pin.forwardKinematics(model, data, q, v)
-        pin.updateFramePlacements(model, data)
         pin.centerOfMass(model, data, pin.KinematicLevel.VELOCITY, False)
         pin.computeJointJacobians(model, data)
 
@@ -92,8 +92,10 @@ class Robot:
         return lx, ly
 
     def frame_pose(self, name: str) -> pin.SE3:
-        """Placement of a frame in world, after :meth:`update`."""
-        return self.data.oMf[self.frame_ids[name]]
+        """Placement of a frame in world, after :meth:`update`: placed now from its joint's
+        (the same product ``updateFramePlacements`` forms). ~0.25 µs; reading a placement
+        back from ``data.oMf`` costs ~0.7 µs and placing all 80 frames ~0.7 µs more."""
+        return pin.updateFramePlacement(self.model, self.data, self.frame_ids[name])
 
     def gravity(self) -> np.ndarray:
         """Generalized gravity (39,) on the last updated configuration [N, N m]."""

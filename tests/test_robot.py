@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import mujoco
 import numpy as np
+import pinocchio as pin
 import pytest
 
 from controller.robot import Robot
@@ -77,6 +78,22 @@ def test_sole_frames_match_mujoco_sites(robot, mj_model):
         pose = robot.frame_pose(f"{s}_sole_site")
         np.testing.assert_allclose(pose.translation, data.site_xpos[site], atol=1e-10)
         np.testing.assert_allclose(pose.rotation, data.site_xmat[site].reshape(3, 3), atol=1e-10)
+
+
+def test_frames_placed_on_demand_are_all_frames_placed_bit_for_bit(robot, mj_model):
+    """`Robot.update` leaves the frames to `frame_pose`, which places one from its joint:
+    the same product as pinocchio's `updateFramePlacements`, and the frame Jacobians do
+    not depend on it either."""
+    rng = np.random.default_rng(12)
+    for _ in range(5):
+        data = _random_state(mj_model, rng)
+        robot.update(data.qpos, data.qvel)
+        jac = robot.frame_jacobian("l_sole_site")
+        on_demand = {n: robot.frame_pose(n).homogeneous for n in robot.frame_ids}
+        pin.updateFramePlacements(robot.model, robot.data)
+        for name, fid in robot.frame_ids.items():
+            assert np.array_equal(on_demand[name], robot.data.oMf[fid].homogeneous), name
+        assert np.array_equal(jac, robot.frame_jacobian("l_sole_site"))
 
 
 def test_foot_jacobian_matches_mujoco(robot, mj_model):

@@ -78,7 +78,6 @@ class Estimator:
         self._v_com_f = (0.0, 0.0)
         self._next_zmp_meas_s = 0.0
         self._zmp_meas = np.full(2, np.nan)
-        self._pelvis_frame = robot.frame_ids["pelvis"]
 
     def update(self, meas: Measurement) -> Estimate:
         robot = self.robot
@@ -94,7 +93,7 @@ class Estimator:
         fy += a * (vy - fy)
         self._v_com_f = (fx, fy)
         xix, xiy = cx + fx / self.omega, cy + fy / self.omega
-        ph = data.oMf[self._pelvis_frame].homogeneous.tolist()
+        ph = robot.frame_pose("pelvis").homogeneous.tolist()
         t = meas.time_s
         if t >= self._next_zmp_meas_s:  # telemetry only: 200 Hz is plenty
             self._next_zmp_meas_s = t + self.config.zmp_measure_period_s
@@ -119,12 +118,10 @@ class Estimator:
 
 # A foot is planned by its sole centre on the ground (the ZMP reference sits there).
 def read_feet(robot: Robot) -> Feet:
-    """Both soles' sites (read once per tick). One homogeneous matrix per foot, straight from
-    pinocchio's frame placements: its SE3 accessors cost ~0.8 µs each, a `frame_pose` call
-    0.4 µs more."""
-    oMf, ids = robot.data.oMf, robot.frame_ids
-    (l00, _, _, lx), (l10, _, _, ly), _, _ = oMf[ids["l_sole_site"]].homogeneous.tolist()
-    (r00, _, _, rx), (r10, _, _, ry), _, _ = oMf[ids["r_sole_site"]].homogeneous.tolist()
+    """Both soles' sites (read once per tick). One homogeneous matrix per foot: pinocchio's
+    SE3 accessors cost ~0.8 µs each."""
+    (l00, _, _, lx), (l10, _, _, ly), _, _ = robot.frame_pose("l_sole_site").homogeneous.tolist()
+    (r00, _, _, rx), (r10, _, _, ry), _, _ = robot.frame_pose("r_sole_site").homogeneous.tolist()
     yaw_l, yaw_r = math.atan2(l10, l00), math.atan2(r10, r00)
     return Feet({"l": (lx, ly), "r": (rx, ry)}, {"l": yaw_l, "r": yaw_r}, mean_yaw(yaw_l, yaw_r))
 
@@ -138,7 +135,6 @@ def measured_zmp(robot: Robot, meas: Measurement) -> np.ndarray:
     """
     d = FOOT_FT_IN_ANKLE_M[2] - SOLE_IN_ANKLE_M[2]  # the sensor's height above the sole
     sx, sy, sz = FOOT_FT_IN_ANKLE_M  # the sensor in the foot frame
-    oMf, ids = robot.data.oMf, robot.frame_ids
     num_x = num_y = fz_sum = 0.0
     for side, w, touching in (
         ("l", meas.wrench_left, meas.contact_left),
@@ -151,7 +147,7 @@ def measured_zmp(robot: Robot, meas: Measurement) -> np.ndarray:
             continue
         px = -(ty + d * fx) / fz  # the CoP in the foot frame, on the sole plane
         py = (tx - d * fy) / fz
-        foot = oMf[ids[f"{side}_foot"]].homogeneous.tolist()
+        foot = robot.frame_pose(f"{side}_foot").homogeneous.tolist()
         (r00, r01, r02, x), (r10, r11, r12, y) = foot[0], foot[1]
         # world xy of the sensor (x, y + R s) plus the CoP turned into the world (R (px, py, 0))
         wx = x + (r00 * sx + r01 * sy + r02 * sz) + (r00 * px + r01 * py)
