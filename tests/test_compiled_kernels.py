@@ -16,15 +16,31 @@ import pinocchio as pin
 import pytest
 
 from controller import stepping
-from controller.assets import HIP_IN_PELVIS_M, SHANK_M, SOLE_IN_ANKLE_M, THIGH_M
+from controller.assets import (
+    FOOT_FT_IN_ANKLE_M,
+    HIP_IN_PELVIS_M,
+    SHANK_M,
+    SOLE_IN_ANKLE_M,
+    THIGH_M,
+)
 from controller.gravity import contact_wrench_torque, foot_wrench
-from controller.ik import ankle_pose_compiled, ankle_pose_flat, leg_ik_closed_form, leg_ik_compiled
+from controller.ik import (
+    ankle_pose_compiled,
+    ankle_pose_flat,
+    leg_ik_closed_form,
+    leg_ik_compiled,
+    rot_z_rows,
+)
 from controller.joint_pd import gains_for, pd_torque
-from controller.robot import Robot, to_pinocchio, to_pinocchio_compiled
+from controller.robot import Robot, to_pinocchio_into, to_pinocchio_into_compiled
 from controller.stepping import SteppingQp
 from controller.swing import swing_pose_compiled, swing_pose_floats
+from controller.types import Measurement
+from controller.walking.config import WalkingConfig
 from controller.walking.contact import contact_torques, contact_torques_compiled
+from controller.walking.estimate import measured_zmp
 from controller.walking.leg_targets import (
+    LegTargets,
     leg_joint_refs,
     leg_joint_refs_compiled,
     pelvis_ahead,
@@ -115,6 +131,40 @@ def test_leg_joint_refs_compiled_matches_python(refresh):
     assert worst <= 1e-12
 
 
+def test_the_leg_stage_calls_the_same_machine_code_without_dispatch():
+    """LegTargets calls its kernels' entry points (controller/jit.py `entry_point`): the same
+    code as the dispatchers, bit for bit; arguments of another structure are refused."""
+    legs = LegTargets(WalkingConfig(), np.zeros(33), 0.9)
+    rng = np.random.default_rng(23)
+    for _ in range(100):
+        side = "l" if rng.uniform() < 0.5 else "r"
+        lo = 0 if side == "l" else 6
+        swing = _floats(rng.uniform(0.0, 0.6, 2)) + _floats(rng.uniform(-1.0, 1.0, 6))
+        swing += (0.055,)
+        assert legs._swing_pose(*swing) == swing_pose_compiled(*swing)
+        pos, rot = _pelvis(rng)
+        twist = _floats(rng.normal(0.0, 1.0, 6))
+        assert legs._pelvis_ahead(pos, rot, twist, 0.005) == pelvis_ahead_compiled(
+            pos, rot, twist, 0.005
+        )
+        now, nxt = _pelvis(rng), _pelvis(rng)
+        sole_now, sole_next = _sole(rng, side), _sole(rng, side)
+        out = []
+        for fn in (legs._leg_joint_refs, leg_joint_refs_compiled):
+            q, qd = np.full(33, 7.0), np.full(33, 7.0)
+            fn(
+                HIP_IN_PELVIS_M[side], THIGH_M, SHANK_M, SOLE_IN_ANKLE_M,
+                now, sole_now, nxt, sole_next, 0.005, True, lo, q, qd,
+            )  # fmt: skip
+            out.append((q, qd))
+        (q_a, qd_a), (q_b, qd_b) = out
+        assert np.array_equal(q_a, q_b) and np.array_equal(qd_a, qd_b)
+    with pytest.raises(TypeError):
+        legs._swing_pose(0.1, 0.6, 0.0, 0.1, 0.1, 0.1, 0.0, 0.0, (0.055,))
+    with pytest.raises(TypeError):  # a 3-tuple pelvis position of 2
+        legs._pelvis_ahead((0.0, 0.9), rot_z_rows(0.0), (0.0,) * 6, 0.005)
+
+
 @pytest.fixture(scope="module")
 def robot_states():
     """Real model states: the stand keyframe's joints plus noise, a tilted floating base."""
@@ -145,8 +195,10 @@ def test_contact_torques_compiled_matches_python_and_the_array_code(robot_states
             res = rng.uniform(-0.05, 0.05, 2)
             args = (float(share_l), float(fx), float(fy), fz, float(res[0]), float(res[1]))
             args += (jac_l, jac_r, jac_com)
-            fast = contact_torques_compiled(*args)
-            worst_ref = max(worst_ref, float(np.max(np.abs(fast - contact_torques(*args)))))
+            fast, ref = np.full(33, np.nan), np.full(33, np.nan)  # every entry is written
+            contact_torques_compiled(*args, fast)
+            contact_torques(*args, ref)
+            worst_ref = max(worst_ref, float(np.max(np.abs(fast - ref))))
             # the controller's code before it was compiled: Σ Jᵀ w on foot wrenches
             frames, wrenches = [], []
             for frame, sh in (("l_sole_site", share_l), ("r_sole_site", 1.0 - share_l)):
@@ -171,20 +223,66 @@ def test_servo_torque_compiled_is_pd_torque_bit_for_bit():
         hold = pd_torque(kp, kd, q_ref + dt * qd_ref, qpos[7:], qvel[6:] - qd_ref, tau_ff)
         for is_hold, want in ((False, track), (True, hold)):
             args = (kp, kd, q_ref, qd_ref, tau_ff, is_hold, dt, qpos, qvel)
-            assert np.array_equal(servo_torque_compiled(*args), want)
-            assert np.array_equal(servo_torque(*args), want)
+            fast, ref = np.full(33, np.nan), np.full(33, np.nan)  # every entry is written
+            servo_torque_compiled(*args, fast)
+            servo_torque(*args, ref)
+            assert np.array_equal(fast, want) and np.array_equal(ref, want)
 
 
 def test_to_pinocchio_compiled_is_bit_for_bit_and_pinocchio_agrees(robot_states):
     robot, states = robot_states
+    q, v = np.full(40, np.nan), np.full(39, np.nan)  # the compiled kernel writes every entry
     for qpos, qvel in states:
-        q, v = to_pinocchio_compiled(qpos, qvel)
-        q_ref, v_ref = to_pinocchio(qpos, qvel)
+        to_pinocchio_into_compiled(qpos, qvel, q, v)
+        q_ref, v_ref = np.full(40, np.nan), np.full(39, np.nan)
+        to_pinocchio_into(qpos, qvel, q_ref, v_ref)
         assert np.array_equal(q, q_ref) and np.array_equal(v, v_ref)
-        assert not np.shares_memory(q, qpos) and not np.shares_memory(v, qvel)
+        assert np.array_equal(Robot.to_pinocchio(qpos, qvel)[1], v)
+        # Robot.update converts into the robot's own arrays, the same values
+        robot.update(qpos, qvel)
+        assert np.array_equal(robot.q, q) and np.array_equal(robot.v, v)
         # pinocchio's quaternion: the base velocity in the base frame is Rᵀ v_world
         rot = pin.Quaternion(*q[3:7][[3, 0, 1, 2]]).toRotationMatrix()
         np.testing.assert_allclose(v[:3], rot.T @ qvel[:3], atol=1e-12)
+
+
+def _measured_zmp_arrays(robot, meas) -> np.ndarray:
+    """`measured_zmp` as it was, on pinocchio's SE3 and numpy 3-vectors (the reference)."""
+    d = FOOT_FT_IN_ANKLE_M[2] - SOLE_IN_ANKLE_M[2]
+    num, fz_sum = np.zeros(2), 0.0
+    for side, w, touching in (
+        ("l", meas.wrench_left, meas.contact_left),
+        ("r", meas.wrench_right, meas.contact_right),
+    ):
+        if not touching or w[2] < 10.0:
+            continue
+        px, py = -(w[4] + d * w[0]) / w[2], (w[3] - d * w[1]) / w[2]
+        pose = robot.frame_pose(f"{side}_foot")
+        site = pose.translation + pose.rotation @ np.array(FOOT_FT_IN_ANKLE_M)
+        num += w[2] * (site[:2] + (pose.rotation @ np.array([px, py, 0.0]))[:2])
+        fz_sum += w[2]
+    return num / fz_sum if fz_sum > 0 else np.full(2, np.nan)
+
+
+def test_measured_zmp_in_floats_matches_the_array_code(robot_states):
+    robot, states = robot_states
+    rng = np.random.default_rng(22)
+    worst, n_loaded = 0.0, 0
+    for qpos, qvel in states:
+        robot.update(qpos, qvel)
+        for contacts in ((True, True), (True, False), (False, True), (False, False)):
+            wl, wr = rng.normal(0.0, 20.0, (2, 6)) + (0.0, 0.0, 300.0, 0.0, 0.0, 0.0)
+            if rng.uniform() < 0.2:
+                wl[2] = 5.0  # below the 10 N a loaded foot needs
+            meas = Measurement(0.0, qpos, qvel, wl, wr, *contacts)
+            fast, ref = measured_zmp(robot, meas), _measured_zmp_arrays(robot, meas)
+            assert np.array_equal(np.isnan(fast), np.isnan(ref))
+            if not np.isnan(ref).any():
+                n_loaded += 1
+                worst = max(worst, float(np.max(np.abs(fast - ref))))
+    assert n_loaded > 20
+    assert worst <= 1e-12  # the same sums, the rotations in another order
+    print(f"measured ZMP: floats vs arrays {worst:.1e} m")
 
 
 def test_stepping_closed_form_compiled_is_the_python_bit_for_bit(monkeypatch):
@@ -195,7 +293,7 @@ def test_stepping_closed_form_compiled_is_the_python_bit_for_bit(monkeypatch):
         qp = SteppingQp(cfg, OMEGA)
         fast = qp.solve(*args)
         with monkeypatch.context() as patch:
-            patch.setattr(stepping, "_closed_form_compiled", stepping._closed_form)
+            patch.setattr(qp, "_closed_form", stepping._closed_form)
             ref = qp.solve(*args)
         assert (fast.found, fast.status) == (ref.found, ref.status)
         assert np.array_equal(fast.step_xy, ref.step_xy)
