@@ -42,6 +42,11 @@ class Robot:
             self.frame_ids[f"{side}_ankle"] = self.model.getFrameId(f"{side}_ankle_roll_link")
         self.q = pin.neutral(self.model)
         self.v = np.zeros(self.model.nv)
+        # CoM and its velocity after :meth:`update` (world xyz [m], [m/s]) as floats: read
+        # back through ``data.com[0]`` each costs ~0.56 µs (boost's vector, then a copy).
+        self.com_xyz: list[float] = [0.0, 0.0, 0.0]
+        self.vcom_xyz: list[float] = [0.0, 0.0, 0.0]
+        self._vcom = self.data.vcom  # pinocchio's own vector (never reallocated)
 
     def joint_index(self, name: str) -> int:
         """Index of a joint in the 33-joint vector."""
@@ -72,7 +77,9 @@ class Robot:
         to_pinocchio_into_compiled(qpos, qvel, q, v)
         model, data = self.model, self.data
         pin.forwardKinematics(model, data, q, v)
-        pin.centerOfMass(model, data, pin.KinematicLevel.VELOCITY, False)
+        # centerOfMass returns data.com[0]: the CoM read without a second look-up
+        self.com_xyz = pin.centerOfMass(model, data, pin.KinematicLevel.VELOCITY, False).tolist()
+        self.vcom_xyz = self._vcom[0].tolist()
         pin.computeJointJacobians(model, data)
 
     def com(self) -> np.ndarray:

@@ -82,11 +82,10 @@ class Estimator:
     def update(self, meas: Measurement) -> Estimate:
         robot = self.robot
         robot.update(meas.qpos, meas.qvel)
-        data = robot.data
         feet = read_feet(robot)
         # CoM xy and CP = c + v_f / ω (floats), v_f the CoM velocity low-passed at 3 Hz.
-        cx, cy, _ = data.com[0].tolist()
-        vx, vy, _ = data.vcom[0].tolist()
+        cx, cy, _ = robot.com_xyz
+        vx, vy, _ = robot.vcom_xyz
         a = self._alpha_lpf
         fx, fy = self._v_com_f
         fx += a * (vx - fx)
