@@ -66,6 +66,10 @@ class Adjustment(NamedTuple):
     limits: tuple[str, ...] = ()  # the stepping QP's bounds it sits on (walking/limits.py)
 
 
+# ΔF₁, predicted CP and reference CP, world xy [m] (`StepAdjuster._plan_at_ssp_end`)
+_PlanAtSspEnd = tuple[tuple[float, float], tuple[float, float], tuple[float, float]]
+
+
 def t_dsp_nominal_s(schedule: StepSchedule) -> float:
     """The planned double support: step 0's halves, which the scaler never touches."""
     st = schedule.step(0)
@@ -93,6 +97,9 @@ class StepAdjuster:
         # (MPC's predicted CP samples, their t0, the QP's step on it at the freeze)
         self._fix_plan: tuple[np.ndarray, float, np.ndarray | None] | None = None
         self._landed_step = -1
+        # (plan, SSP end [s], what eq. 7's nominals read from that plan there): the plan
+        # changes every mpc_every_ticks, the SSP end when the QP re-times the step
+        self._plan_memo: tuple[MpcPlan, float, _PlanAtSspEnd] | None = None
         # The last stepping problem solved (its boxes feed the capture region's drawing).
         self.last_problem: SteppingProblem | None = None
         self._late_landing: tuple[int, str] | None = None  # (step, side) landed in the air
@@ -352,6 +359,25 @@ class StepAdjuster:
             return np.zeros(2)
         return expected - at_freeze
 
+    def _plan_at_ssp_end(self, plan: MpcPlan, t_end_s: float) -> _PlanAtSspEnd:
+        """What eq. 7's nominals take from the MPC ``plan`` (world xy [m]): its ΔF₁, and its
+        predicted and reference CP at the SSP's end ``t_end_s``. The same for every tick
+        until the plan or the step's timing changes (~40 ticks at 2 kHz), so kept: the
+        interpolations cost ~2-3 µs a tick in the loop (numpy rows read cold)."""
+        memo = self._plan_memo
+        if memo is not None and memo[0] is plan and memo[1] == t_end_s:
+            return memo[2]
+        ts = self.config.mpc_ts_s
+        sol = plan.solution
+        df1_x, df1_y = sol.df_xy[0].tolist()
+        out = (
+            (df1_x, df1_y),
+            sampled_at(sol.cp_pred_xy, plan.t0_s, ts, t_end_s),
+            sampled_at(plan.ref.cp_ref_xy, plan.t0_s, ts, t_end_s),
+        )
+        self._plan_memo = (plan, t_end_s, out)
+        return out
+
     def _stepping_problem(
         self,
         step: Step,
@@ -364,15 +390,15 @@ class StepAdjuster:
         """Eq. 7's nominals and boxes for ``step`` now, in the support ``frame``."""
         sched = self.schedule
         k = step.index
-        ts = self.config.mpc_ts_s
         t_end = sched.t_ssp_end_s(k)
         u0x, _ = frame.to_local(*step.support_xy)
+        df1, cp_pred_end, cp_ref_end = self._plan_at_ssp_end(plan, t_end)
         f_nom, b_nom = stepping_nominals(
             self.spec,
             frame.to_local(*sched.landing_xy(k)),
-            frame.to_local(*plan.solution.df_xy[0].tolist()),
-            frame.to_local(*sampled_at(plan.solution.cp_pred_xy, plan.t0_s, ts, t_end)),
-            frame.to_local(*sampled_at(plan.ref.cp_ref_xy, plan.t0_s, ts, t_end)),
+            frame.to_local(*df1),
+            frame.to_local(*cp_pred_end),
+            frame.to_local(*cp_ref_end),
         )
         anchor = frame.to_local(*swing_anchor(sched, k, feet.xy[swing_side], phase, self.liftoff))
         (flx, fly), (fux, fuy), b_lb, b_ub = stepping_bounds(self.spec, f_nom, b_nom, anchor)
