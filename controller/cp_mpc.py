@@ -33,6 +33,9 @@ from controller.lipm import FloatArray, cp_prediction_matrices, natural_frequenc
 _LOG = logging.getLogger(__name__)
 
 N_STEPS = 2  # footstep variables per axis: next step, the step after
+# Hessians kept by S_f pattern (`CpMpc._hessian`): walking in place the 20 ms horizon meets
+# 68 patterns in 542 solves, each (N+2)² floats (47 kB at N = 75); the oldest goes first.
+HESSIAN_CACHE_SIZE = 96
 
 
 @dataclass(frozen=True)
@@ -495,9 +498,21 @@ class CpMpc(DenseBoxMpc):
         self.cp_config = config if config is not None else CpMpcConfig()
         self.model = cp_mpc_model(self.cp_config)
         super().__init__(self.cp_config, self.model.phi, self.model.gamma)
+        self._hess_by_s_f: dict[bytes, FloatArray] = {}
 
     def _hessian(self, s_f: FloatArray) -> FloatArray:
-        return cp_mpc_hessian(self.cp_config, self.model, s_f)
+        """The Hessian for ``s_f`` (read only), column-major as piqp takes it, from the cache
+        when this S_f was seen: it depends on S_f alone, and the horizon's S_f changes on
+        most solves while walking (256 of 300) but cycles through few patterns. A rebuild
+        cost ~25 µs of cold numpy plus its Fortran copy."""
+        key = s_f.tobytes()  # float64 (N, 2): `solve` checked the shape and dtype
+        hess = self._hess_by_s_f.get(key)
+        if hess is None:
+            hess = np.asfortranarray(cp_mpc_hessian(self.cp_config, self.model, s_f))
+            if len(self._hess_by_s_f) >= HESSIAN_CACHE_SIZE:
+                del self._hess_by_s_f[next(iter(self._hess_by_s_f))]
+            self._hess_by_s_f[key] = hess
+        return hess
 
     def _gradient(
         self, s_f: FloatArray, xi0: FloatArray, xi_ref: FloatArray, prev: FloatArray

@@ -7,10 +7,12 @@ import pytest
 import qpsolvers
 
 from controller.cp_mpc import (
+    HESSIAN_CACHE_SIZE,
     CpMpc,
     CpMpcConfig,
     benchmark_cp_mpc,
     build_cp_mpc_qp,
+    cp_mpc_hessian,
     cp_mpc_model,
     selection_matrix,
     zmp_from_z,
@@ -151,6 +153,33 @@ def test_cached_hessian_gives_the_same_result_as_a_fresh_solver() -> None:
         b = solve_walk(CpMpc(CFG), w, xi0)
         np.testing.assert_allclose(a.zmp_xy, b.zmp_xy, rtol=0, atol=1e-6)  # solver tolerance
         np.testing.assert_allclose(a.df_xy, b.df_xy, rtol=0, atol=1e-6)
+
+
+def test_hessians_kept_by_s_f_pattern_solve_bit_for_bit_as_rebuilt_ones() -> None:
+    kept, rebuilt = CpMpc(CFG), CpMpc(CFG)
+    for t0 in (4.30, 4.32, 4.9, 4.30, 4.32, 4.32, 4.9):  # patterns recur, in another order
+        w = walking_instance(t0)
+        xi0 = w.xi_ref[0] + np.array([-0.15, 0.02])
+        rebuilt._hess_by_s_f.clear()  # built again on every change of S_f
+        a, b = solve_walk(kept, w, xi0), solve_walk(rebuilt, w, xi0)
+        for field in ("zmp_xy", "df_xy", "cp_pred_xy"):
+            assert np.array_equal(getattr(a, field), getattr(b, field)), field
+    # piqp only read the kept ones: each equals a fresh build bit for bit
+    assert len(kept._hess_by_s_f) == 3
+    for key, hess in kept._hess_by_s_f.items():
+        s_f = np.frombuffer(key).reshape(N, 2)
+        assert np.array_equal(hess, cp_mpc_hessian(CFG, kept.model, s_f))
+
+
+def test_the_hessian_cache_is_bounded_dropping_the_oldest() -> None:
+    mpc = CpMpc(CFG)
+    patterns = [np.zeros((N, 2)) for _ in range(HESSIAN_CACHE_SIZE + 1)]
+    for i, s_f in enumerate(patterns):
+        s_f[i % N, i // N] = 1.0  # distinct patterns
+        mpc._hessian(s_f)
+    assert len(mpc._hess_by_s_f) == HESSIAN_CACHE_SIZE
+    assert patterns[0].tobytes() not in mpc._hess_by_s_f
+    assert patterns[-1].tobytes() in mpc._hess_by_s_f
 
 
 def test_without_footstep_variables_df_is_exactly_zero_and_zmp_stays_in_bounds() -> None:
