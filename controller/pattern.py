@@ -37,8 +37,10 @@ import time
 from typing import Any, NamedTuple
 
 import numpy as np
+from numba.extending import register_jitable
 
 from controller.footsteps import StepSchedule, plan_in_place
+from controller.jit import compiled, on_warm_up
 
 T_RAMP_S = 1.0  # standing: the ZMP moves from the CoM to the feet's mid-point in the last 1 s
 TAIL_OMEGA_T = 40.0  # e^{-40} ~ 4e-18: recursion start after the last sample, in units of 1/omega
@@ -280,6 +282,17 @@ def sample_references(
     t = np.arange(int(n) + 1) * ts_s + t0_s
     t_last = t0_s + ts_s * int(n)
     knots = zmp_knots(schedule, com0_xy, t0_s, t_last + tail, t_ramp_s=t_ramp_s)
+    tk = knots.t_s
+    if com_t0_xy is None and omega * (tk[-1] - tk[0]) <= _CHUNK_OMEGA_T:
+        return _sampled_compiled(knots, t, omega)  # the MPC's every call
+    return sampled_reference(knots, t, omega, com_t0_xy)
+
+
+def sampled_reference(
+    knots: ZmpKnots, t: np.ndarray, omega: float, com_t0_xy: Any | None = None
+) -> PatternSamples:
+    """`sample_references` from its ``knots`` at times ``t``, in numpy on complex xy: any
+    span of knots, and the CoM (``com_t0_xy``); the reference of `_sampled_compiled`."""
     slopes = _slopes(knots)
     zmp, cp, seg = _evaluate(knots, cp_at_knots(knots, omega, slopes), slopes, t, omega)
     com = None
@@ -298,6 +311,157 @@ def sample_references(
         knots.seg_ssp[seg],
         com,
     )
+
+
+def _sampled_compiled(knots: ZmpKnots, t: np.ndarray, omega: float) -> PatternSamples:
+    """`sample_references` without the CoM, for knots spanning at most 300 / omega (one chunk
+    of `cp_at_knots`): the same IEEE operations in the same order in one compiled kernel,
+    around numpy's two exp calls (numba's exp differs from numpy's in the last bit now and
+    then, so numpy keeps them). ~30 numpy calls on short arrays in the reference, run once
+    per MPC solve and so always cold (~115 µs a solve in the 2 kHz loop). Equal to the
+    reference bit for bit (tests/test_pattern.py)."""
+    tk, zk = knots.t_s, _xy(knots.zmp)
+    m, ns = len(tk), len(t)
+    w = np.exp((tk - tk[0]) * -omega)  # cp_at_knots' weights (start = 0)
+    zmp, cp, vel = np.empty((ns, 2)), np.empty((ns, 2)), np.empty((ns, 2))
+    step_index = np.empty(ns, dtype=knots.seg_step.dtype)
+    in_ssp = np.empty(ns, dtype=np.bool_)
+    work = np.empty((2 * m + 1, 2))  # the slopes, the CP at the knots
+    seg, omega_dt = np.empty(ns, dtype=np.int64), np.empty(ns)
+    references_at_knots_compiled(tk, zk, w, t, omega, work, seg, omega_dt)
+    # numpy's exp on a contiguous array, as `_evaluate` takes it (a strided one may take
+    # another loop)
+    e = np.exp(omega_dt)
+    references_sampled_compiled(
+        tk,
+        zk,
+        work,
+        seg,
+        omega_dt,
+        e,
+        omega,
+        knots.seg_step,
+        knots.seg_ssp,
+        zmp,
+        cp,
+        vel,
+        step_index,
+        in_ssp,
+    )
+    return PatternSamples(t, zmp, cp, vel, step_index, in_ssp, None)
+
+
+@register_jitable  # a Python function the kernels below may call
+def _div_real(ar: float, ai: float, c: float) -> tuple[float, float]:
+    """(ar + i ai) / c as numpy divides a complex by a real (made complex): Smith's formula
+    with a zero imaginary part, so a multiply by 1 / c, not a division."""
+    rat = 0.0 / c
+    scl = 1.0 / (c + 0.0 * rat)
+    return (ar + ai * rat) * scl, (ai - ar * rat) * scl
+
+
+def references_at_knots(
+    tk: np.ndarray,
+    zk: np.ndarray,
+    w: np.ndarray,
+    t: np.ndarray,
+    omega: float,
+    work: np.ndarray,
+    seg: np.ndarray,
+    omega_dt: np.ndarray,
+) -> None:
+    """`_slopes`, one chunk of `cp_at_knots` and `_evaluate`'s segments in plain floats
+    (complex x + iy as pairs): into ``work`` rows [0, m]: the slopes, [m+1, 2m]: the CP at
+    the knots; ``seg``: each sample's segment, ``omega_dt`` its exponent (<= 0). ``w``:
+    e^{-omega (t_k - t_0)} (numpy's exp). The reference of
+    :data:`references_at_knots_compiled`."""
+    m = tk.shape[0]
+    v = work[: m + 1]
+    v[0, 0] = v[0, 1] = v[m, 0] = v[m, 1] = 0.0
+    for i in range(1, m):
+        v[i, 0], v[i, 1] = _div_real(
+            zk[i, 0] - zk[i - 1, 0], zk[i, 1] - zk[i - 1, 1], tk[i] - tk[i - 1]
+        )
+    xi = work[m + 1 : 2 * m + 1]
+    # tail_i = sum_{j > i} w_j dv_j / w_i, the suffix sum from the far end (cumsum's order)
+    xi[m - 1, 0] = xi[m - 1, 1] = 0.0  # tail[m - 1]
+    if m >= 2:
+        # (suffix + w[-1] * tail[end]) with tail[end] = 0: numpy's complex product is 0 + 0i
+        zr = w[m - 1] * 0.0 - 0.0 * 0.0
+        zi = w[m - 1] * 0.0 + 0.0 * 0.0
+        sr = si = 0.0
+        for j in range(m - 2, -1, -1):  # dv_j = v[j + 2] - v[j + 1], weighted by w[j + 1]
+            # numpy's complex product with w + 0i
+            dr, di = v[j + 2, 0] - v[j + 1, 0], v[j + 2, 1] - v[j + 1, 1]
+            pr, pi = w[j + 1] * dr - 0.0 * di, w[j + 1] * di + 0.0 * dr
+            if j == m - 2:
+                sr, si = pr, pi
+            else:
+                sr, si = sr + pr, si + pi
+            xi[j, 0], xi[j, 1] = _div_real(sr + zr, si + zi, w[j])
+    for i in range(m):  # xi = z + (v[1:] + tail) / omega
+        qr, qi = _div_real(v[i + 1, 0] + xi[i, 0], v[i + 1, 1] + xi[i, 1], omega)
+        xi[i, 0], xi[i, 1] = zk[i, 0] + qr, zk[i, 1] + qi
+    for s in range(t.shape[0]):
+        # tk.searchsorted(t, side="right"): the first knot after t
+        lo, hi = 0, m
+        while lo < hi:
+            mid = (lo + hi) // 2
+            if t[s] < tk[mid]:
+                hi = mid
+            else:
+                lo = mid + 1
+        seg[s] = lo
+        nk = min(lo, m - 1)
+        omega_dt[s] = omega * min(t[s] - tk[nk], 0.0)
+
+
+def references_sampled(
+    tk: np.ndarray,
+    zk: np.ndarray,
+    work: np.ndarray,
+    seg: np.ndarray,
+    omega_dt: np.ndarray,
+    e: np.ndarray,
+    omega: float,
+    seg_step: np.ndarray,
+    seg_ssp: np.ndarray,
+    zmp: np.ndarray,
+    cp: np.ndarray,
+    vel: np.ndarray,
+    step_index: np.ndarray,
+    in_ssp: np.ndarray,
+) -> None:
+    """The rest of `_evaluate` and `sample_references` from :func:`references_at_knots`'
+    ``work``, ``seg`` and ``omega_dt``, ``e`` = numpy's exp of the last: the ZMP and CP references
+    (ns, 2), the CP's velocity, each sample's step and phase. The reference of
+    :data:`references_sampled_compiled`."""
+    m = tk.shape[0]
+    for s in range(seg.shape[0]):
+        g = seg[s]
+        nk = min(g, m - 1)
+        vr, vi = _div_real(work[g, 0], work[g, 1], omega)
+        a, ea = omega_dt[s], e[s]  # real factors: numpy's complex products with a + 0i
+        pr, pi = zk[nk, 0] + (a * vr - 0.0 * vi), zk[nk, 1] + (a * vi + 0.0 * vr)
+        dr = work[m + 1 + nk, 0] - zk[nk, 0] - vr
+        di = work[m + 1 + nk, 1] - zk[nk, 1] - vi
+        cr, ci = pr + vr + (ea * dr - 0.0 * di), pi + vi + (ea * di + 0.0 * dr)
+        zmp[s, 0], zmp[s, 1] = pr, pi
+        cp[s, 0], cp[s, 1] = cr, ci
+        # (cp - zmp) * omega, numpy's complex product with omega + 0i
+        ur, ui = cr - pr, ci - pi
+        vel[s, 0], vel[s, 1] = ur * omega - ui * 0.0, ur * 0.0 + ui * omega
+        step_index[s] = seg_step[g]
+        in_ssp[s] = seg_ssp[g]
+
+
+references_at_knots_compiled = compiled(references_at_knots)
+references_sampled_compiled = compiled(references_sampled)
+
+
+@on_warm_up
+def _warm_up() -> None:
+    sample_references(plan_in_place(), 3.0, 4, 0.02, 3.6, (0.0, 0.0))
 
 
 def reference_at(

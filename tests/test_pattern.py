@@ -7,12 +7,15 @@ import math
 import numpy as np
 import pytest
 
+from controller import pattern
 from controller.footsteps import VelocityPlanner, plan_in_place
 from controller.pattern import (
+    TAIL_OMEGA_T,
     benchmark,
     com_from_cp,
     reference_at,
     sample_references,
+    sampled_reference,
     zmp_knots,
 )
 
@@ -241,3 +244,85 @@ def test_sample_references_benchmark_reports_a_median_in_microseconds() -> None:
     us = benchmark(n_calls=300)
     assert math.isfinite(us) and us > 0.0
     print(f"\nsample_references: {us:.0f} us median (the MPC runs it at 50 Hz)")
+
+
+def _random_references(rng: np.random.Generator, schedule) -> tuple:  # type: ignore[no-untyped-def]
+    t0 = float(rng.uniform(-1.0, schedule.t_walk_end_s + 2.0))
+    omega, n, ts = (
+        float(rng.uniform(2.5, 5.0)),
+        int(rng.integers(0, 120)),
+        float(rng.uniform(0.005, 0.05)),
+    )
+    t = np.arange(n + 1) * ts + t0
+    knots = zmp_knots(schedule, COM0, t0, t0 + ts * n + TAIL_OMEGA_T / omega)
+    return knots, t, omega
+
+
+def _same_bits(a, b) -> bool:  # type: ignore[no-untyped-def]
+    return all(
+        x.dtype == y.dtype and x.shape == y.shape and x.tobytes() == y.tobytes()
+        for x, y in zip(a[:-1], b[:-1], strict=True)
+    )
+
+
+@pytest.mark.parametrize("planner", [False, True])
+def test_the_compiled_references_are_the_numpy_references_bit_for_bit(planner: bool) -> None:
+    """The MPC's path (`_sampled_compiled`: plain floats in numba around numpy's two exp
+    calls) against the complex numpy code it replaces, on random times, rates, horizons."""
+    if planner:
+        vp = VelocityPlanner()
+        vp.set_command(0.2, 0.05, 0.1)
+        schedule = vp.update(6.0)  # walking forward, sideways and turning
+    else:
+        schedule = plan_in_place()
+    rng = np.random.default_rng(7)
+    for _ in range(400):
+        knots, t, omega = _random_references(rng, schedule)
+        fast = pattern._sampled_compiled(knots, t, omega)
+        assert _same_bits(fast, sampled_reference(knots, t, omega))
+
+
+def test_the_reference_kernels_under_cpython_equal_the_compiled_ones() -> None:
+    rng = np.random.default_rng(3)
+    schedule = plan_in_place()
+    for _ in range(30):
+        knots, t, omega = _random_references(rng, schedule)
+        tk, zk = knots.t_s, pattern._xy(knots.zmp)
+        w = np.exp((tk - tk[0]) * -omega)
+        m, ns = len(tk), len(t)
+        outs = []
+        for at_knots, sampled in (
+            (pattern.references_at_knots, pattern.references_sampled),
+            (pattern.references_at_knots_compiled, pattern.references_sampled_compiled),
+        ):
+            work, seg, odt = np.empty((2 * m + 1, 2)), np.empty(ns, dtype=np.int64), np.empty(ns)
+            at_knots(tk, zk, w, t, omega, work, seg, odt)
+            out = (np.empty((ns, 2)), np.empty((ns, 2)), np.empty((ns, 2)))
+            idx, ssp = np.empty(ns, dtype=knots.seg_step.dtype), np.empty(ns, dtype=bool)
+            sampled(
+                tk,
+                zk,
+                work,
+                seg,
+                odt,
+                np.exp(odt),
+                omega,
+                knots.seg_step,
+                knots.seg_ssp,
+                *out,
+                idx,
+                ssp,
+            )
+            outs.append((work, seg, odt, *out, idx, ssp, None))
+        assert _same_bits(*outs)
+
+
+def test_long_spans_and_the_com_take_the_numpy_path() -> None:
+    schedule = plan_in_place()
+    # a span of knots over 300 / omega: cp_at_knots' chunks, the numpy code only
+    long = sample_references(schedule, 0.0, 10, 0.02, OMEGA, COM0, tail_s=400.0 / OMEGA)
+    t = np.arange(11) * 0.02
+    knots = zmp_knots(schedule, COM0, 0.0, 0.2 + 400.0 / OMEGA)
+    assert _same_bits(long, sampled_reference(knots, t, OMEGA))
+    with_com = sample_references(schedule, 3.0, 10, 0.02, OMEGA, COM0, com_t0_xy=(0.0, 0.0))
+    assert with_com.com_ref_xy is not None
