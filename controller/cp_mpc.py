@@ -28,6 +28,7 @@ from typing import NamedTuple, Protocol
 import numpy as np
 import piqp
 
+from controller.jit import compiled, on_warm_up
 from controller.lipm import FloatArray, cp_prediction_matrices, natural_frequency
 
 _LOG = logging.getLogger(__name__)
@@ -229,14 +230,48 @@ def selection_matrix(
     s_f = np.zeros((steps.shape[0], N_STEPS))
     if not first_adjustable_step <= current_step <= last_adjustable_step:
         return s_f
+    if steps.dtype == np.int64:  # the pattern's step indices (`sample_references`)
+        # ~8 numpy calls on short arrays, run once per solve and so cold: ~16-22 µs a
+        # solve in the 2 kHz loop
+        selection_columns_compiled(
+            steps, in_ssp, current_step, last_adjustable_step, min_samples, s_f
+        )
+    else:
+        selection_columns(steps, in_ssp, current_step, last_adjustable_step, min_samples, s_f)
+    return s_f
+
+
+def selection_columns(
+    steps: np.ndarray,
+    in_ssp: np.ndarray,
+    current_step: int,
+    last_adjustable_step: int,
+    min_samples: int,
+    s_f: np.ndarray,
+) -> None:
+    """`selection_matrix`'s columns written into ``s_f`` (zeros, (N, 2)) for an adjustable
+    ``current_step``; the reference of :data:`selection_columns_compiled`."""
+    n = steps.shape[0]
     for j in range(N_STEPS):
         step = current_step + 1 + j
         if step > last_adjustable_step + 1:
             continue
-        col = (steps == step) & in_ssp
-        if np.count_nonzero(col) >= min_samples:
-            s_f[:, j] = col
-    return s_f
+        count = 0
+        for i in range(n):
+            if steps[i] == step and in_ssp[i]:
+                count += 1
+        if count >= min_samples:
+            for i in range(n):
+                if steps[i] == step and in_ssp[i]:
+                    s_f[i, j] = 1.0
+
+
+selection_columns_compiled = compiled(selection_columns)
+
+
+@on_warm_up
+def _warm_up() -> None:
+    selection_matrix(np.arange(4), np.ones(4, dtype=bool), 1, 1, 3)
 
 
 class MpcSolution(NamedTuple):

@@ -14,6 +14,7 @@ from controller.cp_mpc import (
     build_cp_mpc_qp,
     cp_mpc_hessian,
     cp_mpc_model,
+    selection_columns,
     selection_matrix,
     zmp_from_z,
 )
@@ -287,3 +288,32 @@ def test_benchmark_reports_percentiles_in_microseconds() -> None:
     stats = benchmark_cp_mpc(5)
     assert stats["n_solves"] == 5
     assert 0.0 < stats["p50_us"] <= stats["p99_us"] <= stats["max_us"] < 1e6
+
+
+def test_selection_matrix_compiled_equals_the_python_columns_and_the_array_rule() -> None:
+    """The compiled columns (int64 step indices, as the pattern gives) against the Python
+    reference and against the rule in numpy, (steps == k) & in_ssp per column."""
+    rng = np.random.default_rng(5)
+    for _ in range(300):
+        n = int(rng.integers(1, 90))
+        steps = np.sort(rng.integers(-1, 8, n))
+        ssp = rng.random(n) < 0.7
+        current, last, min_samples = (
+            int(rng.integers(-1, 8)),
+            int(rng.integers(0, 8)),
+            int(rng.integers(1, 4)),
+        )
+        fast = selection_matrix(steps, ssp, current, 1, last, min_samples)
+        ref = selection_matrix(steps.astype(np.int32), ssp, current, 1, last, min_samples)
+        assert np.array_equal(fast, ref)
+        by_rule = np.zeros((n, 2))
+        if 1 <= current <= last:
+            for j in range(2):
+                col = (steps == current + 1 + j) & ssp
+                if current + 1 + j <= last + 1 and np.count_nonzero(col) >= min_samples:
+                    by_rule[:, j] = col
+        assert np.array_equal(fast, by_rule)
+        py = np.zeros((n, 2))
+        if 1 <= current <= last:
+            selection_columns(steps, ssp, current, last, min_samples, py)
+        assert np.array_equal(py, fast)
