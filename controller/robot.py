@@ -95,8 +95,10 @@ class Robot:
         velocities make, world x and y [N m s], after :meth:`update` (~3 µs)."""
         ag = pin.computeCentroidalMap(self.model, self.data, self.q)
         lo = 6 if side == "l" else 12  # the leg's six joints in pinocchio's velocity vector
-        lx, ly = (ag[3:5, lo : lo + 6] @ self.v[lo : lo + 6]).tolist()
-        return lx, ly
+        # The 2x6 product in plain floats: numpy's slices and matmul on that cold code cost
+        # ~2.5-3.8 µs a 2 kHz SSP tick (in-loop A/B); summed in order, not numpy's, so the
+        # last bit differs now and then (tests/test_compiled_kernels.py).
+        return leg_momentum_xy_compiled(ag, self.v, lo)
 
     def frame_pose(self, name: str) -> pin.SE3:
         """Placement of a frame in world, after :meth:`update`: placed now from its joint's
@@ -159,6 +161,21 @@ def to_pinocchio(qpos: np.ndarray, qvel: np.ndarray) -> tuple[np.ndarray, np.nda
 to_pinocchio_into_compiled = compiled(to_pinocchio_into)
 
 
+def leg_momentum_xy(ag: np.ndarray, v: np.ndarray, lo: int) -> tuple[float, float]:
+    """Rows 3 and 4 (angular x, y) of the centroidal map ``ag`` (6, nv) times the six
+    velocities ``v[lo : lo + 6]``, summed in joint order; the reference of
+    :data:`leg_momentum_xy_compiled` (numpy: ``ag[3:5, lo:lo + 6] @ v[lo:lo + 6]``)."""
+    lx = ly = 0.0
+    for j in range(lo, lo + 6):
+        lx += ag[3, j] * v[j]
+        ly += ag[4, j] * v[j]
+    return lx, ly
+
+
+leg_momentum_xy_compiled = compiled(leg_momentum_xy)
+
+
 @on_warm_up
 def _warm_up() -> None:
     to_pinocchio_into_compiled(np.zeros(40), np.zeros(39), np.zeros(40), np.zeros(39))
+    leg_momentum_xy_compiled(np.zeros((6, 39)), np.zeros(39), 6)

@@ -32,7 +32,13 @@ from controller.ik import (
     rot_z_rows,
 )
 from controller.joint_pd import gains_for, pd_torque
-from controller.robot import Robot, to_pinocchio_into, to_pinocchio_into_compiled
+from controller.robot import (
+    Robot,
+    leg_momentum_xy,
+    leg_momentum_xy_compiled,
+    to_pinocchio_into,
+    to_pinocchio_into_compiled,
+)
 from controller.stepping import SteppingQp
 from controller.swing import swing_pose_compiled, swing_pose_floats
 from controller.types import Measurement
@@ -244,6 +250,28 @@ def test_to_pinocchio_compiled_is_bit_for_bit_and_pinocchio_agrees(robot_states)
         # pinocchio's quaternion: the base velocity in the base frame is Rᵀ v_world
         rot = pin.Quaternion(*q[3:7][[3, 0, 1, 2]]).toRotationMatrix()
         np.testing.assert_allclose(v[:3], rot.T @ qvel[:3], atol=1e-12)
+
+
+def test_leg_momentum_compiled_is_the_python_and_near_numpys_product(robot_states):
+    """The swing leg's angular momentum: the kernel sums the 2x6 product in joint order, as
+    its Python reference does (bit for bit); numpy's matmul sums in its own order, so the
+    two differ in the last bit now and then, never more (the real model's centroidal map on
+    random states, velocities scaled up to 10x)."""
+    robot, states = robot_states
+    worst = 0.0
+    for qpos, qvel in states:
+        for scale in (1.0, 10.0):
+            robot.update(qpos, scale * qvel)
+            ag = pin.computeCentroidalMap(robot.model, robot.data, robot.q)
+            for side, lo in (("l", 6), ("r", 12)):
+                fast = leg_momentum_xy_compiled(ag, robot.v, lo)
+                assert fast == leg_momentum_xy(ag, robot.v, lo)
+                assert robot.leg_angular_momentum_xy(side) == fast
+                by_numpy = (ag[3:5, lo : lo + 6] @ robot.v[lo : lo + 6]).tolist()
+                size = np.abs(ag[3:5, lo : lo + 6] * robot.v[lo : lo + 6]).sum(axis=1)
+                err = np.abs(np.subtract(fast, by_numpy)) / np.maximum(size, 1e-300)
+                worst = max(worst, float(err.max()))
+    assert worst < 1e-15  # relative to the sum of the terms' sizes: rounding only
 
 
 def _measured_zmp_arrays(robot, meas) -> np.ndarray:

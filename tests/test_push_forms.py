@@ -184,7 +184,13 @@ def test_direction_of_xy_inverts_the_paper_convention():
 # IK's hypot in ~1 call in 500 (tests/test_compiled_kernels.py), which moves the final state
 # by < 1e-7 m and so its hash: this is the merged code's. The default push (pelvis, at its CoM,
 # constant) must reproduce it.
-FIG3A_FINAL_STATE_SHA256 = "bc5805b71efc74d4e07558a44d10af22601d126a5c1b980088cd75e8e37275dd"
+# Re-pinned (branch perf3): the swing leg's angular momentum (contact feed-forward) summed in
+# joint order in a compiled kernel instead of numpy's 2x6 matmul, which sums in its own order
+# (one ulp now and then, tests/test_compiled_kernels.py). Measured against the code before
+# (bc5805b7...), Fig. 3(a) / Fig. 4(a): survival, 14 steps, 0 MPC and stepping failures and
+# the bounds hit identical; landings within 3.9e-8 / 3.7e-8 m, step timings within
+# 9.4e-10 / 7.5e-10 s, peak push displacement 1.9e-8 / 1.5e-9 m, max CP error 4e-9 / 1.8e-8 m.
+FIG3A_FINAL_STATE_SHA256 = "dc08c22f9461f388867a047c0de1e936d0f06880f46f6326e483a56b6cf88bfe"
 
 
 @pytest.mark.slow
