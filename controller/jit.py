@@ -42,7 +42,9 @@ def entry_point(kernel: F, *example_args: Any) -> F:
     call with nested tuples of floats (`leg_joint_refs`: 2.3 µs -> 1.3 µs), ~0.2-0.4 µs
     with a few floats. Its arguments are converted to those types as numba converts them
     (numbers are coerced; a tuple of another length, an array of another dtype raise
-    TypeError), so it is for call sites whose argument types never change.
+    TypeError), so it is for call sites whose argument types never change. It does not check
+    an array's layout: a strided view (a column, a transposed array) is read as if it were
+    contiguous, silently wrong — pass only arrays the call site owns and made contiguous.
     """
     from numba.core.typing.typeof import Purpose, typeof
 
