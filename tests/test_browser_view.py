@@ -100,16 +100,10 @@ def test_the_default_view_frames_the_robot_and_the_capture_region_is_drawn(stack
     time.sleep(0.15)  # the browser renders the frame
     page.screenshot(path=str(shot))
     assert shot.stat().st_size > 30_000
+    share = robot_height_share(ui, lab)
     # viser's default (75° from ~2.6 m) showed it at ~0.4 of the height; MuJoCo's 45° from
-    # ~2.9 m at ~0.7. The client reports its camera back asynchronously: on loaded cores the
-    # first reading can still be viser's default (measured once: 0.45 in a full run beside a
-    # soak, 0.7 alone), so the lab's view has a few seconds to arrive.
-    shares = [robot_height_share(ui, lab)]
-    deadline = time.perf_counter() + 10.0
-    while shares[-1] <= 0.55 and time.perf_counter() < deadline:
-        time.sleep(0.1)
-        shares.append(robot_height_share(ui, lab))
-    assert shares[-1] > 0.55, f"the robot's share of the view in 10 s: {shares[-5:]}"
+    # ~2.9 m at ~0.7.
+    assert share > 0.55, share
 
     # The paper's push (225 N toward -x at 70 % of the SSP left): the region while it acts.
     from app.lab.commands import PushCommand

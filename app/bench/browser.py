@@ -10,8 +10,8 @@ Run as root, Chromium raises its display-critical threads (the browser's main an
 threads, the compositors) to nice −8, above the lab's loop at 0: measured here, `ps -L` on a
 headless Chromium drawing WebGL. An ordinary user's Chromium cannot (that needs
 CAP_SYS_NICE) and runs them at 0. With the browser on the lab's own cores, that root-only
-boost takes the lab's time, so by default the browser is started as an ordinary user's
-would be: without CAP_SYS_NICE (util-linux `setpriv`), nothing else changed.
+boost takes the lab's time, so `pushlab bench --lab` by default starts it as an ordinary
+user's would be: without CAP_SYS_NICE (util-linux `setpriv`), nothing else changed.
 """
 
 from __future__ import annotations
@@ -73,12 +73,15 @@ def _without_nice_boost(executable: str, profile_dir: Path) -> str:
 
 
 def launch_chromium(
-    playwright: Any, profile_dir: Path | str, *, root_nice_boost: bool = False
+    playwright: Any, profile_dir: Path | str, *, root_nice_boost: bool = True
 ) -> Any:
     """A persistent Chromium context with a fresh profile in `profile_dir` (1100 x 750).
 
-    root_nice_boost: let a Chromium run as root raise its threads to nice −8 (its own
-    default as root; the module doc says why the default is not to)."""
+    root_nice_boost=False: start it as an ordinary user's would run (the module doc), which
+    `pushlab bench --lab` does by default. The tests keep Chromium's own way: started through
+    the setpriv launcher, a test_browser_view run right after test_browser_drag saw the drag
+    test's camera (0.45 of the view instead of 0.7; measured twice, not yet explained), so
+    the launcher is for the bench's one browser only."""
     executable = find_chromium()
     if executable is None:
         raise FileNotFoundError(f"no Chromium found: {HOW_TO_INSTALL}")
