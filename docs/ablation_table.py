@@ -41,6 +41,21 @@ def fmt(c: Counter[str]) -> str:
     return ", ".join(f"{n} {k}" for n, k in sorted(c.items(), key=lambda kv: -kv[1])) or "—"
 
 
+def limit_table(base: dict, log: str, window: str) -> None:
+    """Per case and method, the limits on their bound >= 20 ms in `log` ("limits_bound_s"
+    or "limits_bound_pushed_step_s") of the two trials bracketing each direction's answer."""
+    print()
+    print(f"Limits on their bound ≥ 20 ms {window}: in how many directions (baseline):")
+    print()
+    print("| case | method | strongest push endured | weakest push that felled it |")
+    print("|---|---|---|---|")
+    for a in base["areas"]:
+        v, case = a["variant"], a["case"]
+        endured = limit_counts(base, v, case, f"{log}_at_answer")
+        fell = limit_counts(base, v, case, f"{log}_first_fall_above")
+        print(f"| {case} | {v} | {fmt(endured)} | {fmt(fell)} |")
+
+
 def main(argv: list[str]) -> None:
     base = load(Path(argv[0]))
     # The baseline's rows at the default nominal DSP (0.3 s) when it sweeps several.
@@ -62,28 +77,10 @@ def main(argv: list[str]) -> None:
                 f"| {name} | {a['variant']} | {a['case']} | {a['area_ns2']:.0f} | {change} "
                 f"| {wall:.0f} |"
             )
-    print()
-    print("Limits on their bound ≥ 20 ms after the push: in how many directions (baseline):")
-    print()
-    print("| case | method | strongest push endured | weakest push that felled it |")
-    print("|---|---|---|---|")
-    for a in base["areas"]:
-        v, case = a["variant"], a["case"]
-        endured = limit_counts(base, v, case, "limits_bound_s_at_answer")
-        fell = limit_counts(base, v, case, "limits_bound_s_first_fall_above")
-        print(f"| {case} | {v} | {fmt(endured)} | {fmt(fell)} |")
-    if not any("limits_bound_pushed_step_s_at_answer" in d for d in base["directions"]):
-        return  # a baseline swept before the pushed step's log existed
-    print()
-    print("The same over the pushed step only (the push to its first landing):")
-    print()
-    print("| case | method | strongest push endured | weakest push that felled it |")
-    print("|---|---|---|---|")
-    for a in base["areas"]:
-        v, case = a["variant"], a["case"]
-        endured = limit_counts(base, v, case, "limits_bound_pushed_step_s_at_answer")
-        fell = limit_counts(base, v, case, "limits_bound_pushed_step_s_first_fall_above")
-        print(f"| {case} | {v} | {fmt(endured)} | {fmt(fell)} |")
+    limit_table(base, "limits_bound_s", "after the push")
+    if any("limits_bound_pushed_step_s_at_answer" in d for d in base["directions"]):
+        # (a baseline swept before the pushed step's log existed has only the first)
+        limit_table(base, "limits_bound_pushed_step_s", "in the pushed step (to its landing)")
 
 
 if __name__ == "__main__":
