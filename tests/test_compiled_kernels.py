@@ -108,6 +108,18 @@ def test_flat_ankle_pose_swing_pose_and_pelvis_ahead_compiled_are_bit_for_bit():
         assert pelvis_ahead_compiled(pos, rot, twist, 0.005) == pelvis_ahead(pos, rot, twist, 0.005)
 
 
+def _leg_refs(fn, side, now, sole_now, nxt, sole_next, refresh):  # noqa: ANN001, ANN202
+    """One leg's joint references by `fn` (a leg_joint_refs variant) into fresh q / qd filled
+    with 7.0, so the entries it leaves untouched show."""
+    lo = 0 if side == "l" else 6
+    q, qd = np.full(33, 7.0), np.full(33, 7.0)
+    fn(
+        HIP_IN_PELVIS_M[side], THIGH_M, SHANK_M, SOLE_IN_ANKLE_M,
+        now, sole_now, nxt, sole_next, 0.005, refresh, lo, q, qd,
+    )  # fmt: skip
+    return q, qd
+
+
 @pytest.mark.parametrize("refresh", [True, False])
 def test_leg_joint_refs_compiled_matches_python(refresh):
     rng = np.random.default_rng(18)
@@ -117,15 +129,10 @@ def test_leg_joint_refs_compiled_matches_python(refresh):
         lo = 0 if side == "l" else 6
         now, nxt = _pelvis(rng), _pelvis(rng)
         sole_now, sole_next = _sole(rng, side), _sole(rng, side)
-        out = []
-        for fn in (leg_joint_refs, leg_joint_refs_compiled):
-            q, qd = np.full(33, 7.0), np.full(33, 7.0)
-            fn(
-                HIP_IN_PELVIS_M[side], THIGH_M, SHANK_M, SOLE_IN_ANKLE_M,
-                now, sole_now, nxt, sole_next, 0.005, refresh, lo, q, qd,
-            )  # fmt: skip
-            out.append((q, qd))
-        (q_ref, qd_ref), (q_fast, qd_fast) = out
+        (q_ref, qd_ref), (q_fast, qd_fast) = (
+            _leg_refs(fn, side, now, sole_now, nxt, sole_next, refresh)
+            for fn in (leg_joint_refs, leg_joint_refs_compiled)
+        )
         # only the leg's six entries are written, the velocity only on a refresh
         untouched = np.ones(33, dtype=bool)
         untouched[lo : lo + 6] = False
@@ -144,7 +151,6 @@ def test_the_leg_stage_calls_the_same_machine_code_without_dispatch():
     rng = np.random.default_rng(23)
     for _ in range(100):
         side = "l" if rng.uniform() < 0.5 else "r"
-        lo = 0 if side == "l" else 6
         swing = _floats(rng.uniform(0.0, 0.6, 2)) + _floats(rng.uniform(-1.0, 1.0, 6))
         swing += (0.055,)
         assert legs._swing_pose(*swing) == swing_pose_compiled(*swing)
@@ -155,15 +161,10 @@ def test_the_leg_stage_calls_the_same_machine_code_without_dispatch():
         )
         now, nxt = _pelvis(rng), _pelvis(rng)
         sole_now, sole_next = _sole(rng, side), _sole(rng, side)
-        out = []
-        for fn in (legs._leg_joint_refs, leg_joint_refs_compiled):
-            q, qd = np.full(33, 7.0), np.full(33, 7.0)
-            fn(
-                HIP_IN_PELVIS_M[side], THIGH_M, SHANK_M, SOLE_IN_ANKLE_M,
-                now, sole_now, nxt, sole_next, 0.005, True, lo, q, qd,
-            )  # fmt: skip
-            out.append((q, qd))
-        (q_a, qd_a), (q_b, qd_b) = out
+        (q_a, qd_a), (q_b, qd_b) = (
+            _leg_refs(fn, side, now, sole_now, nxt, sole_next, True)
+            for fn in (legs._leg_joint_refs, leg_joint_refs_compiled)
+        )
         assert np.array_equal(q_a, q_b) and np.array_equal(qd_a, qd_b)
     with pytest.raises(TypeError):
         legs._swing_pose(0.1, 0.6, 0.0, 0.1, 0.1, 0.1, 0.0, 0.0, (0.055,))
