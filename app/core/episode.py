@@ -260,7 +260,8 @@ class EpisodeRun:
                 if push_dir is not None:
                     disp = float((sim.pelvis_position() - self.pelvis_at_push) @ push_dir)
                     self.peak_m = max(self.peak_m, disp)
-                if tel is not None:
+                # (nothing to count once the pushed step has landed and no limit binds)
+                if tel is not None and (tel.limits or self._pushed_step != "closed"):
                     self._log_limits(tel.limits, tel.phase, sim.dt_s)
             if tel is not None:
                 self._phase_last = tel.phase
