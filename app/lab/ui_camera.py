@@ -23,7 +23,6 @@ FOV_RAD = math.radians(45.0)  # MuJoCo's default fovy
 LOOK_HEIGHT_M = 0.75  # look at the robot's middle, not its feet
 FOLLOW_DEADBAND_M = 0.08
 NEW_CLIENT_SETTLE_S = 1.0  # a new browser's view is set this long after its first report
-NEW_CLIENT_TRIES = 10  # ... and again until the client reports the lab's fov back
 # Camera offsets from the look-at point [m]: about 3 m away.
 PRESETS: dict[str, tuple[float, float, float]] = {
     "default": (2.0, -1.9, 0.9),  # in front, slightly from the robot's right, above
@@ -54,7 +53,6 @@ class CameraUi:
         cam.look_at = tuple(look)
         self._pelvis = np.zeros(3)
         self._seen: dict[int, float] = {}  # client id -> when its camera first reported
-        self._tries: dict[int, int] = {}  # client id -> the default view set so many times
 
     def build_controls(self, follow_initially: bool = True) -> Any:
         """The view buttons (Reset view, Side, Front, Top) and the follow checkbox; returns
@@ -76,17 +74,12 @@ class CameraUi:
         hand the initial fov to a client (measured: it kept 75°), and a camera set from the
         connect callback was sometimes overwritten by the client's own first report (about
         one browser in three), so the view is set NEW_CLIENT_SETTLE_S after the client's
-        camera first reported, from the UI thread — and set again, every
-        NEW_CLIENT_SETTLE_S up to NEW_CLIENT_TRIES times, until the client reports the
-        lab's fov back: on loaded cores a set 1 s after the first report was still
-        overwritten (test_browser_view saw viser's 75° view for 10 s). The fov is the
-        lab's alone (viser has no control for it), so a user's own moves never count."""
+        camera first reported, from the UI thread."""
         now = time.monotonic()
         clients = self.server.get_clients()
         for cid in list(self._seen):
             if cid not in clients:
                 del self._seen[cid]
-                self._tries.pop(cid, None)
         for cid, client in clients.items():
             first = self._seen.get(cid)
             if first is None:
@@ -96,15 +89,8 @@ class CameraUi:
                     continue
                 self._seen[cid] = now
             elif first != -1.0 and now - first >= NEW_CLIENT_SETTLE_S:
-                tries = self._tries.get(cid, 0)
-                if tries > 0 and abs(float(client.camera.fov) - FOV_RAD) < 1e-3:
-                    self._seen[cid] = -1.0  # the client shows the lab's view: done
-                elif tries >= NEW_CLIENT_TRIES:
-                    self._seen[cid] = -1.0  # give up; the user can press Reset view
-                else:
-                    self._tries[cid] = tries + 1
-                    self._seen[cid] = now  # look again (and set again) in a settle time
-                    self._set(client, "default")
+                self._seen[cid] = -1.0  # done
+                self._set(client, "default")
 
     def _set(self, client: Any, preset: str) -> None:
         position, look = camera_pose(preset, self._pelvis)
