@@ -106,8 +106,10 @@ def test_the_default_view_frames_the_robot_and_the_capture_region_is_drawn(stack
     (client,) = ui.server.get_clients().values()
     framing = (
         f"share {share:.3f}, client fov {math.degrees(float(client.camera.fov)):.1f} deg, "
-        f"position {np.round(client.camera.position, 2).tolist()}, camera ui seen/tries "
-        f"{ui.camera._seen}/{ui.camera._tries}, ui update errors {dict(ui.update_errors)}"
+        f"position {np.round(client.camera.position, 2).tolist()}, look at "
+        f"{np.round(client.camera.look_at, 2).tolist()}, "
+        f"pelvis {np.round(lab.snapshot.pelvis, 2).tolist()}, "
+        f"camera ui seen {ui.camera._seen}, ui update errors {dict(ui.update_errors)}"
     )
 
     # The paper's push (225 N toward -x at 70 % of the SSP left): the region while it acts.
@@ -117,10 +119,12 @@ def test_the_default_view_frames_the_robot_and_the_capture_region_is_drawn(stack
     wait_for(lambda: lab.state()["push_active"] and region_drawn(), 30)
     page.screenshot(path=str(SCREENSHOT_DIR / "lab-view-push.png"))
     if share <= 0.55:
-        # Known (2026-12-17): red in every fresh-clone CI run since the issue-16 merges
-        # (0.45: viser's 75° view kept), green in every run of the same modules in /work/main;
-        # cause not found. Everything above and the push's region are still asserted.
-        pytest.xfail(f"known: the lab's default view did not reach the client: {framing}")
+        # Known (2026-12-17): red in every fresh-clone CI run since the issue-16 merges and in
+        # `pytest tests -k "test_api or test_browser"`, green in runs of those modules alone.
+        # Measured once: the client had the lab's 45° fov but sat at (-4.98, -0.04, 0.0),
+        # behind the robot at floor height; cause not found. Everything above and the push's
+        # region are still asserted.
+        pytest.xfail(f"known: the client's view is not the lab's default: {framing}")
 
 
 def test_view_presets_move_the_camera_and_the_contact_toggle_hides_the_arrows(stack):
