@@ -118,13 +118,9 @@ def test_the_default_view_frames_the_robot_and_the_capture_region_is_drawn(stack
     assert lab.submit(PushCommand(225.0, 270.0, 0.2, "ssp", 0.7)).wait(10.0)
     wait_for(lambda: lab.state()["push_active"] and region_drawn(), 30)
     page.screenshot(path=str(SCREENSHOT_DIR / "lab-view-push.png"))
-    if share <= 0.55:
-        # Known (2026-12-17): red in every fresh-clone CI run since the issue-16 merges and in
-        # `pytest tests -k "test_api or test_browser"`, green in runs of those modules alone.
-        # Measured once: the client had the lab's 45° fov but sat at (-4.98, -0.04, 0.0),
-        # behind the robot at floor height; cause not found. Everything above and the push's
-        # region are still asserted.
-        pytest.xfail(f"known: the client's view is not the lab's default: {framing}")
+    # Was flaky (0.45: the client kept viser's own first pose, from -x at floor height) until
+    # the camera followed the browser's reports instead of viser's mirror (app/lab/ui_camera.py).
+    assert share > 0.55, framing
 
 
 def test_view_presets_move_the_camera_and_the_contact_toggle_hides_the_arrows(stack):

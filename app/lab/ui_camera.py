@@ -8,6 +8,13 @@ of a tenth of it (viser's own default: 75° from 3.5 m). Presets look along the 
 the pelvis once it moved more than FOLLOW_DEADBAND_M (in-place walking sways ±6 cm, and
 re-aiming every camera every frame cost ~3 % of a core). Cameras are per client (viser);
 the presets move every connected client's, as the GUI is shared.
+
+Every camera change is computed from the pose the browser last *reported* (viser's camera
+callback), and a client is left alone from a change until it reports that pose back
+(ACK_TIMEOUT_S at most). viser overwrites its server-side camera with each report, and the
+reports lag what was sent: a follow shift computed from a stale report sent an absolute pose
+from before the default view, so a browser kept viser's own first pose (from -x at floor
+height, 0.45 of the view) — measured, test_browser_view's flaky framing check.
 """
 
 from __future__ import annotations
@@ -23,6 +30,9 @@ FOV_RAD = math.radians(45.0)  # MuJoCo's default fovy
 LOOK_HEIGHT_M = 0.75  # look at the robot's middle, not its feet
 FOLLOW_DEADBAND_M = 0.08
 NEW_CLIENT_SETTLE_S = 1.0  # a new browser's view is set this long after its first report
+ACK_TIMEOUT_S = 3.0  # a browser that never reports a sent pose back (its user orbits) is
+# followed again from its own reports after this long
+ACK_TOLERANCE_M = 1e-3  # the browser reports float32 poses
 # Camera offsets from the look-at point [m]: about 3 m away.
 PRESETS: dict[str, tuple[float, float, float]] = {
     "default": (2.0, -1.9, 0.9),  # in front, slightly from the robot's right, above
@@ -53,6 +63,21 @@ class CameraUi:
         cam.look_at = tuple(look)
         self._pelvis = np.zeros(3)
         self._seen: dict[int, float] = {}  # client id -> when its camera first reported
+        # client id -> (position, look_at) of its last report (viser's camera thread)
+        self._reported: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        # client id -> (position, look_at, when) sent and not yet reported back
+        self._pending: dict[int, tuple[np.ndarray, np.ndarray, float]] = {}
+        server.on_client_connect(self._watch)
+
+    async def _watch(self, client: Any) -> None:
+        # async: run in order on viser's event loop (its thread pool could swap two reports)
+        cid = client.client_id
+
+        async def reported(cam: Any) -> None:
+            self._reported[cid] = (np.array(cam.position), np.array(cam.look_at))
+
+        client.camera.on_update(reported)
+        await reported(client.camera)  # connect comes with the first report
 
     def build_controls(self, follow_initially: bool = True) -> Any:
         """The view buttons (Reset view, Side, Front, Top) and the follow checkbox; returns
@@ -77,17 +102,14 @@ class CameraUi:
         camera first reported, from the UI thread."""
         now = time.monotonic()
         clients = self.server.get_clients()
-        for cid in list(self._seen):
-            if cid not in clients:
-                del self._seen[cid]
+        for known in (self._seen, self._reported, self._pending):
+            for cid in [c for c in known if c not in clients]:
+                known.pop(cid, None)
         for cid, client in clients.items():
             first = self._seen.get(cid)
             if first is None:
-                try:
-                    client.camera.position  # noqa: B018 - raises until the client reported
-                except AssertionError:
-                    continue
-                self._seen[cid] = now
+                if cid in self._reported:
+                    self._seen[cid] = now
             elif first != -1.0 and now - first >= NEW_CLIENT_SETTLE_S:
                 self._seen[cid] = -1.0  # done
                 self._set(client, "default")
@@ -100,6 +122,23 @@ class CameraUi:
             # viser translates look_at with the position: position first, then look_at
             client.camera.position = position
             client.camera.look_at = look
+        self._pending[client.client_id] = (position, look, time.monotonic())
+
+    def _settled(self, cid: int, now: float) -> tuple[np.ndarray, np.ndarray] | None:
+        """The client's reported (position, look_at) when it may be moved: its default view
+        set and every pose sent reported back (or ACK_TIMEOUT_S passed); else None."""
+        pose = self._reported.get(cid)
+        if pose is None or self._seen.get(cid) != -1.0:
+            return None
+        pending = self._pending.get(cid)
+        if pending is not None:
+            acked = np.allclose(pose[0], pending[0], atol=ACK_TOLERANCE_M) and np.allclose(
+                pose[1], pending[1], atol=ACK_TOLERANCE_M
+            )
+            if not acked and now - pending[2] < ACK_TIMEOUT_S:
+                return None
+            self._pending.pop(cid, None)
+        return pose
 
     def follow_robot(self, pelvis_xyz: Any) -> None:
         """Shift every client's camera with the pelvis beyond the deadband (keeping each
@@ -107,15 +146,21 @@ class CameraUi:
         self._pelvis = np.asarray(pelvis_xyz, dtype=float).copy()
         self._new_clients()
         target = np.array([self._pelvis[0], self._pelvis[1], LOOK_HEIGHT_M])
-        for client in self.server.get_clients().values():
-            cam = client.camera
-            look = np.asarray(cam.look_at)
+        now = time.monotonic()
+        for cid, client in self.server.get_clients().items():
+            pose = self._settled(cid, now)
+            if pose is None:
+                continue
+            position, look = pose
             shift = target - look
             if float(np.linalg.norm(shift[:2])) < FOLLOW_DEADBAND_M:
                 continue
             shift[2] = 0.0
-            # Moving the position translates look_at with it (viser), keeping the angle.
-            cam.position = np.asarray(cam.position) + shift
+            # Both set, from the report: viser's own mirror may hold a pose not yet shown.
+            with client.atomic():
+                client.camera.position = position + shift
+                client.camera.look_at = look + shift
+            self._pending[cid] = (position + shift, look + shift, now)
 
     def track(self, pelvis_xyz: Any) -> None:
         """Remember where the robot is (for the presets) without following it."""
