@@ -401,7 +401,7 @@ class Worker:
                 or (h.ticks < self.live_tick and not h.fallen)
                 for v in self.follow
             )
-            fds = [self.jobs, *self.children]
+            fds: list[Any] = [self.jobs, *self.children]  # a Connection and child fds
             ready, _, _ = select.select(fds, [], [], 0.0 if busy else 0.05)
             for r in ready:
                 if r is self.jobs:
