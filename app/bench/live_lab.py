@@ -36,8 +36,9 @@ process and in the server alike):
   user) and the lab reset, so the worker's history of the other controller starts with the
   episode; every push (GUI and API) then also runs on that controller. Time to the ghost's
   first frame (observed): from the click / POST to the first /api/state reply whose what-if
-  of that push has a first frame; beside it the server's own `first_frame_ms` (from the push
-  applied in the loop to the ghost's first frame received from the worker).
+  of that push has a first frame (polled every 50 ms once the push is seen); beside it the
+  server's own `first_frame_ms` (from the push applied in the loop to the ghost's first frame
+  received from the worker).
 """
 
 from __future__ import annotations
@@ -74,6 +75,11 @@ STARTUP_TIMEOUT_S = 180.0
 SHUTDOWN_TIMEOUT_S = 30.0
 PUSH_SEEN_TIMEOUT_S = 30.0
 WATCH_PERIOD_S = 0.005  # the push watcher's pause between /api/state reads
+# ... once the push is seen, waiting for the ghost's first frame (seconds away): back to back,
+# the watcher's own ~200 reads/s took ~0.15 s/s of the server's API thread and its GIL from
+# the loop for as long as a ghost took (measured with per-thread schedstat), so the bench
+# loaded the lab it measured; the server's own first_frame_ms is reported beside it
+GHOST_WATCH_PERIOD_S = 0.05
 
 # Records the Push button's click events in the page (capture phase, before React's handler).
 CLICK_LISTENER_JS = """() => {
@@ -264,7 +270,7 @@ class _PushWatcher:
                     return
             else:
                 self.before_w_s = t
-            time.sleep(WATCH_PERIOD_S)
+            time.sleep(WATCH_PERIOD_S if self.seen_w_s is None else GHOST_WATCH_PERIOD_S)
 
     def join(self) -> None:
         self._thread.join(PUSH_SEEN_TIMEOUT_S + 5.0)
