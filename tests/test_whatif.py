@@ -276,6 +276,32 @@ def test_a_dead_worker_is_reported_restarted_and_the_live_loop_walks_on(
 
 
 @pytest.mark.slow
+def test_the_worker_runs_in_a_session_of_its_own_niced_as_a_session() -> None:
+    """Across sessions only the autogroup's nice counts (app/lab/whatif.py): the worker's own
+    session carries its nice where the kernel has autogroups, its process nice everywhere."""
+    import os
+    from pathlib import Path
+
+    from app.lab.whatif import WhatIfPool
+
+    pool = WhatIfPool(nice=7)
+    pool.start()
+    try:
+        wait_for(lambda: pool.ready.is_set(), 60)
+        pid = pool.worker_pid
+        assert pid is not None and os.getsid(pid) == pid != os.getsid(0)
+        own = os.getpriority(os.PRIO_PROCESS, 0)
+        assert os.getpriority(os.PRIO_PROCESS, pid) == min(19, own + 7)
+        autogroup = Path(f"/proc/{pid}/autogroup")
+        if Path("/proc/self/autogroup").exists():
+            assert autogroup.read_text().split()[-1] == "7", autogroup.read_text()
+        else:
+            assert not autogroup.exists()
+    finally:
+        pool.stop()
+
+
+@pytest.mark.slow
 def test_paper_mode_runs_fig4a_as_pushlab_run_does_with_the_scaler_off_ghost(lab, tmp_path):
     """Paper mode's episode is `pushlab run --scenario paper-fig4a --dsp-scaler on`, and its
     default ghost `... --dsp-scaler off`, both bit for bit."""

@@ -221,6 +221,13 @@ class WhatIfPool:
         # A fresh interpreter (`python -m app.lab.whatif_worker`), not multiprocessing's spawn:
         # that re-imports the parent's __main__, which a script without a __main__ guard
         # (a notebook, a benchmark) does not survive. The pipes are passed as fds.
+        # In a session of its own: with the kernel's autogroup scheduling (on by default in
+        # most distributions' kernels) the CPU is shared between sessions first, and a nice
+        # value only orders processes within one. In the lab's session the busy worker drew
+        # the session's share away from the loop against the browser's session, nice 10 or
+        # not; on its own it is niced as a session (whatif_worker.py). `pushlab bench --lab
+        # --whatif krause`, 4 + 4 runs alternated: real-time factor 0.936-0.999 (mean 0.965)
+        # in the lab's session, 0.988-1.000 (mean 0.993) in its own.
         jobs_r, jobs_w = os.pipe()
         res_r, res_w = os.pipe()
         root = str(Path(app.__file__).resolve().parents[1])  # this very code tree
@@ -238,6 +245,7 @@ class WhatIfPool:
             pass_fds=(jobs_r, res_w),
             env=env,
             stdin=subprocess.DEVNULL,
+            start_new_session=True,
         )
         os.close(jobs_r)
         os.close(res_w)

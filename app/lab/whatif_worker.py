@@ -426,12 +426,25 @@ def _label(variant: Any) -> str:
     return text
 
 
+def set_session_nice(nice: int) -> bool:
+    """This session's autogroup nice (Linux with autogroup scheduling; an ordinary user may
+    raise it): the worker runs in a session of its own (whatif.py), and across sessions only
+    the autogroup's nice counts. True if set; False where there is no autogroup."""
+    try:
+        with open("/proc/self/autogroup", "w") as f:
+            f.write(str(nice))
+    except OSError:
+        return False
+    return True
+
+
 def worker_main(jobs: Any, results: Any, nice: int) -> None:
     """The worker process's entry point: `python -m app.lab.whatif_worker JOBS_FD
     RESULTS_FD NICE` (app/lab/whatif.py starts it)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the lab stops us; Ctrl-C goes to it
     if nice:
         os.nice(nice)
+        set_session_nice(nice)
     from app.core.session import Session, SessionConfig
 
     Session(SessionConfig(scenario="walk"))  # warm: imports, model compiled, solvers set up
