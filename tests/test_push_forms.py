@@ -178,23 +178,52 @@ def test_direction_of_xy_inverts_the_paper_convention():
         direction_deg_of_xy(0.0, 0.0)
 
 
-# `pushlab run --scenario paper-fig3a`'s final state. The push forms (issue 18) left it
-# unchanged bit for bit: f4ca02ce... before them (f67bbe8) and after, measured on both. The
-# compiled kernels merged later (controller/jit.py) differ from CPython in one ulp of the leg
-# IK's hypot in ~1 call in 500 (tests/test_compiled_kernels.py), which moves the final state
-# by < 1e-7 m and so its hash: this is the merged code's. The default push (pelvis, at its CoM,
-# constant) must reproduce it.
-# Re-pinned (branch perf3): the swing leg's angular momentum (contact feed-forward) summed in
-# joint order in a compiled kernel instead of numpy's 2x6 matmul, which sums in its own order
-# (one ulp now and then, tests/test_compiled_kernels.py). Measured against the code before
-# (bc5805b7...), Fig. 3(a) / Fig. 4(a): survival, 14 steps, 0 MPC and stepping failures and
-# the bounds hit identical; landings within 3.9e-8 / 3.7e-8 m, step timings within
-# 9.4e-10 / 7.5e-10 s, peak push displacement 1.9e-8 / 1.5e-9 m, max CP error 4e-9 / 1.8e-8 m.
-FIG3A_FINAL_STATE_SHA256 = "dc08c22f9461f388867a047c0de1e936d0f06880f46f6326e483a56b6cf88bfe"
+# `pushlab run --scenario paper-fig3a` with the default push (pelvis, at its CoM, constant),
+# pinned by its numbers. Until 2026-12-22 by its final state's hash (dc08c22f...), which the
+# push forms (issue 18) left unchanged bit for bit, and which the compiled kernels (issue 16)
+# moved by < 4e-8 m. That hash is of one machine: on this one (AMD EPYC, AVX2 without
+# AVX-512) the same code, dependencies and inputs give af4705a6..., with every discrete
+# outcome below identical — the libraries pick their SIMD and BLAS kernels by CPU, which
+# rounds differently. Bits are pinned where they are a property of the code: a run against
+# the same run on the same machine (the fork, what-if and replay tests). Here: the discrete
+# outcome exactly, the landings and timings within 1e-6 m / 1e-6 s (a code change that moves
+# them is a finding to explain; rounding moved them by < 4e-8).
+FIG3A_LANDINGS_XY = (
+    (0.10143725727816545, -0.11459091650613572),
+    (0.10089692536647821, 0.12356257160510566),
+    (0.1005738040300644, -0.1233638575680653),
+    (0.10060192776985977, 0.12326255880601457),
+    (0.04865263313510018, -0.12554461271814618),  # step 4: the pushed one, 5 cm back
+    (0.09800383089535859, 0.12408009988680348),
+    (0.10302567286954095, -0.12283720833167044),
+    (0.10084433985455286, 0.1236306633984502),
+    (0.10050179014071574, -0.12365117467017436),
+    (0.10064755840728243, 0.12367565719877296),
+    (0.10068487615429068, -0.12366685171509564),
+    (0.10068010394481934, 0.123661142366771),
+    (0.10065604181876547, -0.12361147159683508),
+    (0.10111329886524348, 0.12462242908506313),
+)
+FIG3A_T_SSP_S = (
+    0.6,
+    0.6000284403787388,
+    0.599990531051548,
+    0.5999654969650561,
+    0.5925447879220885,  # the pushed step, shortened
+    0.599823966632017,
+    0.599970993092515,
+    0.5998897435114338,
+    0.5999052604175177,
+    0.5998965356926648,
+    0.5998948311412663,
+    0.5998996589191607,
+    0.5999112797673782,
+    0.6,
+)
 
 
 @pytest.mark.slow
-def test_the_default_push_leaves_fig3a_bit_for_bit(tmp_path):
+def test_the_default_push_leaves_fig3a_as_pinned(tmp_path):
     out = tmp_path / "fig3a.json"
     subprocess.run(
         [sys.executable, "-m", "app.cli", "run", "--scenario", "paper-fig3a", "--json", str(out)],
@@ -203,7 +232,17 @@ def test_the_default_push_leaves_fig3a_bit_for_bit(tmp_path):
         capture_output=True,
     )
     result = json.loads(out.read_text())
-    assert result["final_state_sha256"] == FIG3A_FINAL_STATE_SHA256
+    assert result["survived"] and result["mpc_failures"] == 0
+    assert result["stepping_failures"] == 0
+    assert result["limits_bound_s"] == {"step_x": 0.174, "step_y": 0.106, "zmp_x": 0.28}
+    assert result["limits_bound_pushed_step_s"] == {"step_x": 0.174, "zmp_x": 0.264}
+    steps = result["steps"]
+    assert len(steps) == len(FIG3A_LANDINGS_XY)
+    landed = np.array([s["landed_xy"] for s in steps])
+    assert np.abs(landed - np.array(FIG3A_LANDINGS_XY)).max() < 1e-6
+    t_ssp = np.array([s["t_ssp_s"] for s in steps])
+    assert np.abs(t_ssp - np.array(FIG3A_T_SSP_S)).max() < 1e-6
+    assert result["max_cp_error_m"] == pytest.approx(0.09205423912050817, abs=1e-6)
     assert result["push"]["body"] == "pelvis" and result["push"]["profile"] == "constant"
     assert result["push"]["point_m"] == [0.0, 0.0, 0.0]
     assert result["push"]["impulse_ns"] == pytest.approx(45.0)
