@@ -78,10 +78,9 @@ def launch_chromium(
     """A persistent Chromium context with a fresh profile in `profile_dir` (1100 x 750).
 
     root_nice_boost=False: start it as an ordinary user's would run (the module doc), which
-    `pushlab bench --lab` does by default. The tests keep Chromium's own way: started through
-    the setpriv launcher, a test_browser_view run right after test_browser_drag saw the drag
-    test's camera (0.45 of the view instead of 0.7; measured twice, not yet explained), so
-    the launcher is for the bench's one browser only."""
+    `pushlab bench --lab` does by default. The tests keep Chromium's own way. (The
+    test_browser_view failures once blamed on this launcher — 0.45 of the view instead of
+    0.7 — were the lab's camera following a stale pose; app/lab/ui_camera.py.)"""
     executable = find_chromium()
     if executable is None:
         raise FileNotFoundError(f"no Chromium found: {HOW_TO_INSTALL}")
