@@ -119,6 +119,11 @@ class CameraUi:
         with client.atomic():
             client.camera.fov = FOV_RAD
             client.camera.up_direction = (0.0, 0.0, 1.0)
+            self._send(client, position, look)
+
+    def _send(self, client: Any, position: np.ndarray, look: np.ndarray) -> None:
+        """Move the client's camera to (position, look_at) and wait for its report of it."""
+        with client.atomic():
             # viser translates look_at with the position: position first, then look_at
             client.camera.position = position
             client.camera.look_at = look
@@ -156,11 +161,8 @@ class CameraUi:
             if float(np.linalg.norm(shift[:2])) < FOLLOW_DEADBAND_M:
                 continue
             shift[2] = 0.0
-            # Both set, from the report: viser's own mirror may hold a pose not yet shown.
-            with client.atomic():
-                client.camera.position = position + shift
-                client.camera.look_at = look + shift
-            self._pending[cid] = (position + shift, look + shift, now)
+            # Both from the report: viser's own mirror may hold a pose not yet shown.
+            self._send(client, position + shift, look + shift)
 
     def track(self, pelvis_xyz: Any) -> None:
         """Remember where the robot is (for the presets) without following it."""

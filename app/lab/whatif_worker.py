@@ -426,16 +426,15 @@ def _label(variant: Any) -> str:
     return text
 
 
-def set_session_nice(nice: int) -> bool:
+def set_session_nice(nice: int) -> None:
     """This session's autogroup nice (Linux with autogroup scheduling; an ordinary user may
     raise it): the worker runs in a session of its own (whatif.py), and across sessions only
-    the autogroup's nice counts. True if set; False where there is no autogroup."""
+    the autogroup's nice counts. Nothing to do where there is no autogroup."""
     try:
         with open("/proc/self/autogroup", "w") as f:
             f.write(str(nice))
     except OSError:
-        return False
-    return True
+        pass
 
 
 def worker_main(jobs: Any, results: Any, nice: int) -> None:
