@@ -275,6 +275,35 @@ def test_a_dead_worker_is_reported_restarted_and_the_live_loop_walks_on(
         lab.stop()
 
 
+_GHOST_IMPORTS = """
+import os, sys, threading
+from app.core.inputs import History, PushInput
+from app.core.pushes import Push
+from app.core.session import SessionConfig
+from app.lab.whatif_worker import Job, run_ghost
+base = SessionConfig(scenario="walk", method="krause")
+push = Push(150.0, 90.0, 0.1 + 1e-9, 0.05)
+h = History(base, [PushInput(200, push, 1)])
+h.advance_to(200)
+h.apply_due()
+r, w = os.pipe()
+threading.Thread(target=lambda: [None for _ in iter(lambda: os.read(r, 1 << 16), b"")],
+                 daemon=True).start()
+run_ghost(h, Job(1, 0, base, 200, push, 1, 0.3, "what-if"), w, None)
+print("rerun" in sys.modules)
+"""
+
+
+def test_a_ghost_run_imports_nothing_of_rerun() -> None:
+    """A ghost run (whatif_worker.run_ghost, as the forked child runs it) leaves rerun out:
+    importing it in the child cost each ghost 0.6-1.1 s of CPU before its first frame."""
+    out = subprocess.run(
+        [sys.executable, "-c", _GHOST_IMPORTS], cwd=ROOT, capture_output=True, text=True
+    )
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip().splitlines()[-1] == "False"
+
+
 @pytest.mark.slow
 def test_the_worker_runs_in_a_session_of_its_own_niced_as_a_session() -> None:
     """Across sessions only the autogroup's nice counts (app/lab/whatif.py): the worker's own

@@ -94,7 +94,7 @@ def _write(fd: int, msg: Any) -> None:
 
 def run_ghost(history: Any, job: Job, fd: int, fault: str | None) -> None:
     """In the forked child: run the push on `history` (this process's copy) and stream it."""
-    from app.core.recorder import telemetry_row
+    from app.core.sample_row import telemetry_row
     from app.lab.plots import ghost_row
     from app.lab.push_log import PushRecord
     from app.lab.snapshot import markers
@@ -447,6 +447,14 @@ def worker_main(jobs: Any, results: Any, nice: int) -> None:
     from app.core.session import Session, SessionConfig
 
     Session(SessionConfig(scenario="walk"))  # warm: imports, model compiled, solvers set up
+    # What a ghost child imports, imported once here: a fork inherits it. The child used to
+    # import app.core.recorder (and so rerun) for one function: 0.6-1.1 s of CPU before each
+    # ghost's first frame.
+    import app.core.sample_row
+    import app.lab.plots
+    import app.lab.push_log
+    import app.lab.snapshot  # noqa: F401
+
     worker = Worker(jobs, results, os.environ.get(FAULT_ENV) or None)
     worker.send("ready", os.getpid())
     try:
