@@ -305,6 +305,25 @@ def test_a_ghost_run_imports_nothing_of_rerun() -> None:
 
 
 @pytest.mark.slow
+def test_the_worker_starts_from_a_folder_with_an_app_package_of_its_own(
+    tmp_path, monkeypatch
+) -> None:
+    """`pushlab serve` run from a web project's folder: its `app/` is not the worker's."""
+    from app.lab.whatif import WhatIfPool
+
+    (tmp_path / "app").mkdir()
+    (tmp_path / "app" / "__init__.py").write_text("raise SystemExit('the wrong app package')\n")
+    monkeypatch.chdir(tmp_path)
+    pool = WhatIfPool()
+    pool.start()
+    try:
+        assert wait_for(lambda: pool.ready.is_set(), 60)
+        assert pool.restarts == 0 and pool.last_error is None, pool.last_error
+    finally:
+        pool.stop()
+
+
+@pytest.mark.slow
 def test_the_worker_runs_in_a_session_of_its_own_niced_as_a_session() -> None:
     """Across sessions only the autogroup's nice counts (app/lab/whatif.py): the worker's own
     session carries its nice where the kernel has autogroups, its process nice everywhere."""

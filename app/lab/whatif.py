@@ -236,6 +236,10 @@ class WhatIfPool:
         proc = subprocess.Popen(
             [
                 sys.executable,
+                # -P: no working directory on sys.path (as `-m` puts it first), so a
+                # folder with a package of its own named `app` (a web project's) cannot stand
+                # in for ours: the worker died on import and restarted for ever (measured).
+                "-P",
                 "-m",
                 "app.lab.whatif_worker",
                 str(jobs_r),

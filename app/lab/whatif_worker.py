@@ -144,7 +144,11 @@ def run_ghost(history: Any, job: Job, fd: int, fault: str | None) -> None:
     frame()  # the pre-push pose: the first frame goes out at once
     flush()
     while not run.finished:
-        run.advance(until_tick=run.ticks_run + 1)
+        # To the next tick anything is taken at (every SAMPLE_EVERY_TICKS; FRAME_, ROW_ and
+        # SEND_EVERY_TICKS are its multiples) or the fall: advance() once per tick cost ~3 %
+        # of the worker's CPU in its own set-up (py-spy). The same ticks: the same run.
+        nxt = (session.ticks // SAMPLE_EVERY_TICKS + 1) * SAMPLE_EVERY_TICKS
+        run.advance(until_tick=run.ticks_run + nxt - session.ticks)
         ticks = session.ticks
         tel = session.telemetry
         if ticks % SAMPLE_EVERY_TICKS == 0 and tel is not None:
