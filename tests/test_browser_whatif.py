@@ -5,7 +5,9 @@ method from the Push tab's list; and paper mode's Fig. 4(a) with its numbers."""
 
 from __future__ import annotations
 
+import json
 import time
+import urllib.request
 
 import pytest
 
@@ -106,6 +108,31 @@ def test_whatif_with_krause_then_a_replay_with_another_method(lab_stack, browser
     rep = wait_for(replay_done, 120)
     assert rep["label"] == "zmp-mpc" and rep["push_id"] == push_id
     page.screenshot(path=str(SCREENSHOT_DIR / "whatif-replay.png"))
+
+    # A choice made elsewhere (the REST API) shows in the page, as the method does.
+    def put(choice: str) -> None:
+        req = urllib.request.Request(
+            api + "/api/config",
+            data=json.dumps({"compare_with": choice}).encode(),
+            method="PUT",
+            headers={"Content-Type": "application/json"},
+        )
+        urllib.request.urlopen(req, timeout=10).read()
+
+    put("dsp-flipped+stepping.w_step=300")
+    combo = page.get_by_role("combobox", name="Compare with")
+    boxes = page.get_by_role("textbox")  # "with --set" has no accessible name in viser's page
+
+    def shown_sets() -> list[str]:
+        return [boxes.nth(i).input_value() for i in range(boxes.count())]
+
+    wait_for(lambda: combo.input_value() == "same method, DSP scaler flipped", 20)
+    wait_for(lambda: "stepping.w_step=300" in shown_sets(), 20)
+    put("none")
+    wait_for(
+        lambda: combo.input_value() == "none" and "stepping.w_step=300" not in shown_sets(), 20
+    )
+    assert get_json(api + "/api/state")["whatif"]["compare"] is None
     page.close()
 
 

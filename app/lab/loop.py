@@ -1021,6 +1021,8 @@ class Lab:
             "paper": self.paper,
             "whatif": {
                 "compare_with": self._compare_label,
+                # the choice itself (CompareWith's fields), so every GUI can show it
+                "compare": None if self._compare is None else dataclasses.asdict(self._compare),
                 "current": ghost_info,
                 "ghosts": [
                     g.to_dict() for g in self._whatif.ghosts() if g.job.episode == self._episode

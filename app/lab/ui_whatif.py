@@ -10,6 +10,7 @@ commands (app/lab/commands.py); drawing reads the lab's snapshot and the ghosts'
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 from typing import Any
 
@@ -38,8 +39,29 @@ GHOST_STEPS = {"f_des": (240, 200, 0)}
 _COL = {name: i for i, name in enumerate(TRACE_COLUMNS)}
 
 
+# After a choice in this GUI, the lab's state shows the old one until it has applied it: the
+# GUI follows the state again only this long after its own last change.
+OWN_CHANGE_HOLD_S = 1.5
+
+
 def compare_options() -> tuple[str, ...]:
     return (NONE, *method_names(), FLIPPED)
+
+
+def compare_choice(compare: dict[str, Any] | None) -> tuple[str, str] | None:
+    """The dropdown option and "--set" text that show the lab's "compare with" (its
+    CompareWith fields, as /api/state has them); None where the dropdown cannot say it (the
+    live settings themselves, an explicit DSP scaler setting without a method)."""
+    if compare is None:
+        return NONE, ""
+    sets = ", ".join(compare["overrides"]) if compare["overrides"] is not None else ""
+    if compare["flip_dsp_scaler"]:
+        return FLIPPED, sets
+    if compare["method"] is not None:
+        return str(compare["method"]), sets
+    if compare["dsp_scaler"] is None and sets:
+        return NONE, sets  # the live method with other settings
+    return None
 
 
 class WhatIfUi:
@@ -57,6 +79,7 @@ class WhatIfUi:
         self._submit, self._set_md = submit, set_md
         self._replay_ids: dict[str, int] = {}
         self._plotted: tuple[Any, ...] | None = None
+        self._own_change_s = -1e9  # when a browser last changed "compare with" here
 
     # -- scene ------------------------------------------------------------------------------
     def build_scene(self) -> None:
@@ -165,14 +188,15 @@ class WhatIfUi:
     def build_controls(self) -> None:
         """The 'compare with' choice, above the Push button."""
         gui = self.server.gui
-        self.compare = gui.add_dropdown(
+        # Typed Any: mypy reads viser's `value` as read-only; assigning it syncs the clients.
+        self.compare: Any = gui.add_dropdown(
             "Compare with",
             compare_options(),
             initial_value=NONE,
             hint="what-if: the same push also on this controller, from this episode's own "
             "history of it (a second process), shown as a ghost",
         )
-        self.overrides = gui.add_text(
+        self.overrides: Any = gui.add_text(
             "  with --set", "", hint="e.g. cp_mpc.w_f=0.001, stepping.w_step=300 (comma-separated)"
         )
         self.compare.on_update(lambda e: self._on_compare(e))
@@ -226,9 +250,24 @@ class WhatIfUi:
         return CompareWith(method=choice, overrides=overrides)
 
     def _on_compare(self, event: Any) -> None:
-        if event.client is None:
+        if event.client is None:  # set by _follow_compare: the lab has it already
             return
+        self._own_change_s = time.monotonic()
         self._submit(CompareCommand(self.compare_with()))
+
+    def _follow_compare(self, compare: dict[str, Any] | None) -> None:
+        """Show a "compare with" chosen elsewhere (another browser, PUT /api/config), as the
+        Controller tab follows the method."""
+        if time.monotonic() - self._own_change_s < OWN_CHANGE_HOLD_S:
+            return
+        shown = compare_choice(compare)
+        if shown is None:
+            return
+        choice, sets = shown
+        if self.compare.value != choice:
+            self.compare.value = choice
+        if self.overrides.value != sets:
+            self.overrides.value = sets
 
     def _on_replay(self) -> None:
         push_id = self._replay_ids.get(str(self.replay_pick.value))
@@ -239,6 +278,7 @@ class WhatIfUi:
     # -- status (the UI thread, at STATUS_HZ) ------------------------------------------------
     def update(self, info: dict[str, Any]) -> None:
         w = info.get("whatif") or {}
+        self._follow_compare(w.get("compare"))
         self._set_md(self.outcome, outcome_markdown(info, w.get("current")))
         labels = {}
         for p in reversed(info["pushes"]):
