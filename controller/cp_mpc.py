@@ -28,6 +28,7 @@ from typing import NamedTuple, Protocol
 import numpy as np
 import piqp
 
+from controller import box_qp
 from controller.jit import compiled, on_warm_up
 from controller.lipm import FloatArray, cp_prediction_matrices, natural_frequency
 
@@ -37,6 +38,17 @@ N_STEPS = 2  # footstep variables per axis: next step, the step after
 # Hessians kept by S_f pattern (`CpMpc._hessian`): walking in place the 20 ms horizon meets
 # 68 patterns in 542 solves, each (N+2)² floats (47 kB at N = 75); the oldest goes first.
 HESSIAN_CACHE_SIZE = 96
+
+
+MPC_SOLVERS = ("active_set", "piqp")
+
+
+def check_solver_settings(solver: str, active_set_max_iter: int) -> None:
+    """ValueError naming the value and what is allowed."""
+    if solver not in MPC_SOLVERS:
+        raise ValueError(f"solver={solver!r} is unknown; valid solvers: {', '.join(MPC_SOLVERS)}")
+    if not 1 <= active_set_max_iter <= 1000:
+        raise ValueError(f"active_set_max_iter={active_set_max_iter} must be in [1, 1000]")
 
 
 @dataclass(frozen=True)
@@ -65,10 +77,15 @@ class CpMpcConfig:
     eps_abs: float = 1e-6
     eps_rel: float = 0.0
     max_iter: int = 60
+    # "active_set": the exact warm-started active-set solver (controller/box_qp.py), as the
+    # authors' qpOASES; piqp when it does not converge. "piqp": piqp's interior point only.
+    solver: str = "active_set"
+    active_set_max_iter: int = 30
 
     def __post_init__(self) -> None:
         if self.n_samples < 2:
             raise ValueError(f"n_samples={self.n_samples} must be >= 2")
+        check_solver_settings(self.solver, self.active_set_max_iter)
         if not 1 <= self.last_start <= self.n_samples:
             raise ValueError(f"last_start={self.last_start} must be in [1, {self.n_samples}]")
         for name in ("ts_s", "omega_per_s", "eps_abs"):
@@ -323,16 +340,28 @@ class MpcConfigLike(Protocol):
     def max_iter(self) -> int: ...
     @property
     def n_vars(self) -> int: ...
+    @property
+    def solver(self) -> str: ...
+    @property
+    def active_set_max_iter(self) -> int: ...
 
 
 class DenseBoxMpc:
-    """A per-axis box-only MPC QP in z = [r; dF] (P = r + S_f dF) on one native piqp workspace.
+    """A per-axis box-only MPC QP in z = [r; dF] (P = r + S_f dF), solved per axis.
 
     Subclasses give the Hessian (shared by x and y, depends on S_f only) and the gradient.
-    x and y share the Hessian, so one workspace solves both in turn: only the gradient and the
-    bounds change between the axes. H is re-sent only when S_f changes. piqp is an
-    interior-point solver and has no primal warm start; what is reused is the workspace
-    (allocations, problem data). Measured: two 77-variable solves take ~0.85 ms, one
+    By default (``solver="active_set"``) each axis is solved exactly by the active-set method
+    of controller/box_qp.py, warm started from that axis' previous active set shifted by one
+    sample (the horizon moves one sample per solve): on the QPs of pushed walks (9 436 solves
+    of three methods, some falling) it needs 1 iteration at the median and p90, 3 at p99, 18
+    at most, and its cost is never above piqp's optimum (piqp stops at its tolerance: its ΔF
+    is ~1 mm off, its p[0] ~1e-6 m). When it does not converge in ``active_set_max_iter``
+    iterations, piqp solves that call.
+
+    piqp (``solver="piqp"``, or the fallback): one native workspace for both axes, as x and
+    y share the Hessian (only the gradient and the bounds change between the axes); H is
+    re-sent only when S_f changes. It is an interior point with no primal warm start; what is
+    reused is the workspace. Measured: two 77-variable solves take ~0.85 ms, one
     154-variable block-diagonal QP ~2 ms (dense Cholesky is cubic in size).
     """
 
@@ -340,9 +369,19 @@ class DenseBoxMpc:
         self.config = config
         self._phi, self._gamma = phi, gamma
         self._solver: piqp.DenseSolver | None = None
+        self._piqp_hess: FloatArray | None = None  # the Hessian piqp's workspace holds
         self._s_f: FloatArray | None = None
         self._hess_f: FloatArray | None = None
         self._last: MpcSolution | None = None
+        n = config.n_vars
+        # Active set of each axis' last solve (box_qp.FREE / LOWER / UPPER), the next guess.
+        self._active = np.zeros((2, n), dtype=np.int8)
+        self._z_axis = np.empty(n)
+        self._work = np.empty(n)
+        # Cholesky factors of the Hessian's free blocks, one per S_f pattern (box_qp_solve's
+        # fac / fac_state), oldest out first; the current pattern's in _fac.
+        self._factors: dict[bytes, tuple[FloatArray, np.ndarray]] = {}
+        self._fac: tuple[FloatArray, np.ndarray] | None = None
 
     def _hessian(self, s_f: FloatArray) -> FloatArray:
         raise NotImplementedError
@@ -358,8 +397,9 @@ class DenseBoxMpc:
         return self._last
 
     def reset(self) -> None:
-        """Forget the previous solution (the workspace is kept)."""
+        """Forget the previous solution and active sets (the workspace is kept)."""
         self._last = None
+        self._active[:] = box_qp.FREE
 
     def _new_solver(
         self, hess_f: FloatArray, grad: FloatArray, lb: FloatArray, ub: FloatArray
@@ -464,23 +504,35 @@ class DenseBoxMpc:
         if new_hess:
             self._hess_f = np.asfortranarray(self._hessian(sel))
             self._s_f = sel.copy()
+            self._fac = None
         assert self._hess_f is not None
         grad = self._gradient(sel, xi0, xi_ref, prev)
         z_lb_f = np.asfortranarray(z_lb)  # columns contiguous (`solve` built them so)
         z_ub_f = np.asfortranarray(z_ub)
         grad_f = np.asfortranarray(grad)
         z = np.empty((cfg.n_vars, 2), order="F")
-        statuses = []
-        for axis in range(2):
-            g, zl, zu = grad_f[:, axis], z_lb_f[:, axis], z_ub_f[:, axis]
-            if self._solver is None:
-                self._solver = self._new_solver(self._hess_f, g, zl, zu)
-            elif new_hess and axis == 0:
-                self._solver.update(P=self._hess_f, c=g, x_l=zl, x_u=zu)
-            else:
-                self._solver.update(c=g, x_l=zl, x_u=zu)
-            statuses.append(self._solver.solve())
-            z[:, axis] = self._solver.result.x
+        status_name = ""
+        if cfg.solver == "active_set":
+            status_name = self._solve_active_set(grad_f, z_lb_f, z_ub_f, z)
+        if not status_name:  # piqp: chosen, or the active set did not converge
+            statuses = []
+            for axis in range(2):
+                g, zl, zu = grad_f[:, axis], z_lb_f[:, axis], z_ub_f[:, axis]
+                if self._solver is None:
+                    self._solver = self._new_solver(self._hess_f, g, zl, zu)
+                    self._piqp_hess = self._hess_f
+                elif self._piqp_hess is not self._hess_f:
+                    self._solver.update(P=self._hess_f, c=g, x_l=zl, x_u=zu)
+                    self._piqp_hess = self._hess_f
+                else:
+                    self._solver.update(c=g, x_l=zl, x_u=zu)
+                statuses.append(self._solver.solve())
+                z[:, axis] = self._solver.result.x
+            bad = [s for s in statuses if s != piqp.PIQP_SOLVED]
+            status_name = (bad[0] if bad else statuses[0]).name
+            ok = not bad
+        else:
+            ok = True
         n = cfg.n_samples
         zmp = z[:n] + sel @ z[n:] if cfg.use_footstep_variables else z[:n].copy()
         if cfg.use_footstep_variables:
@@ -488,12 +540,57 @@ class DenseBoxMpc:
         else:
             df = np.zeros((N_STEPS, 2))
         cp_pred = self._predict(xi0, zmp)
-        bad = [s for s in statuses if s != piqp.PIQP_SOLVED]
-        status_name = (bad[0] if bad else statuses[0]).name
-        ok = not bad
         if ok and not np.isfinite(cp_pred.sum() + df.sum()):
             ok, status_name = False, "non-finite solution"
         return MpcSolution(ok, status_name, zmp, df, cp_pred, time.perf_counter() - t0)
+
+    def _solve_active_set(
+        self, grad_f: FloatArray, z_lb_f: FloatArray, z_ub_f: FloatArray, z: FloatArray
+    ) -> str:
+        """Both axes by the active-set method into ``z`` (n, 2): its status name, or "" when
+        an axis did not converge (piqp then solves both; the guesses are forgotten)."""
+        assert self._hess_f is not None
+        hess_c = self._hess_f.T  # symmetric: the transpose of the column-major H is H, C order
+        n_samples = self.config.n_samples
+        z_axis, work, cap = self._z_axis, self._work, self.config.active_set_max_iter
+        if self._fac is None:
+            self._fac = self._factor_slot()
+        fac, fac_state = self._fac
+        for axis in range(2):
+            guess = box_qp.shifted_guess(self._active[axis], n_samples)
+            status, _ = box_qp.box_qp_solve_compiled(
+                hess_c,
+                grad_f[:, axis],
+                z_lb_f[:, axis],
+                z_ub_f[:, axis],
+                guess,
+                z_axis,
+                fac,
+                fac_state,
+                work,
+                cap,
+            )
+            if status != box_qp.SOLVED:
+                self._active[:] = box_qp.FREE
+                _LOG.debug("active set: %s on axis %d", box_qp.STATUS_NAMES[status], axis)
+                return ""
+            self._active[axis] = guess
+            z[:, axis] = z_axis
+        return box_qp.STATUS_NAMES[box_qp.SOLVED]
+
+    def _factor_slot(self) -> tuple[FloatArray, np.ndarray]:
+        """The factorisation kept for the current S_f pattern (a new, invalid one for a
+        pattern not seen among the last HESSIAN_CACHE_SIZE)."""
+        assert self._s_f is not None
+        key = self._s_f.tobytes()
+        slot = self._factors.get(key)
+        if slot is None:
+            n = self.config.n_vars
+            slot = (np.empty((n, n)), np.zeros(n + 1, dtype=np.int8))
+            if len(self._factors) >= HESSIAN_CACHE_SIZE:
+                del self._factors[next(iter(self._factors))]
+            self._factors[key] = slot
+        return slot
 
     def _predict(self, xi0: FloatArray, zmp: FloatArray) -> FloatArray:
         """xi[0..N] (N+1, 2) by the stacked model (a Python loop over eq. 4 costs ~0.4 ms)."""

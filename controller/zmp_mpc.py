@@ -21,7 +21,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from controller.cp_mpc import N_STEPS, DenseBoxMpc
+from controller.cp_mpc import N_STEPS, DenseBoxMpc, check_solver_settings
 from controller.lipm import (
     FloatArray,
     cp_prediction_matrices,
@@ -48,10 +48,13 @@ class ZmpMpcConfig:
     eps_abs: float = 1e-6
     eps_rel: float = 0.0
     max_iter: int = 60
+    solver: str = "active_set"  # as CpMpcConfig.solver
+    active_set_max_iter: int = 30
 
     def __post_init__(self) -> None:
         if self.n_samples < 2:
             raise ValueError(f"n_samples={self.n_samples} must be >= 2")
+        check_solver_settings(self.solver, self.active_set_max_iter)
         for name in ("ts_s", "omega_per_s", "w_zmp", "w_rate", "w_terminal", "w_f", "eps_abs"):
             value = getattr(self, name)
             if not np.isfinite(value) or value <= 0.0:

@@ -187,37 +187,41 @@ def test_direction_of_xy_inverts_the_paper_convention():
 # rounds differently. Bits are pinned where they are a property of the code: a run against
 # the same run on the same machine (the fork, what-if and replay tests). Here: the discrete
 # outcome exactly, the landings and timings within 1e-6 m / 1e-6 s (a code change that moves
-# them is a finding to explain; rounding moved them by < 4e-8).
+# them is a finding to explain; rounding moved them by < 4e-8). On 2026-12-22 the MPCs'
+# exact active-set solver (controller/box_qp.py) replaced piqp's interior point, which stops
+# at its tolerance (its ΔF up to 4.4 mm from the optimum): landings moved by up to 7.4e-5 m,
+# T_ssp by up to 7.1e-6 s, the max CP error by 5.3e-6 m, the discrete outcome not at all;
+# `--set cp_mpc.solver=piqp` still gives the old numbers bit for bit (measured).
 FIG3A_LANDINGS_XY = (
-    (0.10143725727816545, -0.11459091650613572),
-    (0.10089692536647821, 0.12356257160510566),
-    (0.1005738040300644, -0.1233638575680653),
-    (0.10060192776985977, 0.12326255880601457),
-    (0.04865263313510018, -0.12554461271814618),  # step 4: the pushed one, 5 cm back
-    (0.09800383089535859, 0.12408009988680348),
-    (0.10302567286954095, -0.12283720833167044),
-    (0.10084433985455286, 0.1236306633984502),
-    (0.10050179014071574, -0.12365117467017436),
-    (0.10064755840728243, 0.12367565719877296),
-    (0.10068487615429068, -0.12366685171509564),
-    (0.10068010394481934, 0.123661142366771),
-    (0.10065604181876547, -0.12361147159683508),
-    (0.10111329886524348, 0.12462242908506313),
+    (0.10143725870500354, -0.11459091847257995),
+    (0.10089909722598936, 0.12357690182830446),
+    (0.10057602918911394, -0.12340862792384877),
+    (0.10062478447323042, 0.12328070650456628),
+    (0.048698725756976424, -0.12557396092995454),  # step 4: the pushed one, 5 cm back
+    (0.0980308513861102, 0.12413706798629556),
+    (0.1030364675357399, -0.12289314239545282),
+    (0.10086760583183058, 0.12368565702459791),
+    (0.1004642272539091, -0.12372531624637163),
+    (0.10065350130624161, 0.12367907878496114),
+    (0.10068753080743624, -0.12370247118553812),
+    (0.10068475739740361, 0.12371650179072174),
+    (0.10066274400589001, -0.12366299122892181),
+    (0.10108375104279156, 0.12462417481695455),
 )
 FIG3A_T_SSP_S = (
     0.6,
-    0.6000284403787388,
-    0.599990531051548,
-    0.5999654969650561,
-    0.5925447879220885,  # the pushed step, shortened
-    0.599823966632017,
-    0.599970993092515,
-    0.5998897435114338,
-    0.5999052604175177,
-    0.5998965356926648,
-    0.5998948311412663,
-    0.5998996589191607,
-    0.5999112797673782,
+    0.6000277314511347,
+    0.5999857677657788,
+    0.5999661701758516,
+    0.5925423365075528,  # the pushed step, shortened
+    0.5998186095427869,
+    0.5999664364666873,
+    0.5998841656192745,
+    0.599898151776242,
+    0.5998970897926498,
+    0.5998968452139527,
+    0.5998950938087059,
+    0.5999075722798146,
     0.6,
 )
 
@@ -242,7 +246,7 @@ def test_the_default_push_leaves_fig3a_as_pinned(tmp_path):
     assert np.abs(landed - np.array(FIG3A_LANDINGS_XY)).max() < 1e-6
     t_ssp = np.array([s["t_ssp_s"] for s in steps])
     assert np.abs(t_ssp - np.array(FIG3A_T_SSP_S)).max() < 1e-6
-    assert result["max_cp_error_m"] == pytest.approx(0.09205423912050817, abs=1e-6)
+    assert result["max_cp_error_m"] == pytest.approx(0.09204893124036834, abs=1e-6)
     assert result["push"]["body"] == "pelvis" and result["push"]["profile"] == "constant"
     assert result["push"]["point_m"] == [0.0, 0.0, 0.0]
     assert result["push"]["impulse_ns"] == pytest.approx(45.0)
