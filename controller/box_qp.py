@@ -107,8 +107,9 @@ def box_qp_solve(
     """Solve min 1/2 z^T h z + g^T z, lb <= z <= ub (h (n, n) symmetric positive definite).
 
     ``state`` (n,) int8: the active-set guess on entry (FREE / LOWER / UPPER), the optimal
-    active set on return. ``z`` (n,): the solution on return. lb <= ub is the caller's to
-    check (a NaN anywhere never converges: MAX_ITER).
+    active set on return; a guess on an infinite bound is taken as free. ``z`` (n,): the
+    solution on return. lb <= ub is the caller's to check; +-inf bounds mean no bound; a NaN
+    anywhere never converges (MAX_ITER).
 
     ``fac`` (n, n) and ``fac_state`` (n + 1,) int8 keep one factorisation of ``h`` between
     calls: fac holds the Cholesky factor of h's free block for the free set in fac_state[:n],
@@ -118,9 +119,13 @@ def box_qp_solve(
     Returns (status, iterations): SOLVED, MAX_ITER or NOT_POSITIVE_DEFINITE."""
     n = h.shape[0]
     free = np.empty(n, dtype=np.int64)
-    for i in range(n):  # a zero-width box fixes its variable
-        if lb[i] == ub[i]:
+    for i in range(n):
+        if lb[i] == ub[i]:  # a zero-width box fixes its variable
             state[i] = LOWER
+        elif (state[i] == LOWER and not lb[i] > -math.inf) or (
+            state[i] == UPPER and not ub[i] < math.inf
+        ):  # a guess on an infinite (or NaN) bound: no value to hold it at
+            state[i] = FREE
     for it in range(max_iter):
         m = 0
         same = fac_state[n] == 1
@@ -183,6 +188,8 @@ def box_qp_solve(
                 if (s == UPPER and lam < 0.0) or (s == LOWER and lam > 0.0):
                     state[i] = FREE
                     changed = True
+                elif not (lam == lam):  # NaN: no sign to keep it by
+                    return MAX_ITER, it + 1
         if not changed:
             return SOLVED, it + 1
     return MAX_ITER, max_iter

@@ -47,6 +47,8 @@ def check_solver_settings(solver: str, active_set_max_iter: int) -> None:
     """ValueError naming the value and what is allowed."""
     if solver not in MPC_SOLVERS:
         raise ValueError(f"solver={solver!r} is unknown; valid solvers: {', '.join(MPC_SOLVERS)}")
+    if isinstance(active_set_max_iter, bool) or not isinstance(active_set_max_iter, int):
+        raise ValueError(f"active_set_max_iter={active_set_max_iter!r} must be an int in [1, 1000]")
     if not 1 <= active_set_max_iter <= 1000:
         raise ValueError(f"active_set_max_iter={active_set_max_iter} must be in [1, 1000]")
 
@@ -369,7 +371,11 @@ class DenseBoxMpc:
         self.config = config
         self._phi, self._gamma = phi, gamma
         self._solver: piqp.DenseSolver | None = None
-        self._piqp_hess: FloatArray | None = None  # the Hessian piqp's workspace holds
+        # S_f changes counted; piqp's workspace was last sent H at the count it keeps. H is
+        # re-sent after every change, as before the active set (a re-sent H, even the same
+        # one, is part of piqp's bits: `solver="piqp"` gives the old results bit for bit).
+        self._hess_version = 0
+        self._piqp_version = -1
         self._s_f: FloatArray | None = None
         self._hess_f: FloatArray | None = None
         self._last: MpcSolution | None = None
@@ -382,6 +388,8 @@ class DenseBoxMpc:
         # fac / fac_state), oldest out first; the current pattern's in _fac.
         self._factors: dict[bytes, tuple[FloatArray, np.ndarray]] = {}
         self._fac: tuple[FloatArray, np.ndarray] | None = None
+        # The active set's iterations on x and y in the last solve (0: not run, or piqp).
+        self.last_iterations = (0, 0)
 
     def _hessian(self, s_f: FloatArray) -> FloatArray:
         raise NotImplementedError
@@ -505,6 +513,7 @@ class DenseBoxMpc:
             self._hess_f = np.asfortranarray(self._hessian(sel))
             self._s_f = sel.copy()
             self._fac = None
+            self._hess_version += 1
         assert self._hess_f is not None
         grad = self._gradient(sel, xi0, xi_ref, prev)
         z_lb_f = np.asfortranarray(z_lb)  # columns contiguous (`solve` built them so)
@@ -520,10 +529,10 @@ class DenseBoxMpc:
                 g, zl, zu = grad_f[:, axis], z_lb_f[:, axis], z_ub_f[:, axis]
                 if self._solver is None:
                     self._solver = self._new_solver(self._hess_f, g, zl, zu)
-                    self._piqp_hess = self._hess_f
-                elif self._piqp_hess is not self._hess_f:
+                    self._piqp_version = self._hess_version
+                elif self._piqp_version != self._hess_version:
                     self._solver.update(P=self._hess_f, c=g, x_l=zl, x_u=zu)
-                    self._piqp_hess = self._hess_f
+                    self._piqp_version = self._hess_version
                 else:
                     self._solver.update(c=g, x_l=zl, x_u=zu)
                 statuses.append(self._solver.solve())
@@ -556,9 +565,11 @@ class DenseBoxMpc:
         if self._fac is None:
             self._fac = self._factor_slot()
         fac, fac_state = self._fac
+        iterations = [0, 0]
+        self.last_iterations = (0, 0)
         for axis in range(2):
             guess = box_qp.shifted_guess(self._active[axis], n_samples)
-            status, _ = box_qp.box_qp_solve_compiled(
+            status, iterations[axis] = box_qp.box_qp_solve_compiled(
                 hess_c,
                 grad_f[:, axis],
                 z_lb_f[:, axis],
@@ -576,13 +587,15 @@ class DenseBoxMpc:
                 return ""
             self._active[axis] = guess
             z[:, axis] = z_axis
+        self.last_iterations = (iterations[0], iterations[1])
         return box_qp.STATUS_NAMES[box_qp.SOLVED]
 
     def _factor_slot(self) -> tuple[FloatArray, np.ndarray]:
         """The factorisation kept for the current S_f pattern (a new, invalid one for a
         pattern not seen among the last HESSIAN_CACHE_SIZE)."""
         assert self._s_f is not None
-        key = self._s_f.tobytes()
+        # Without footstep variables H does not depend on S_f: one slot.
+        key = self._s_f.tobytes() if self.config.use_footstep_variables else b""
         slot = self._factors.get(key)
         if slot is None:
             n = self.config.n_vars
@@ -637,7 +650,9 @@ class CpMpc(DenseBoxMpc):
         when this S_f was seen: it depends on S_f alone, and the horizon's S_f changes on
         most solves while walking (256 of 300) but cycles through few patterns. A rebuild
         cost ~25 µs of cold numpy plus its Fortran copy."""
-        key = s_f.tobytes()  # float64 (N, 2): `solve` checked the shape and dtype
+        # float64 (N, 2): `solve` checked the shape and dtype. Without footstep variables H
+        # is the same for every S_f: one entry.
+        key = s_f.tobytes() if self.cp_config.use_footstep_variables else b""
         hess = self._hess_by_s_f.get(key)
         if hess is None:
             hess = np.asfortranarray(cp_mpc_hessian(self.cp_config, self.model, s_f))

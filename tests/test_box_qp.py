@@ -104,7 +104,7 @@ def test_the_compiled_kernel_equals_its_python_reference():
         ref = _solve(h, g, lb, ub, guess, kernel=box_qp_solve)
         out = _solve(h, g, lb, ub, guess)
         assert ref[:2] == out[:2]
-        np.testing.assert_allclose(out[2], ref[2], rtol=1e-13, atol=1e-15)
+        assert out[2].tobytes() == ref[2].tobytes()  # the same IEEE operations in order
         np.testing.assert_array_equal(out[3], ref[3])
 
 
@@ -129,7 +129,9 @@ def test_a_changed_hessian_needs_an_invalidated_factor():
     wide = np.full(10, 1e9)
     _solve(h, g, -wide, wide, fac=fac)
     h2 = h + np.eye(10)
-    fac[1][10] = 0  # what DenseBoxMpc does when S_f (and so H) changes
+    # A caller that changes h must clear the flag (DenseBoxMpc instead keeps one factor slot
+    # per S_f pattern, and H is a function of S_f; tested below).
+    fac[1][10] = 0
     _, _, z, _ = _solve(h2, g, -wide, wide, fac=fac)
     np.testing.assert_allclose(h2 @ z, -g, atol=1e-9)
 
@@ -147,6 +149,20 @@ def test_zero_width_boxes_fix_their_variable_and_failures_are_reported():
     nan_g = g.copy()
     nan_g[0] = np.nan
     assert _solve(h, nan_g, lb, ub)[0] == MAX_ITER
+
+
+def test_infinite_bounds_are_no_bounds_even_where_the_guess_holds_a_variable_on_them():
+    h = np.array([[2.0, 1.0], [1.0, 2.0]])
+    g = np.array([1.0, -1.0])
+    inf = np.full(2, np.inf)
+    for guess in ([LOWER, FREE], [UPPER, LOWER], [LOWER, UPPER]):
+        status, _, z, state = _solve(h, g, -inf, inf, np.array(guess, dtype=np.int8))
+        assert status == SOLVED and np.all(state == FREE)
+        np.testing.assert_allclose(h @ z, -g, atol=1e-14)
+    lb = np.array([-np.inf, 0.0])  # one finite bound, active at the optimum
+    status, _, z, state = _solve(h, g, lb, inf, np.array([LOWER, LOWER], dtype=np.int8))
+    assert status == SOLVED
+    _assert_kkt(h, g, lb, inf, z, state)
 
 
 def test_shifted_guess_moves_the_horizon_one_sample_and_keeps_the_footstep_variables():
@@ -198,6 +214,57 @@ def test_the_zmp_mpc_on_the_active_set_matches_it_on_piqp():
         a, b = solve_walk(exact, w, xi0), solve_walk(ref, w, xi0)
         assert a.found and b.found and a.status == "ACTIVE_SET_SOLVED"
         np.testing.assert_allclose(a.zmp_xy[0], b.zmp_xy[0], atol=1e-4)
+
+
+def _assert_mpc_kkt(mpc, w, xi0, sol):
+    """The MPC's answer is the optimum of its own QP (rebuilt from scratch for this S_f):
+    free variables at zero gradient, active ones with the multiplier's sign."""
+    h = mpc._hessian(w.s_f)
+    g = mpc._gradient(w.s_f, xi0, w.xi_ref, w.zmp_ref[0])
+    n = mpc.config.n_samples
+    for axis in range(2):
+        df = sol.df_xy[:, axis]
+        z = np.concatenate([sol.zmp_xy[:, axis] - w.s_f @ df, df])
+        lb = np.concatenate([w.lb[:, axis], w.df_lb[:, axis]])
+        ub = np.concatenate([w.ub[:, axis], w.df_ub[:, axis]])
+        lam = -(h @ z + g[:, axis])
+        on_lb, on_ub = z <= lb + 1e-12, z >= ub - 1e-12
+        free = ~(on_lb | on_ub)
+        scale = np.abs(g[:, axis]).max() + 1.0
+        assert np.abs(lam[free]).max(initial=0.0) <= 1e-7 * scale, (axis, n)
+        assert np.all(lam[on_ub & ~on_lb] >= -1e-7 * scale)
+        assert np.all(lam[on_lb & ~on_ub] <= 1e-7 * scale)
+
+
+@pytest.mark.parametrize("mpc_class", [CpMpc, ZmpMpc])
+def test_each_s_f_pattern_keeps_its_own_factor(mpc_class):
+    """One MPC alternating between two horizons (two S_f patterns, both axes with a CP
+    error) solves each as a fresh MPC does, and each answer is its own QP's optimum: a
+    factor kept for the wrong pattern costs iterations (measured: with one shared slot 5-9
+    instead of 1, its first z far out of the box) or, were that z inside, a wrong answer."""
+    kept = mpc_class()
+    rng = np.random.default_rng(9)
+    # Boxes 1 m wider: every variable free at the optimum, so a wrong factor's z would be
+    # inside its bounds and nothing but the gradient could tell (the solver does not check
+    # a free gradient: it trusts its factor).
+    walks = [
+        w._replace(lb=w.lb - 1.0, ub=w.ub + 1.0, df_lb=w.df_lb - 1.0, df_ub=w.df_ub + 1.0)
+        for w in (walking_instance(4.3), walking_instance(4.9))
+    ]
+    assert not np.array_equal(walks[0].s_f, walks[1].s_f)
+    for i in range(8):
+        w = walks[i % 2]
+        xi0 = w.xi_ref[0] + rng.normal(0.0, 0.01, 2)
+        a = solve_walk(kept, w, xi0)
+        b = solve_walk(mpc_class(), w, xi0)
+        assert a.found and a.status == "ACTIVE_SET_SOLVED"
+        np.testing.assert_allclose(a.zmp_xy, b.zmp_xy, rtol=0.0, atol=1e-12)
+        np.testing.assert_allclose(a.df_xy, b.df_xy, rtol=0.0, atol=1e-12)
+        _assert_mpc_kkt(kept, w, xi0, a)
+        # all free and guessed so: one iteration on the pattern's kept factor (a stale one
+        # gives a z out of its box and several more)
+        assert kept.last_iterations == (1, 1)
+    assert len(kept._factors) == 2
 
 
 def test_an_active_set_that_does_not_converge_falls_back_to_piqp():

@@ -253,6 +253,65 @@ def test_the_default_push_leaves_fig3a_as_pinned(tmp_path):
     assert result["push"]["delta_v_mps"] == pytest.approx(45.0 / robot_mass_kg())
 
 
+# The same run on piqp alone (`--set cp_mpc.solver=piqp`): the numbers pinned above until
+# 2026-12-22, when the active set became the MPCs' solver. Pinned so "piqp gives the old
+# results" stays true.
+FIG3A_PIQP_LANDINGS_XY = (
+    (0.10143725727816545, -0.11459091650613572),
+    (0.10089692536647821, 0.12356257160510566),
+    (0.1005738040300644, -0.1233638575680653),
+    (0.10060192776985977, 0.12326255880601457),
+    (0.04865263313510018, -0.12554461271814618),  # step 4: the pushed one, 5 cm back
+    (0.09800383089535859, 0.12408009988680348),
+    (0.10302567286954095, -0.12283720833167044),
+    (0.10084433985455286, 0.1236306633984502),
+    (0.10050179014071574, -0.12365117467017436),
+    (0.10064755840728243, 0.12367565719877296),
+    (0.10068487615429068, -0.12366685171509564),
+    (0.10068010394481934, 0.123661142366771),
+    (0.10065604181876547, -0.12361147159683508),
+    (0.10111329886524348, 0.12462242908506313),
+)
+FIG3A_PIQP_T_SSP_S = (
+    0.6,
+    0.6000284403787388,
+    0.599990531051548,
+    0.5999654969650561,
+    0.5925447879220885,  # the pushed step, shortened
+    0.599823966632017,
+    0.599970993092515,
+    0.5998897435114338,
+    0.5999052604175177,
+    0.5998965356926648,
+    0.5998948311412663,
+    0.5998996589191607,
+    0.5999112797673782,
+    0.6,
+)
+
+
+@pytest.mark.slow
+def test_fig3a_on_piqp_alone_gives_the_numbers_of_before_the_active_set(tmp_path):
+    out = tmp_path / "fig3a_piqp.json"
+    subprocess.run(
+        [sys.executable, "-m", "app.cli", "run", "--scenario", "paper-fig3a", "--json", str(out)]
+        + ["--set", "cp_mpc.solver=piqp"],
+        cwd=ROOT,
+        check=True,
+        capture_output=True,
+    )
+    result = json.loads(out.read_text())
+    assert result["overrides"] == {"cp_mpc.solver": "piqp"}
+    assert result["survived"] and result["mpc_failures"] == 0
+    landed = np.array([s["landed_xy"] for s in result["steps"]])
+    assert np.abs(landed - np.array(FIG3A_PIQP_LANDINGS_XY)).max() < 1e-6
+    t_ssp = np.array([s["t_ssp_s"] for s in result["steps"]])
+    assert np.abs(t_ssp - np.array(FIG3A_PIQP_T_SSP_S)).max() < 1e-6
+    assert result["max_cp_error_m"] == pytest.approx(0.09205423912050817, abs=1e-6)
+    # and the two solvers' runs differ, by less than the tolerance the active set is held to
+    assert 1e-7 < np.abs(landed - np.array(FIG3A_LANDINGS_XY)).max() < 1e-3
+
+
 def test_the_rrd_events_name_the_body_point_and_profile(tmp_path):
     """`pushlab run --rrd`: the push_start / push_end events carry the push's body, point,
     profile, impulse and Δv; the arrow is logged while it acts."""
