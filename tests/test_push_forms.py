@@ -237,6 +237,8 @@ def test_the_default_push_leaves_fig3a_as_pinned(tmp_path):
     )
     result = json.loads(out.read_text())
     assert result["survived"] and result["mpc_failures"] == 0
+    # 16.6 s at 50 Hz, every solve the active set's own (no hand-over to piqp)
+    assert result["mpc_solve_statuses"] == {"ACTIVE_SET_SOLVED": 830}
     assert result["stepping_failures"] == 0
     assert result["limits_bound_s"] == {"step_x": 0.174, "step_y": 0.106, "zmp_x": 0.28}
     assert result["limits_bound_pushed_step_s"] == {"step_x": 0.174, "zmp_x": 0.264}
@@ -303,6 +305,7 @@ def test_fig3a_on_piqp_alone_gives_the_numbers_of_before_the_active_set(tmp_path
     result = json.loads(out.read_text())
     assert result["overrides"] == {"cp_mpc.solver": "piqp"}
     assert result["survived"] and result["mpc_failures"] == 0
+    assert result["mpc_solve_statuses"] == {"PIQP_SOLVED": 830}
     landed = np.array([s["landed_xy"] for s in result["steps"]])
     assert np.abs(landed - np.array(FIG3A_PIQP_LANDINGS_XY)).max() < 1e-6
     t_ssp = np.array([s["t_ssp_s"] for s in result["steps"]])

@@ -61,6 +61,10 @@ class EpisodeResult:
     mpc_failures: int
     # MPC failures by the solver's status (or the fallback's reason), e.g. {"PIQP_MAX_ITER": 1}
     mpc_failure_statuses: dict[str, int]
+    # Every MPC solve by the solver that answered it: {"ACTIVE_SET_SOLVED": n} when the
+    # active set solved them all; "PIQP_SOLVED" counts its hand-overs to piqp (README, "The
+    # MPC's solver"); failures appear under their status as above.
+    mpc_solve_statuses: dict[str, int]
     stepping_failures: int
     # Sim time [s] from the first push on that each limit bound the MPC's or the stepping QP's
     # solution (controller/walking/limits.py names them), e.g. {"zmp_x": 0.12, "step_x": 0.3}
@@ -180,6 +184,7 @@ class EpisodeRun:
         self.max_cp_err_m = 0.0
         self.mpc_failures = 0
         self.mpc_failure_statuses: dict[str, int] = {}
+        self.mpc_solve_statuses: dict[str, int] = {}
         self._yaw_last = session.sim.pelvis_yaw_rad()
         self.turned_rad = 0.0
         self.stepping_failures = 0
@@ -242,6 +247,8 @@ class EpisodeRun:
                 self.max_cp_err_m = max(self.max_cp_err_m, err)
                 if i % mpc_every == 0:
                     self.mpc_times_s.append(tel.mpc_solve_time_s)
+                    ss = self.mpc_solve_statuses
+                    ss[tel.mpc_status] = ss.get(tel.mpc_status, 0) + 1
                     if not tel.mpc_found:
                         self.mpc_failures += 1
                         st = self.mpc_failure_statuses
@@ -394,6 +401,7 @@ class EpisodeRun:
             steps=session.steps_report(),
             mpc_failures=self.mpc_failures,
             mpc_failure_statuses=dict(self.mpc_failure_statuses),
+            mpc_solve_statuses=dict(self.mpc_solve_statuses),
             stepping_failures=self.stepping_failures,
             limits_bound_s={k: round(v, 6) for k, v in sorted(self.limits_bound_s.items())},
             limits_bound_pushed_step_s={
