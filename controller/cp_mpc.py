@@ -357,8 +357,9 @@ class DenseBoxMpc:
     sample (the horizon moves one sample per solve): on the QPs of pushed walks (9 436 solves
     of three methods, some falling) it needs 1 iteration at the median and p90, 3 at p99, 18
     at most, and its cost is never above piqp's optimum (piqp stops at its tolerance: its ΔF
-    is ~1 mm off, its p[0] ~1e-6 m). When it does not converge in ``active_set_max_iter``
-    iterations, piqp solves that call.
+    up to 4.4 mm off, p99 1 mm; its p[0] up to 6e-5 m, p99 6e-7 m). When it does not
+    converge in ``active_set_max_iter`` iterations, piqp solves that call (2 of 14 820 solves
+    in 36 walks pushed with 400 N, measured).
 
     piqp (``solver="piqp"``, or the fallback): one native workspace for both axes, as x and
     y share the Hessian (only the gradient and the bounds change between the axes); H is

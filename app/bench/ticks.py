@@ -81,6 +81,7 @@ def bench_walking(seconds: float, wholebody_hz: float) -> dict[str, np.ndarray]:
     tick = np.empty(n)
     phys = np.empty(n)
     mpc: list[float] = []
+    mpc_status: list[str] = []  # which solver answered each MPC solve
     stepping: list[float] = []
     last = None
     clock, cpu_clock, mj_step = time.perf_counter, time.thread_time, mujoco.mj_step
@@ -107,12 +108,14 @@ def bench_walking(seconds: float, wholebody_hz: float) -> dict[str, np.ndarray]:
         last = tel
         if (session.ticks - 1) % mpc_every == 0:
             mpc.append(tel.mpc_solve_time_s)
+            mpc_status.append(tel.mpc_status)
         if tel.f_opt_xy is not None:
             stepping.append(tel.stepping_solve_time_s)
     return {
         "tick": tick,
         "physics": phys,
         "mpc": np.array(mpc),
+        "mpc_status": np.array(mpc_status),
         "stepping": np.array(stepping),
         "cpu_tick": np.array(cpu_tick / n),
         "cpu_physics": np.array(cpu_phys / n),
@@ -211,6 +214,11 @@ def _stage_lines(label: str, stages: dict[str, float], whole: float, physics: fl
     return lines
 
 
+def _status_counts(statuses: np.ndarray) -> str:
+    names, counts = np.unique(statuses, return_counts=True)
+    return ", ".join(f"{name} {count}" for name, count in zip(names, counts, strict=True))
+
+
 def _walking_lines(label: str, run: dict[str, np.ndarray], physics: np.ndarray) -> list[str]:
     p50_walk, p99_walk = _percentiles_us(run["tick"])
     p50_mpc, p99_mpc = _percentiles_us(run["mpc"])
@@ -221,6 +229,7 @@ def _walking_lines(label: str, run: dict[str, np.ndarray], physics: np.ndarray) 
         f"walking, proposed, {label}:",
         f"{'  control tick, full loop':<34}{p50_walk:>10.1f}{p99_walk:>10.1f}",
         f"{'  CP-MPC solve (50 Hz, both axes)':<34}{p50_mpc:>10.1f}{p99_mpc:>10.1f}",
+        "  CP-MPC solves by the solver that answered: " + _status_counts(run["mpc_status"]),
         f"{'  stepping QP solve':<34}{p50_step:>10.1f}{p99_step:>10.1f}",
         f"{'  bare mj_step after each tick':<34}{p50_phys:>10.1f}{p99_phys:>10.1f}",
         f"  ratio full loop / physics step per tick (mean): "
