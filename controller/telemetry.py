@@ -3,8 +3,32 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
+
+
+class TickSummary(NamedTuple):
+    """What the loops read on every whole-body tick (`WalkingController.summary`): a new one
+    each whole-body tick, the same object on the servo's held ticks in between. The full
+    `Telemetry` is built only when someone reads it (the recorder at 200 Hz, the lab's plots
+    at 100 Hz, its snapshot at 30 Hz): at 2 kHz building it every tick cost ~4 % of the loop.
+
+    cp_error_m: |CP - CP reference| [m]; limits: the bounds the MPC's and the stepping QP's
+    solutions sit on (controller/walking/limits.py); stepping_ran: the stepping QP ran this
+    tick (the telemetry's f_opt_xy is not None); the rest as in `Telemetry`.
+    """
+
+    time_s: float
+    phase: str
+    cp_error_m: float
+    limits: tuple[str, ...]
+    mpc_found: bool
+    mpc_status: str
+    mpc_solve_time_s: float
+    stepping_ran: bool
+    stepping_found: bool
+    stepping_solve_time_s: float
 
 
 @dataclass(slots=True)  # made every whole-body tick: slots make that ~0.3 µs cheaper

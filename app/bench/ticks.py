@@ -101,16 +101,16 @@ def bench_walking(seconds: float, wholebody_hz: float) -> dict[str, np.ndarray]:
         tick[i], phys[i] = t1 - t0, t2 - t1
         cpu_tick += c1 - c0
         cpu_phys += c2 - c1
-        tel = session.telemetry
-        assert tel is not None
-        if tel is last:  # a joint-servo tick between whole-body ticks
+        summary = session.tick_summary
+        assert summary is not None
+        if summary is last:  # a joint-servo tick between whole-body ticks
             continue
-        last = tel
+        last = summary
         if (session.ticks - 1) % mpc_every == 0:
-            mpc.append(tel.mpc_solve_time_s)
-            mpc_status.append(tel.mpc_status)
-        if tel.f_opt_xy is not None:
-            stepping.append(tel.stepping_solve_time_s)
+            mpc.append(summary.mpc_solve_time_s)
+            mpc_status.append(summary.mpc_status)
+        if summary.stepping_ran:
+            stepping.append(summary.stepping_solve_time_s)
     return {
         "tick": tick,
         "physics": phys,

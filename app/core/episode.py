@@ -99,7 +99,8 @@ def _record(recorder: Any, session: Session, tick: int, tick_wall_s: float) -> N
     """Telemetry every tick (the recorder decimates); pushes at 200 Hz and as events."""
     sim = session.sim
     t = sim.time_s
-    recorder.log_tick(session.telemetry, tick_wall_s)
+    # The telemetry is built when read: only for the ticks the recorder keeps.
+    recorder.log_tick(session.telemetry if recorder.samples_next_tick else None, tick_wall_s)
     for push in sim.pushes:
         if push.start_s <= t < push.start_s + sim.dt_s:
             recorder.log_event(t, "push_start", push.describe())
@@ -199,7 +200,7 @@ class EpisodeRun:
         self.tick_s: list[float] = []
         # The controller refreshes its telemetry on whole-body ticks only (500 Hz by default);
         # the joint-servo ticks in between hand back the same object, counted once.
-        self._last_tel: object | None = None
+        self._last_summary: object | None = None
         self.wall_s = 0.0
 
     @property
@@ -236,29 +237,28 @@ class EpisodeRun:
             tick_wall_s = time.perf_counter() - t0
             self.tick_s.append(tick_wall_s)
             self.ticks_run = i + 1
-            tel = session.telemetry
+            summary = session.tick_summary
             if recorder is not None:
                 _record(recorder, session, i, tick_wall_s)
                 if (i + 1) % BUDGET_EVERY_TICKS == 0:
                     self.log_budget(wall0)
-            if tel is not None and tel is not self._last_tel:
-                self._last_tel = tel
-                err = float(np.linalg.norm(tel.cp_xy - tel.cp_ref_xy))
-                self.max_cp_err_m = max(self.max_cp_err_m, err)
+            if summary is not None and summary is not self._last_summary:
+                self._last_summary = summary
+                self.max_cp_err_m = max(self.max_cp_err_m, summary.cp_error_m)
                 if i % mpc_every == 0:
-                    self.mpc_times_s.append(tel.mpc_solve_time_s)
+                    self.mpc_times_s.append(summary.mpc_solve_time_s)
                     ss = self.mpc_solve_statuses
-                    ss[tel.mpc_status] = ss.get(tel.mpc_status, 0) + 1
-                    if not tel.mpc_found:
+                    ss[summary.mpc_status] = ss.get(summary.mpc_status, 0) + 1
+                    if not summary.mpc_found:
                         self.mpc_failures += 1
                         st = self.mpc_failure_statuses
-                        st[tel.mpc_status] = st.get(tel.mpc_status, 0) + 1
+                        st[summary.mpc_status] = st.get(summary.mpc_status, 0) + 1
                     yaw = sim.pelvis_yaw_rad()  # unwrapped at 50 Hz: < π between samples
                     self.turned_rad += wrap_angle(yaw - self._yaw_last)
                     self._yaw_last = yaw
-                if tel.f_opt_xy is not None:
-                    self.step_times_s.append(tel.stepping_solve_time_s)
-                    self.stepping_failures += not tel.stepping_found
+                if summary.stepping_ran:
+                    self.step_times_s.append(summary.stepping_solve_time_s)
+                    self.stepping_failures += not summary.stepping_found
             if self.push_start_s is not None and sim.time_s >= self.push_start_s:
                 if self.pelvis_at_push is None:
                     self.pelvis_at_push = sim.pelvis_position()
@@ -268,10 +268,10 @@ class EpisodeRun:
                     disp = float((sim.pelvis_position() - self.pelvis_at_push) @ push_dir)
                     self.peak_m = max(self.peak_m, disp)
                 # (nothing to count once the pushed step has landed and no limit binds)
-                if tel is not None and (tel.limits or self._pushed_step != "closed"):
-                    self._log_limits(tel.limits, tel.phase, sim.dt_s)
-            if tel is not None:
-                self._phase_last = tel.phase
+                if summary is not None and (summary.limits or self._pushed_step != "closed"):
+                    self._log_limits(summary.limits, summary.phase, sim.dt_s)
+            if summary is not None:
+                self._phase_last = summary.phase
             if sim.fallen:
                 if recorder is not None:
                     recorder.log_event(sim.time_s, "fall", sim.fall_reason or "fell")

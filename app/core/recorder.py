@@ -481,6 +481,13 @@ class EpisodeRecorder:
             self._safe(attach)
 
     # -- the hot path ------------------------------------------------------------------------
+    @property
+    def samples_next_tick(self) -> bool:
+        """True when the next `log_tick` keeps its telemetry (the others only count the
+        tick's wall time): a caller whose telemetry costs something to make passes None on
+        the other ticks."""
+        return self._countdown <= 1
+
     def log_tick(self, tel: Telemetry | None, tick_wall_s: float = math.nan) -> None:
         """Call every control tick (`tick_wall_s`: its wall time, physics + controller).
         Buffers every `decimation`-th; never raises."""

@@ -22,7 +22,7 @@ from controller.footsteps import StepSchedule, VelocityPlanner, plan_in_place
 from controller.methods import method_spec
 from controller.robot import Robot
 from controller.standing import StandingController
-from controller.telemetry import Telemetry
+from controller.telemetry import Telemetry, TickSummary
 from controller.walking import WalkingConfig, WalkingController
 
 SCENARIOS = ("stand", "walk-in-place", "paper-fig3a", "paper-fig4a", "walk")
@@ -168,7 +168,14 @@ class Session:
 
     @property
     def telemetry(self) -> Telemetry | None:
+        """The walker's last whole-body tick, built when read (None while standing)."""
         return self.walker.telemetry if self.walker is not None else None
+
+    @property
+    def tick_summary(self) -> TickSummary | None:
+        """The walker's last whole-body tick in brief (what a loop reads on every tick: a new
+        object each whole-body tick); None while standing."""
+        return self.walker.summary if self.walker is not None else None
 
     def add_push(self, push: Push) -> None:
         self.sim.add_push(push)

@@ -74,7 +74,7 @@ from app.lab.whatif import GHOST_LINGER_S, GhostRun, WhatIfPool
 from app.lab.whatif_worker import state_sha
 from controller.capture_region import region_of_telemetry, step_box_corners_xy
 from controller.methods import method_names
-from controller.telemetry import Telemetry
+from controller.telemetry import Telemetry, TickSummary
 
 log = logging.getLogger(__name__)
 
@@ -173,7 +173,7 @@ class Lab:
         self._ghost_jobs: list[dict[str, Any]] = []
         self._tick_sent_wall_s = 0.0
         self._next_budget_wall_s = 0.0
-        self._budget_tel: Telemetry | None = None
+        self._budget_summary: TickSummary | None = None
         self._budget_info: dict[str, Any] | None = None
         self._budget_info_wall_s = -math.inf
         # /api/state's lag and tick percentiles, refreshed with the budget (2 Hz): at the
@@ -350,13 +350,13 @@ class Lab:
         stats = self._stats
         stats.tick_s.append(t1 - t0)
         stats.sim_total_s += session.sim.dt_s
-        tel = session.telemetry
-        if tel is not None and tel is not self._budget_tel:
-            self._budget_tel = tel  # refreshed on whole-body ticks only: count each once
+        summary = session.tick_summary
+        if summary is not None and summary is not self._budget_summary:
+            self._budget_summary = summary  # a new one on whole-body ticks only: count each once
             if (session.ticks - 1) % session.mpc_every_ticks == 0:
-                stats.mpc_s.append(tel.mpc_solve_time_s)
-            if tel.f_opt_xy is not None:
-                stats.stepping_s.append(tel.stepping_solve_time_s)
+                stats.mpc_s.append(summary.mpc_solve_time_s)
+            if summary.stepping_ran:
+                stats.stepping_s.append(summary.stepping_solve_time_s)
         if (
             rec is not None
             and rec.first_force_wall_s is None
@@ -365,9 +365,13 @@ class Lab:
             rec.first_force_wall_s = t1
         recorder = self._recording.recorder
         if recorder is not None:
-            recorder.log_tick(tel, t1 - t0)  # decimates by itself; never raises
-        if session.ticks % self.config.ring_every_ticks == 0 and tel is not None:
-            self._sample(tel)
+            # decimates by itself, never raises; the telemetry is built only for its samples
+            tel = session.telemetry if recorder.samples_next_tick else None
+            recorder.log_tick(tel, t1 - t0)
+        if session.ticks % self.config.ring_every_ticks == 0:
+            tel = session.telemetry
+            if tel is not None:
+                self._sample(tel)
         if session.sim.fallen and self._fall_wall_s is None:
             self._fall_wall_s = t1
             text = f"fell at t={session.sim.fell_at_s:.3f} s: {session.sim.fall_reason}"

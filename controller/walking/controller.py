@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import dataclasses
+import math
+from typing import Any
 
 import numpy as np
 
@@ -12,7 +14,7 @@ from controller.lipm import natural_frequency
 from controller.methods import BalanceMpc, MethodSpec, method_spec
 from controller.robot import Robot
 from controller.stepping import SteppingQp
-from controller.telemetry import Telemetry
+from controller.telemetry import Telemetry, TickSummary
 from controller.types import Command, Measurement
 from controller.walking.balance import Balance
 from controller.walking.config import WalkingConfig
@@ -74,7 +76,12 @@ class WalkingController:
         self.contact = ContactFeedforward(robot, cfg, self.omega)
         self.servo = Servo(robot.joint_names)
         self.ticks = 0  # control ticks run
-        self.telemetry = Telemetry.empty()
+        # The last whole-body tick, in two forms: `summary` made every whole-body tick (the
+        # loops read it on each), `telemetry` built from the stages' outputs (`_tel_parts`,
+        # kept as they were: NamedTuples and arrays no stage edits in place) when first read.
+        self.summary: TickSummary | None = None
+        self._telemetry: Telemetry | None = Telemetry.empty()
+        self._tel_parts: tuple[Any, ...] = ()
 
     # -- what others read ----------------------------------------------------------------------
     @property
@@ -99,6 +106,88 @@ class WalkingController:
     def planner(self) -> VelocityPlanner | None:
         """The velocity planner (read only: command it through this controller)."""
         return self._planner
+
+    @property
+    def telemetry(self) -> Telemetry:
+        """The last whole-body tick's record (`Telemetry.empty()` before the first), built on
+        first read and then the same object until the next whole-body tick."""
+        tel = self._telemetry
+        if tel is None:
+            tel = self._telemetry = self._build_telemetry(*self._tel_parts)
+        return tel
+
+    def _build_telemetry(
+        self,
+        t: float,
+        k: int,
+        phase: Any,
+        est: Any,
+        bal: Any,
+        adj: Any,
+        support_yaw_rad: float,
+        limits: tuple[str, ...],
+        support_xy: tuple[float, float] | None,
+        problem: Any,
+    ) -> Telemetry:
+        # The ZMP box lives in the support frame; the telemetry gives its world-axis extent.
+        plan = bal.plan
+        sol = plan.solution
+        hx, hy = plan.zmp_box_world
+        zrx, zry = bal.zmp_ref_x, bal.zmp_ref_y
+        in_ssp = support_xy is not None
+        stepping = self.spec.stepping
+        # The 2-vectors as rows of one array: one numpy call instead of seven, on a flat
+        # tuple (half the cost of a nested one). One pair a line:
+        # fmt: off
+        rows = np.array((
+            bal.cp_ref_x, bal.cp_ref_y,
+            est.com_x, est.com_y,
+            bal.com_ref_x, bal.com_ref_y,
+            bal.zmp_des_x, bal.zmp_des_y,
+            zrx, zry,
+            zrx - hx, zry - hy,
+            zrx + hx, zry + hy,
+        )).reshape(7, 2)
+        # fmt: on
+        return Telemetry(
+            t,
+            k,
+            phase.name,
+            est.cp_xy,
+            rows[0],
+            rows[1],
+            rows[2],
+            rows[3],
+            rows[4],
+            rows[5],
+            rows[6],
+            est.zmp_meas_xy,
+            sol.df_xy,
+            adj.f_des,
+            adj.f_opt,
+            adj.f_fix,
+            adj.t_ssp_opt,
+            adj.dsp_S,
+            adj.dsp_s,
+            bool(sol.found),
+            sol.solve_time_s,
+            adj.step_found,
+            adj.step_time_s,
+            sol.status,
+            support_yaw_rad,
+            limits,
+            support_foot_xy=support_xy,
+            swing_t_s=phase.t_in_phase_s if in_ssp else None,
+            t_ssp_range_s=(
+                None
+                if not in_ssp
+                else (phase.duration_s, phase.duration_s)
+                if stepping is None
+                else (stepping.t_ssp_min_s, stepping.t_ssp_max_s)
+            ),
+            step_box_local=None if problem is None else (problem.f_lb, problem.f_ub),
+            step_box_yaw_rad=0.0 if problem is None else problem.frame.yaw_rad,
+        )
 
     # -- walking commands (applied by the planner's next update, inside a tick) -------------------
     @property
@@ -162,64 +251,34 @@ class WalkingController:
         )
         cmd = self.servo.track(meas, legs.q_ref, legs.qd_ref, tau_ff)
 
-        # The ZMP box lives in the support frame; the telemetry gives its world-axis extent.
-        plan = bal.plan
-        sol = plan.solution
-        hx, hy = plan.zmp_box_world
-        zrx, zry = bal.zmp_ref_x, bal.zmp_ref_y
+        sol = bal.plan.solution
         in_ssp = adj.swing_side is not None and step is not None
-        problem = self.adjuster.last_problem if in_ssp else None
-        stepping = self.spec.stepping
-        # The 2-vectors as rows of one array: one numpy call instead of seven, on a flat
-        # tuple (half the cost of a nested one). One pair a line:
-        # fmt: off
-        rows = np.array((
-            bal.cp_ref_x, bal.cp_ref_y,
-            est.com_x, est.com_y,
-            bal.com_ref_x, bal.com_ref_y,
-            bal.zmp_des_x, bal.zmp_des_y,
-            zrx, zry,
-            zrx - hx, zry - hy,
-            zrx + hx, zry + hy,
-        )).reshape(7, 2)
-        # fmt: on
-        self.telemetry = Telemetry(
+        limits = bal.plan.limits + adj.limits if adj.limits else bal.plan.limits
+        self.summary = TickSummary(
             t,
-            k,
             phase.name,
-            est.cp_xy,
-            rows[0],
-            rows[1],
-            rows[2],
-            rows[3],
-            rows[4],
-            rows[5],
-            rows[6],
-            est.zmp_meas_xy,
-            sol.df_xy,
-            adj.f_des,
-            adj.f_opt,
-            adj.f_fix,
-            adj.t_ssp_opt,
-            adj.dsp_S,
-            adj.dsp_s,
+            math.hypot(est.cp_x - bal.cp_ref_x, est.cp_y - bal.cp_ref_y),
+            limits,
             bool(sol.found),
+            sol.status,
             sol.solve_time_s,
+            adj.f_opt is not None,
             adj.step_found,
             adj.step_time_s,
-            sol.status,
-            frame.yaw_rad,
-            plan.limits + adj.limits if adj.limits else plan.limits,
-            support_foot_xy=step.support_xy if in_ssp and step is not None else None,
-            swing_t_s=phase.t_in_phase_s if in_ssp else None,
-            t_ssp_range_s=(
-                None
-                if not in_ssp
-                else (phase.duration_s, phase.duration_s)
-                if stepping is None
-                else (stepping.t_ssp_min_s, stepping.t_ssp_max_s)
-            ),
-            step_box_local=None if problem is None else (problem.f_lb, problem.f_ub),
-            step_box_yaw_rad=0.0 if problem is None else problem.frame.yaw_rad,
         )
+        # What the telemetry is built from, as this tick left it (the step's support point
+        # and the stepping problem are read now: the schedule and the adjuster move on).
+        self._tel_parts = (
+            t,
+            k,
+            phase,
+            est,
+            bal,
+            adj,
+            frame.yaw_rad,
+            limits,
+            step.support_xy if in_ssp and step is not None else None,
+            self.adjuster.last_problem if in_ssp else None,
+        )
+        self._telemetry = None
         return cmd
