@@ -330,3 +330,29 @@ def test_stepping_closed_form_compiled_is_the_python_bit_for_bit(monkeypatch):
         assert fast.tau == ref.tau or (math.isnan(fast.tau) and math.isnan(ref.tau))
         n_found += fast.found
     assert n_found >= 500  # most instances are feasible: the comparison is not vacuous
+
+
+def test_contact_bits_compiled_is_the_python_on_random_lists_and_the_real_contact_view():
+    """Who touches the floor (app/core/sim.py): the kernel ORs the geoms' bits as its Python
+    reference does, on random contact lists (none, one, many) and on MuJoCo's own strided
+    view of a walking robot's contacts, where it must say both feet."""
+    from app.core.sim import CONTACT_LEFT, CONTACT_RIGHT, Sim, contact_bits, contact_bits_compiled
+
+    rng = np.random.default_rng(7)
+    geom_bit = rng.choice([0, 1, 2, 4], size=60).astype(np.int64)
+    for ncon in (0, 1, 2, 16, 40):
+        pairs = rng.integers(0, 60, size=(ncon, 2)).astype(np.int32)
+        strided = np.zeros((ncon, 5), dtype=np.int32)[:, 1:3]  # MuJoCo's view is strided
+        strided[:] = pairs
+        expected = contact_bits(pairs, geom_bit)
+        assert contact_bits_compiled(pairs, geom_bit) == expected
+        assert contact_bits_compiled(strided, geom_bit) == expected
+    sim = Sim()
+    for _ in range(200):  # standing on both feet, under gravity only for 0.1 s
+        sim.step(np.zeros(sim.model.nu))
+    view = sim.data.contact.geom
+    assert sim.data.ncon > 0 and not view.flags["C_CONTIGUOUS"]
+    bits = contact_bits_compiled(view, sim._geom_bit)
+    assert bits == contact_bits(view, sim._geom_bit)
+    assert bits & CONTACT_LEFT and bits & CONTACT_RIGHT
+    assert sim.foot_contacts() == (True, True)

@@ -10,12 +10,27 @@ import numpy as np
 
 from app.core.pushes import Push
 from controller.assets import SCENE_XML
+from controller.jit import compiled
 from controller.types import Measurement
 
 # A fall: the pelvis origin below this height (it stands at ~0.93 m and walks at ~0.90 m),
 # or anything but a foot touching the floor.
 FALL_PELVIS_HEIGHT_M = 0.55
 CONTACT_LEFT, CONTACT_RIGHT, CONTACT_OTHER = 1, 2, 4
+
+
+def contact_bits(geom_pairs: np.ndarray, geom_bit: np.ndarray) -> int:
+    """The bits (CONTACT_*) of the geoms in the contact list ``geom_pairs`` (ncon, 2) OR-ed
+    together, ``geom_bit`` a bit per geom: the reference of :data:`contact_bits_compiled`."""
+    bits = 0
+    for i in range(geom_pairs.shape[0]):
+        bits |= geom_bit[geom_pairs[i, 0]] | geom_bit[geom_pairs[i, 1]]
+    return bits
+
+
+# Compiled: the Python loop over ~16 contacts cost ~4 µs a tick on its own, ~9 µs inside the
+# walking loop (its lists read cold); the compiled call ~1 µs, most of it MuJoCo's contact view.
+contact_bits_compiled = compiled(contact_bits)
 
 
 @dataclass(frozen=True)
@@ -66,7 +81,7 @@ class Sim:
         self._geom_bit[self.floor_geom] = 0
         for bit, side in ((CONTACT_LEFT, "l"), (CONTACT_RIGHT, "r")):
             self._geom_bit[self.model.geom_bodyid == self.foot_body[side]] = bit
-        self._geom_bits = self._geom_bit.tolist()  # per-contact lookups in plain Python
+        contact_bits_compiled(np.zeros((1, 2), dtype=np.int32), self._geom_bit)  # compile now
         self._contact_bits = 0
         self.pushes: list[Push] = []
         self.fall_reason: str | None = None
@@ -188,15 +203,11 @@ class Sim:
                 self.fell_at_s = self.time_s
 
     def _update_contacts(self) -> None:
+        # (data.contact holds the ncon contacts of this step, no more.)
         data = self.data
-        bits = 0
-        if data.ncon:
-            # A handful of contacts: a Python loop beats numpy's fancy indexing + reduce here.
-            # (data.contact holds the ncon contacts of this step, no more.)
-            lut = self._geom_bits
-            for g1, g2 in data.contact.geom.tolist():
-                bits |= lut[g1] | lut[g2]
-        self._contact_bits = bits
+        self._contact_bits = (
+            contact_bits_compiled(data.contact.geom, self._geom_bit) if data.ncon else 0
+        )
 
     def _fall_check(self) -> str | None:
         z = float(self._pelvis_xpos[2])
