@@ -14,7 +14,8 @@ import numpy as np
 import pinocchio as pin
 
 from controller.assets import ROBOT_XML
-from controller.jit import compiled, on_warm_up
+from controller.jit import compiled, entry_point, on_warm_up
+from controller.kinematics import KinematicTree, TreeState, tree_kinematics_compiled
 from controller.lipm import GRAVITY_MPS2
 
 LEG_JOINTS = ("hip_yaw", "hip_roll", "hip_pitch", "knee", "ankle_pitch", "ankle_roll")
@@ -24,13 +25,18 @@ SIDES = ("l", "r")
 class Robot:
     """Kinematics and dynamics queries on the measured state.
 
-    Call :meth:`update` once per control tick with the MuJoCo-layout state; the other methods
-    then read pinocchio's cached data (so the tick does forward kinematics once).
+    Call :meth:`update` once per control tick with the MuJoCo-layout state. It runs the
+    compiled tree kinematics (controller/kinematics.py) into :attr:`kin`, which the walking
+    tick reads: the hot frames' placements, the soles' and the CoM's Jacobians, the legs'
+    angular momentum, the CoM and its velocity. The pinocchio queries below (frame_pose,
+    frame_jacobian, gravity, ...) bring pinocchio's data up to the same state on their first
+    call after an update (its forward kinematics, CoM and joint Jacobians, once), so they
+    answer as before; the tick no longer needs them.
     """
 
     def __init__(self, model_path: Path | str = ROBOT_XML) -> None:
         self.model = pin.buildModelFromMJCF(str(model_path))
-        self.data = self.model.createData()
+        self._data = self.model.createData()
         self.mass_kg = float(sum(inertia.mass for inertia in self.model.inertias))
         self.joint_names = [self.model.names[i] for i in range(2, self.model.njoints)]
         self.n_joints = len(self.joint_names)
@@ -42,11 +48,44 @@ class Robot:
             self.frame_ids[f"{side}_ankle"] = self.model.getFrameId(f"{side}_ankle_roll_link")
         self.q = pin.neutral(self.model)
         self.v = np.zeros(self.model.nv)
-        # CoM and its velocity after :meth:`update` (world xyz [m], [m/s]) as floats: read
-        # back through ``data.com[0]`` each costs ~0.56 µs (boost's vector, then a copy).
+        # CoM and its velocity after :meth:`update` (world xyz [m], [m/s]) as floats.
         self.com_xyz: list[float] = [0.0, 0.0, 0.0]
         self.vcom_xyz: list[float] = [0.0, 0.0, 0.0]
-        self._vcom = self.data.vcom  # pinocchio's own vector (never reallocated)
+        # The compiled kinematics: the frames above by row (`frame_row`), the soles' Jacobians
+        # left then right, the legs' momentum from their first joints (hip yaw).
+        self._tree = KinematicTree(
+            self.model,
+            self.frame_ids,
+            ("l_sole_site", "r_sole_site"),
+            ("l_hip_yaw", "r_hip_yaw"),
+        )
+        self.frame_row = dict(self._tree.frame_index)
+        self.kin = TreeState(self._tree)
+        self._kinematics = entry_point(
+            tree_kinematics_compiled,
+            self.q,
+            self.v,
+            self._tree.ints,
+            self._tree.floats,
+            self.kin.out,
+        )
+        self._kinematics(self.q, self.v, self._tree.ints, self._tree.floats, self.kin.out)
+        self._pin_stale = True  # pinocchio's data is not on the last update's state yet
+
+    @property
+    def data(self) -> pin.Data:
+        """Pinocchio's data, on the last updated state (forward kinematics, CoM and joint
+        Jacobians computed; frames placed when asked for, as before)."""
+        self._sync()
+        return self._data
+
+    def _sync(self) -> None:
+        if self._pin_stale:
+            model, data = self.model, self._data
+            pin.forwardKinematics(model, data, self.q, self.v)
+            pin.centerOfMass(model, data, pin.KinematicLevel.VELOCITY, False)
+            pin.computeJointJacobians(model, data)
+            self._pin_stale = False
 
     def joint_index(self, name: str) -> int:
         """Index of a joint in the 33-joint vector."""
@@ -63,24 +102,20 @@ class Robot:
         return q, v
 
     def update(self, qpos: np.ndarray, qvel: np.ndarray) -> None:
-        """Forward kinematics, CoM and joint Jacobians on the measured state (each computed
-        once per tick: the later calls read pinocchio's data). The frames are placed when
-        asked for (:meth:`frame_pose`): the tick reads 3-5 of the model's 80.
-
-        The state is converted into :attr:`q` / :attr:`v` in place by the compiled
-        :func:`to_pinocchio_into` (float64 arrays, as `Sim.measure` gives): numpy on
-        3-vectors cost 20 µs a tick; new arrays from the compiled code ~1.9 µs (numba boxes
-        each one), writing into the same two ~0.6 µs. So ``q`` / ``v`` are the robot's own
-        arrays, overwritten by every update: whoever keeps them copies them.
+        """The state, converted into :attr:`q` / :attr:`v` (pinocchio's layout) in place by
+        the compiled :func:`to_pinocchio_into`, and the compiled kinematics on it into
+        :attr:`kin` (~5 µs; pinocchio's forward kinematics, CoM, joint Jacobians and
+        centroidal map, with the SE3 objects read back, cost ~45 µs a tick inside the 2 kHz
+        walking loop). ``q`` / ``v`` and ``kin``'s arrays are the robot's own, overwritten
+        by every update: whoever keeps them copies them.
         """
         q, v = self.q, self.v
         to_pinocchio_into_compiled(qpos, qvel, q, v)
-        model, data = self.model, self.data
-        pin.forwardKinematics(model, data, q, v)
-        # centerOfMass returns data.com[0]: the CoM read without a second look-up
-        self.com_xyz = pin.centerOfMass(model, data, pin.KinematicLevel.VELOCITY, False).tolist()
-        self.vcom_xyz = self._vcom[0].tolist()
-        pin.computeJointJacobians(model, data)
+        kin = self.kin
+        self._kinematics(q, v, self._tree.ints, self._tree.floats, kin.out)
+        self.com_xyz = kin.com.tolist()
+        self.vcom_xyz = kin.vcom.tolist()
+        self._pin_stale = True
 
     def com(self) -> np.ndarray:
         """CoM position [m] in world (3,), after :meth:`update`."""
@@ -93,7 +128,7 @@ class Robot:
     def leg_angular_momentum_xy(self, side: str) -> tuple[float, float]:
         """The part of the centroidal angular momentum about the CoM that one leg's joint
         velocities make, world x and y [N m s], after :meth:`update` (~3 µs)."""
-        ag = pin.computeCentroidalMap(self.model, self.data, self.q)
+        ag = pin.computeCentroidalMap(self.model, self.data, self.q)  # the pinocchio reference
         lo = 6 if side == "l" else 12  # the leg's six joints in pinocchio's velocity vector
         # The 2x6 product in plain floats: numpy's slices and matmul on that cold code cost
         # ~2.5-3.8 µs a 2 kHz SSP tick (in-loop A/B); summed in order, not numpy's, so the

@@ -89,7 +89,7 @@ class ContactFeedforward:
             self._l_prev = None
             self._ldot_f = (fx - a * fx, fy - a * fy)
             return
-        lx, ly = self.robot.leg_angular_momentum_xy(swing_side)
+        lx, ly = self.robot.kin.leg_momentum[0 if swing_side == "l" else 1].tolist()
         if self._l_prev is not None:
             dt = self.config.dt_s * self.config.wholebody_every_ticks
             px, py = self._l_prev
@@ -134,8 +134,9 @@ class ContactFeedforward:
             min(hi_x, max(lo_x, sag)), min(cfg.ankle_shift_y_m, max(-cfg.ankle_shift_y_m, lat))
         )
         robot = self.robot
-        jac_l = robot.frame_jacobian("l_sole_site") if "l" in loaded else _NO_JACOBIAN
-        jac_r = robot.frame_jacobian("r_sole_site") if "r" in loaded else _NO_JACOBIAN
+        kin = robot.kin  # the compiled kinematics of this tick (controller/kinematics.py)
+        jac_l = kin.sole_jac[0] if "l" in loaded else _NO_JACOBIAN
+        jac_r = kin.sole_jac[1] if "r" in loaded else _NO_JACOBIAN
         # A fresh array each tick (the servo holds it), filled by the kernel: an array made
         # and returned by numba costs a call into its unpickler (~1-3 µs in the tick).
         tau = np.empty(robot.n_joints)
@@ -148,7 +149,7 @@ class ContactFeedforward:
             res_y,
             jac_l,
             jac_r,
-            robot.com_jacobian_cached(),
+            kin.com_jac,
             tau,
         )
         return tau

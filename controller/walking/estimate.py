@@ -1,8 +1,8 @@
 """Stage 1, the state estimate: the robot model on the measurement, both feet, CoM and CP.
 
-The only stage that writes the `Robot` (its `update`); the later stages query it on the same
-state. Everything is read once per whole-body tick and handed on as plain floats: a pose
-look-up is ~2-4 µs, a numpy call on a 2-vector ~1 µs.
+The only stage that writes the `Robot` (its `update`: the compiled kinematics, `Robot.kin`);
+the later stages read it on the same state. Everything is read once per whole-body tick and
+handed on as plain floats: a numpy call on a 2-vector costs ~1 µs.
 """
 
 from __future__ import annotations
@@ -92,7 +92,7 @@ class Estimator:
         fy += a * (vy - fy)
         self._v_com_f = (fx, fy)
         xix, xiy = cx + fx / self.omega, cy + fy / self.omega
-        ph = robot.frame_pose("pelvis").homogeneous.tolist()
+        ph = robot.kin.frames[robot.frame_row["pelvis"]].tolist()
         t = meas.time_s
         if t >= self._next_zmp_meas_s:  # telemetry only: 200 Hz is plenty
             self._next_zmp_meas_s = t + self.config.zmp_measure_period_s
@@ -117,10 +117,10 @@ class Estimator:
 
 # A foot is planned by its sole centre on the ground (the ZMP reference sits there).
 def read_feet(robot: Robot) -> Feet:
-    """Both soles' sites (read once per tick). One homogeneous matrix per foot: pinocchio's
-    SE3 accessors cost ~0.8 µs each."""
-    (l00, _, _, lx), (l10, _, _, ly), _, _ = robot.frame_pose("l_sole_site").homogeneous.tolist()
-    (r00, _, _, rx), (r10, _, _, ry), _, _ = robot.frame_pose("r_sole_site").homogeneous.tolist()
+    """Both soles' sites (read once per tick) from the robot's compiled kinematics."""
+    frames, rows = robot.kin.frames, robot.frame_row
+    (l00, _, _, lx), (l10, _, _, ly), _, _ = frames[rows["l_sole_site"]].tolist()
+    (r00, _, _, rx), (r10, _, _, ry), _, _ = frames[rows["r_sole_site"]].tolist()
     yaw_l, yaw_r = math.atan2(l10, l00), math.atan2(r10, r00)
     return Feet({"l": (lx, ly), "r": (rx, ry)}, {"l": yaw_l, "r": yaw_r}, mean_yaw(yaw_l, yaw_r))
 
@@ -146,7 +146,7 @@ def measured_zmp(robot: Robot, meas: Measurement) -> np.ndarray:
             continue
         px = -(ty + d * fx) / fz  # the CoP in the foot frame, on the sole plane
         py = (tx - d * fy) / fz
-        foot = robot.frame_pose(f"{side}_foot").homogeneous.tolist()
+        foot = robot.kin.frames[robot.frame_row[f"{side}_foot"]].tolist()
         (r00, r01, r02, x), (r10, r11, r12, y) = foot[0], foot[1]
         # world xy of the sensor (x, y + R s) plus the CoP turned into the world (R (px, py, 0))
         wx = x + (r00 * sx + r01 * sy + r02 * sz) + (r00 * px + r01 * py)
