@@ -18,24 +18,29 @@ from controller.robot import Robot
 def contact_gravity_torque(
     robot: Robot, load_left: float, contact_left: bool, contact_right: bool
 ) -> np.ndarray:
-    """Gravity-compensating joint torques (33,) [N m] on the robot's last updated state.
+    """Gravity-compensating joint torques (33,) [N m] on the robot's last updated state
+    (`Robot.update`).
 
     load_left ∈ [0, 1] is the nominal share of the weight on the left foot; a foot not in
     contact carries nothing whatever the share says.
     """
-    g = robot.gravity()
-    frames = []
+    # From the robot's compiled kinematics (`Robot.kin`): the generalized gravity is
+    # m g J_com,z (the potential energy's gradient; pinocchio's RNEA gravity to 1e-14), the
+    # soles' Jacobians rows 0 (left) and 1 (right) of its sole_jac.
+    kin = robot.kin
+    weight = robot.mass_kg * GRAVITY_MPS2
+    g = weight * kin.com_jac[2]
+    soles = []
     shares = []
     if contact_left:
-        frames.append("l_sole_site")
+        soles.append(0)
         shares.append(load_left if contact_right else 1.0)
     if contact_right:
-        frames.append("r_sole_site")
+        soles.append(1)
         shares.append(1.0 - load_left if contact_left else 1.0)
-    if not frames:
+    if not soles:
         return g[6:].copy()
-    jac = np.vstack([robot.frame_jacobian(f) for f in frames])  # (6k, 39)
-    weight = robot.mass_kg * GRAVITY_MPS2
+    jac = np.vstack([kin.sole_jac[s] for s in soles])  # (6k, 39)
     lam_nom = np.zeros(jac.shape[0])
     for i, share in enumerate(shares):
         lam_nom[6 * i + 2] = share * weight

@@ -138,3 +138,18 @@ def test_robot_update_serves_the_tick_and_pinocchios_queries_alike(robot):
         np.testing.assert_allclose(robot.vcom_xyz, robot.com_velocity(), rtol=0, atol=1e-13)
         checked += 1
     assert checked >= 40
+
+
+def test_gravity_from_the_com_jacobian_is_pinocchios_rnea(robot):
+    """The standing controller's generalized gravity, m g J_com,z from `kin`
+    (controller/gravity.py), against pinocchio's RNEA gravity on random states: 1e-10 N m on
+    ~100 N m terms (measured worst 1.1e-12)."""
+    from controller.lipm import GRAVITY_MPS2
+
+    worst = 0.0
+    for q, _ in _random_states(robot.model, 50, seed=5):
+        qpos = np.concatenate([q[:3], [q[6]], q[3:6], q[7:]])  # MuJoCo's (w, x, y, z)
+        robot.update(qpos, np.zeros(robot.model.nv))
+        g = robot.mass_kg * GRAVITY_MPS2 * robot.kin.com_jac[2]
+        worst = max(worst, float(np.abs(g - robot.gravity()).max()))
+    assert worst < 1e-10
