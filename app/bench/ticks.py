@@ -137,8 +137,14 @@ STAGES = (
 )
 
 
-def _timed(owner: object, method: str, totals: dict[str, float], key: str) -> None:
-    """Replace ``owner.method`` (on the instance) by a wrapper that adds its CPU time."""
+TIMERS = "stage timers (their clock reads)"
+
+
+def _timed(
+    owner: object, method: str, totals: dict[str, float], key: str, calls: dict[str, int]
+) -> None:
+    """Replace ``owner.method`` (on the instance) by a wrapper that adds its CPU time and
+    counts its calls."""
     inner = getattr(owner, method)
     clock = time.thread_time
 
@@ -146,17 +152,30 @@ def _timed(owner: object, method: str, totals: dict[str, float], key: str) -> No
         t0 = clock()
         out = inner(*args, **kwargs)
         totals[key] += clock() - t0
+        calls[key] += 1
         return out
 
     setattr(owner, method, wrapper)
+
+
+def timer_read_s(n: int = 20_000) -> float:
+    """What one `time.thread_time` read costs here and now [s] (a system call: 0.35-1.2 µs
+    on this kind of machine, so the stage timers' two reads a stage a tick are not small)."""
+    clock = time.thread_time
+    t0 = time.perf_counter()
+    for _ in range(n):
+        clock()
+    return (time.perf_counter() - t0) / n
 
 
 def bench_stages(seconds: float, wholebody_hz: float) -> tuple[dict[str, float], float, float]:
     """CPU time of each stage per 2 kHz tick [s] (its total / ticks run), of the whole tick,
     and of a bare `mj_step` of a second, standing model stepped after each tick (as in
     `bench_walking`); walking in place after the 2 s stand. CPU time (`time.thread_time`,
-    this thread's) leaves out the time other processes held the core; each timer costs
-    ~0.35 µs, counted in its stage (two per stage, ~7 µs a tick, land in "the rest")."""
+    this thread's) leaves out the time other processes held the core. The timers' own clock
+    reads (`timer_read_s`, measured in the same run: 0.35-1.2 µs each, two per stage call)
+    are taken out of the stages and shown as a row of their own; the wrappers' Python (~0.3
+    µs a call) stays in "the rest"."""
     from app.core.session import Session, SessionConfig
 
     session = Session(
@@ -176,8 +195,9 @@ def bench_stages(seconds: float, wholebody_hz: float) -> tuple[dict[str, float],
         "servo": walker.servo,
     }
     totals = dict.fromkeys((label for label, _, _ in STAGES), 0.0)
+    calls = dict.fromkeys(totals, 0)
     for label, owner, method in STAGES:
-        _timed(owners[owner], method, totals, label)
+        _timed(owners[owner], method, totals, label, calls)
     ref, ref_torque, ref_every = _reference_physics()
     n = int(seconds / session.sim.dt_s)
     clock, mj_step = time.thread_time, mujoco.mj_step
@@ -193,7 +213,12 @@ def bench_stages(seconds: float, wholebody_hz: float) -> tuple[dict[str, float],
         t2 = clock()
         whole += t1 - t0
         phys += t2 - t1
-    return {k: v / n for k, v in totals.items()}, whole / n, phys / n
+    # Each timed call reads the clock twice; about one read's cost lands inside the stage it
+    # times, the other outside it: both are taken out of their places and shown apart.
+    read_s = timer_read_s()
+    per_tick = {k: (v - calls[k] * read_s) / n for k, v in totals.items()}
+    per_tick[TIMERS] = 2 * sum(calls.values()) * read_s / n
+    return per_tick, whole / n, phys / n
 
 
 def _stage_lines(label: str, stages: dict[str, float], whole: float, physics: float) -> list[str]:
@@ -207,7 +232,7 @@ def _stage_lines(label: str, stages: dict[str, float], whole: float, physics: fl
         rest -= cost
         lines.append(f"{'  ' + name:<44}{cost * 1e6:>8.2f}{cost / physics:>7.2f}")
     lines += [
-        f"{'  the rest (planner, telemetry, timers)':<44}{rest * 1e6:>8.2f}{rest / physics:>7.2f}",
+        f"{'  the rest (planner, telemetry, session)':<44}{rest * 1e6:>8.2f}{rest / physics:>7.2f}",
         f"{'  whole tick':<44}{whole * 1e6:>8.2f}{whole / physics:>7.2f}",
         f"{'  bare mj_step after each tick':<44}{physics * 1e6:>8.2f}{1.0:>7.2f}",
     ]
