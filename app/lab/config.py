@@ -60,13 +60,18 @@ class LabConfig:
     pushes_listed: int = 20
     # What-ifs and replays (app/lab/whatif.py): a second process, started with the loop when
     # `whatif_warm` (`pushlab serve` does), else on the first what-if. It replays the episode
-    # on the other controller as the live loop runs (~0.45 of a core at x1, as much as the
-    # live simulation), at this nice level (its ghost runs 5 more), so that the live loop
-    # comes first when the cores are short. Measured with `pushlab bench --lab --whatif
-    # krause` on the shared 2 cores (other work: load average 4-10), real-time factor / time
-    # from Push to the ghost's first frame p50: no what-if 0.98; nice 10: 0.93 / 3.6 s;
-    # nice 5: 0.90 / 7.9 s; nice 0: 0.76 / 4.6 s (the load moved between the runs). The
-    # newest `whatif_keep` ghosts are kept (with their frames, ~0.3 MB each).
+    # on the other controller as the live loop runs (~0.2-0.25 of a core at x1, as much as
+    # the live simulation), at this nice level (its ghost runs 5 more), so that the live
+    # loop comes first when the cores are short. Measured with `pushlab bench --lab
+    # --lab-seconds 40 --whatif krause` (one headless Chromium) on the 2 cores with nothing
+    # else running, 2026-12-22 (the loop ~2.5 bare physics steps a tick), real-time factor /
+    # Push -> the ghost's first frame: nice 10: 1.000, 1.000, 0.997 / p50 4.8, 4.8, 11.7 s,
+    # growing push after push (0.8 -> 12 s: the history could not keep up with the live
+    # loop at that weight beside the browser); nice 5: 1.000, 1.000 / 0.47-1.23 s over 8
+    # pushes each, not growing; nice 0: 0.985, 0.995 (0.2-0.6 s of sim time dropped) /
+    # 0.15-0.45 s. (On a machine loaded by other work, load average 4-10, an older loop
+    # measured nice 10 best: 0.93 / 3.6 s, nice 5 0.90 / 7.9 s.) The newest `whatif_keep`
+    # ghosts are kept (with their frames, ~0.3 MB each).
     whatif_warm: bool = False
-    whatif_nice: int = 10
+    whatif_nice: int = 5
     whatif_keep: int = 8

@@ -183,7 +183,7 @@ class WhatIfPool:
     does on its first what-if, or at start with LabConfig.whatif_warm); every other method
     only queues and returns at once."""
 
-    def __init__(self, nice: int = 10, keep: int = 8) -> None:
+    def __init__(self, nice: int = 5, keep: int = 8) -> None:
         self.nice = nice
         self._ghosts: deque[GhostRun] = deque(maxlen=keep)
         self._by_id: dict[int, GhostRun] = {}
