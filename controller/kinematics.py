@@ -88,8 +88,20 @@ class KinematicTree:
         leg_first = [model.getJointId(n) for n in legs]
         for first in leg_first:
             chain = [first + k for k in range(6)]
-            if any(parent[c] != c - 1 for c in chain[1:]) or kind[first] == FREE_FLYER:
-                raise ValueError(f"leg from joint {model.names[first]!r} is not a 6-joint chain")
+            below = set(np.flatnonzero(descendant[first]).tolist())
+            if (
+                any(parent[c] != c - 1 for c in chain[1:])
+                or kind[first] == FREE_FLYER
+                or below != set(chain)
+            ):
+                raise ValueError(
+                    f"leg from joint {model.names[first]!r} is not a chain of six joints "
+                    "with nothing below it"
+                )
+        # placements without a rotation (most of the MJCF's): the kernel skips the product
+        identity = [
+            int(np.array_equal(model.jointPlacements[i].rotation, np.eye(3))) for i in range(nj)
+        ]
         self.frame_index = {n: k for k, n in enumerate(frames)}
         self.nj, self.nf, self.nv = nj, nf, model.nv
         fr = [model.frames[frames[n]] for n in frames]
@@ -104,6 +116,7 @@ class KinematicTree:
                 [f.parentJoint for f in fr],
                 [self.frame_index[n] for n in soles],
                 leg_first,
+                identity,
                 descendant.ravel(),
             ]
         ).astype(np.int64)
@@ -136,6 +149,7 @@ class TreeState:
         sizes = (9 * nj, 3 * nj, 3 * nj, 3 * nj, 3 * nj, 3, 3, 16 * nf, 12 * nv, 3 * nv, 4)
         self.out = np.zeros(sum(sizes) + 4 * nj)  # + the kernel's scratch (subtree sums)
         ends = np.cumsum((0, *sizes))
+        self.com_offset = int(ends[5])  # where com (3) and then vcom (3) sit in ``out``
         part = [self.out[a:b] for a, b in zip(ends[:-1], ends[1:], strict=True)]
         self.rot = part[0].reshape(nj, 3, 3)
         self.pos = part[1].reshape(nj, 3)
@@ -177,6 +191,7 @@ def _kinematics(
     frame_pos: np.ndarray,
     soles: np.ndarray,
     leg_first: np.ndarray,
+    identity: np.ndarray,
     total_mass: float,
     rot: np.ndarray,
     pos: np.ndarray,
@@ -194,7 +209,8 @@ def _kinematics(
 ) -> None:
     """Everything :class:`TreeState` holds, from pinocchio's (q, v), written into the output
     arrays. ``soles``: the hot-frame indices of the left and right sole; ``leg_first``: the
-    first joint of the left and right leg (a chain of six joints each)."""
+    first joint of the left and right leg (a chain of six joints with nothing below, checked
+    by `KinematicTree`); ``identity``: 1 where a joint's placement has no rotation."""
     nj = parent.shape[0]
     nv = v.shape[0]
     for k in range(3):
@@ -212,10 +228,13 @@ def _kinematics(
         # the placement in the parent: M_parent * M_placement
         for r in range(3):
             for c in range(3):
-                s = 0.0
-                for k in range(3):
-                    s += rot[p, r, k] * placement_rot[i, k, c]
-                rot[i, r, c] = s
+                if identity[i]:
+                    rot[i, r, c] = rot[p, r, c]
+                else:
+                    s = 0.0
+                    for k in range(3):
+                        s += rot[p, r, k] * placement_rot[i, k, c]
+                    rot[i, r, c] = s
             pos[i, r] = (
                 pos[p, r]
                 + rot[p, r, 0] * placement_pos[i, 0]
@@ -437,9 +456,7 @@ def _kinematics(
             qd = v[idx_v[j]]
             hx = 0.0
             hy = 0.0
-            for b in range(j, nj):
-                if not descendant[j, b]:
-                    continue
+            for b in range(j, leg_first[s] + 6):  # the bodies below j: the rest of the leg
                 # I_world a = R I (R^T a)
                 t0 = rot[b, 0, 0] * e0 + rot[b, 1, 0] * e1 + rot[b, 2, 0] * e2
                 t1 = rot[b, 0, 1] * e0 + rot[b, 1, 1] * e1 + rot[b, 2, 1] * e2
@@ -496,6 +513,8 @@ def tree_kinematics(
     o += 2
     leg_first = ints[o : o + 2]
     o += 2
+    identity = ints[o : o + nj]
+    o += nj
     descendant = ints[o : o + nj * nj].reshape((nj, nj))
     o = 0
     axis = floats[o : o + 3 * nj].reshape((nj, 3))
@@ -560,6 +579,7 @@ def tree_kinematics(
         frame_pos,
         soles,
         leg_first,
+        identity,
         total_mass,
         rot,
         pos,

@@ -14,7 +14,7 @@ import numpy as np
 import pinocchio as pin
 
 from controller.assets import ROBOT_XML
-from controller.jit import compiled, entry_point, on_warm_up
+from controller.jit import compiled, on_warm_up
 from controller.kinematics import KinematicTree, TreeState, tree_kinematics_compiled
 from controller.lipm import GRAVITY_MPS2
 
@@ -61,15 +61,19 @@ class Robot:
         )
         self.frame_row = dict(self._tree.frame_index)
         self.kin = TreeState(self._tree)
-        self._kinematics = entry_point(
-            tree_kinematics_compiled,
-            self.q,
-            self.v,
+        tree_kinematics_compiled(self.q, self.v, self._tree.ints, self._tree.floats, self.kin.out)
+        self._com_at = self.kin.com_offset  # com and vcom: six floats in a row of kin.out
+        # compile (or load) `update`'s kernel now, on scratch copies, not in the first tick
+        nq, nv = self.model.nq, self.model.nv
+        robot_update_compiled(
+            np.zeros(nq),
+            np.zeros(nv),
+            np.zeros(nq),
+            np.zeros(nv),
             self._tree.ints,
             self._tree.floats,
-            self.kin.out,
+            self.kin.out.copy(),
         )
-        self._kinematics(self.q, self.v, self._tree.ints, self._tree.floats, self.kin.out)
         self._pin_stale = True  # pinocchio's data is not on the last update's state yet
 
     @property
@@ -109,12 +113,12 @@ class Robot:
         walking loop). ``q`` / ``v`` and ``kin``'s arrays are the robot's own, overwritten
         by every update: whoever keeps them copies them.
         """
-        q, v = self.q, self.v
-        to_pinocchio_into_compiled(qpos, qvel, q, v)
-        kin = self.kin
-        self._kinematics(q, v, self._tree.ints, self._tree.floats, kin.out)
-        self.com_xyz = kin.com.tolist()
-        self.vcom_xyz = kin.vcom.tolist()
+        tree = self._tree
+        out = self.kin.out
+        robot_update_compiled(qpos, qvel, self.q, self.v, tree.ints, tree.floats, out)
+        a = self._com_at
+        self.com_xyz = out[a : a + 3].tolist()
+        self.vcom_xyz = out[a + 3 : a + 6].tolist()
         self._pin_stale = True
 
     def com(self) -> np.ndarray:
@@ -194,6 +198,25 @@ def to_pinocchio(qpos: np.ndarray, qvel: np.ndarray) -> tuple[np.ndarray, np.nda
 
 
 to_pinocchio_into_compiled = compiled(to_pinocchio_into)
+
+
+def robot_update(
+    qpos: np.ndarray,
+    qvel: np.ndarray,
+    q: np.ndarray,
+    v: np.ndarray,
+    ints: np.ndarray,
+    floats: np.ndarray,
+    out: np.ndarray,
+) -> None:
+    """`Robot.update`'s work in one call: the state into pinocchio's layout, then the tree
+    kinematics on it (the reference of :data:`robot_update_compiled`; two calls from Python
+    cost ~2 µs more in the 2 kHz loop)."""
+    to_pinocchio_into_compiled(qpos, qvel, q, v)
+    tree_kinematics_compiled(q, v, ints, floats, out)
+
+
+robot_update_compiled = compiled(robot_update)
 
 
 def leg_momentum_xy(ag: np.ndarray, v: np.ndarray, lo: int) -> tuple[float, float]:

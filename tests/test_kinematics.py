@@ -153,3 +153,20 @@ def test_gravity_from_the_com_jacobian_is_pinocchios_rnea(robot):
         g = robot.mass_kg * GRAVITY_MPS2 * robot.kin.com_jac[2]
         worst = max(worst, float(np.abs(g - robot.gravity()).max()))
     assert worst < 1e-10
+
+
+def test_robot_update_reads_any_layout_of_the_state(robot):
+    """`Robot.update` takes the state as the caller has it: a strided view gives what its
+    contiguous copy gives (the compiled update dispatches on the layout)."""
+    rng = np.random.default_rng(6)
+    qpos = np.zeros((robot.model.nq, 2))
+    qpos[:, 0] = rng.uniform(-1.0, 1.0, robot.model.nq)
+    qpos[3:7, 0] /= np.linalg.norm(qpos[3:7, 0])
+    qvel = np.zeros((robot.model.nv, 3))
+    qvel[:, 0] = rng.normal(size=robot.model.nv)
+    robot.update(qpos[:, 0], qvel[:, 0])  # columns: strided
+    from_view = robot.kin.out.copy(), list(robot.com_xyz), list(robot.vcom_xyz)
+    robot.update(qpos[:, 0].copy(), qvel[:, 0].copy())
+    assert np.array_equal(from_view[0], robot.kin.out)
+    assert from_view[1:] == (robot.com_xyz, robot.vcom_xyz)
+    np.testing.assert_allclose(robot.com_xyz, robot.com(), rtol=0, atol=1e-13)
