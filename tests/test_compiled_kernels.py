@@ -356,3 +356,29 @@ def test_contact_bits_compiled_is_the_python_on_random_lists_and_the_real_contac
     assert bits == contact_bits(view, sim._geom_bit)
     assert bits & CONTACT_LEFT and bits & CONTACT_RIGHT
     assert sim.foot_contacts() == (True, True)
+
+
+def test_read_state_compiled_is_the_python_and_measure_reads_what_mujoco_holds():
+    """`Sim.measure` reads the state and both ankle wrenches (negated) by one compiled call:
+    the same bytes as its Python reference and as numpy's copies and negation of MuJoCo's
+    arrays, on a robot standing under gravity for 0.1 s; the arrays are the measurement's own
+    (a later step does not change them)."""
+    from app.core.sim import Sim, read_state, read_state_compiled
+
+    sim = Sim()
+    for _ in range(200):
+        sim.step(np.zeros(sim.model.nu))
+    d = sim.data
+    a_l, a_r = sim._wrench_adr["l"], sim._wrench_adr["r"]
+    fast, slow = np.empty(91), np.empty(91)
+    read_state_compiled(d.qpos, d.qvel, d.sensordata, a_l, a_r, fast)
+    read_state(d.qpos, d.qvel, d.sensordata, a_l, a_r, slow)
+    assert fast.tobytes() == slow.tobytes()
+    meas = sim.measure()
+    assert meas.qpos.tobytes() == d.qpos.tobytes() and meas.qvel.tobytes() == d.qvel.tobytes()
+    assert meas.wrench_left.tobytes() == (-d.sensordata[a_l : a_l + 6]).tobytes()
+    assert meas.wrench_right.tobytes() == (-d.sensordata[a_r : a_r + 6]).tobytes()
+    assert meas.wrench_left[2] > 100.0 and meas.wrench_right[2] > 100.0  # standing on both
+    kept = meas.qpos.copy()
+    sim.step(np.zeros(sim.model.nu))
+    assert np.array_equal(meas.qpos, kept) and not np.array_equal(d.qpos, kept)

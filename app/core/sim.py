@@ -28,6 +28,32 @@ def contact_bits(geom_pairs: np.ndarray, geom_bit: np.ndarray) -> int:
     return bits
 
 
+def read_state(
+    qpos: np.ndarray,
+    qvel: np.ndarray,
+    sensordata: np.ndarray,
+    wrench_left_adr: int,
+    wrench_right_adr: int,
+    out: np.ndarray,
+) -> None:
+    """qpos, qvel and both ankles' wrenches negated (6 each from their sensor addresses) into
+    ``out``, one after the other: the reference of :data:`read_state_compiled`, which
+    `Sim.measure` calls once a tick instead of two copies, a negation and two slices
+    (~2.8 µs warm, ~8.5 µs inside the walking loop)."""
+    nq, nv = qpos.shape[0], qvel.shape[0]
+    for i in range(nq):
+        out[i] = qpos[i]
+    for i in range(nv):
+        out[nq + i] = qvel[i]
+    o = nq + nv
+    for i in range(6):
+        out[o + i] = -sensordata[wrench_left_adr + i]
+        out[o + 6 + i] = -sensordata[wrench_right_adr + i]
+
+
+read_state_compiled = compiled(read_state)
+
+
 # Compiled: the Python loop over ~16 contacts cost ~4 µs a tick on its own, ~9 µs inside the
 # walking loop (its lists read cold); the compiled call ~1 µs, most of it MuJoCo's contact view.
 contact_bits_compiled = compiled(contact_bits)
@@ -73,7 +99,11 @@ class Sim:
             if f_dim != 3 or t_adr != f_adr + 3:
                 raise ValueError(f"{side} foot force/torque sensors are not adjacent 3-vectors")
             self._wrench_adr[side] = int(f_adr)
-        self._wrenches_adjacent = self._wrench_adr["r"] == self._wrench_adr["l"] + 6
+        self._adr_l, self._adr_r = self._wrench_adr["l"], self._wrench_adr["r"]
+        self._nq, self._nv = self.model.nq, self.model.nv
+        read_state_compiled(  # compile (or load) now, not in the first tick
+            self._qpos, self._qvel, self._sensordata, 0, 0, np.empty(self._nq + self._nv + 12)
+        )
         # Robot geoms never collide with each other (contype/conaffinity), so every contact is
         # geom-vs-floor: a bit per geom (floor 0, left foot 1, right foot 2, rest 4) OR-ed
         # over the contact list says who touches the floor in a few µs.
@@ -231,24 +261,20 @@ class Sim:
 
     def measure(self) -> Measurement:
         # MuJoCo's force/torque sensors give the force the parent exerts on the foot body;
-        # negate so standing on a foot reads fz > 0 (the foot pushing up on the leg). Both
-        # feet's wrenches are read (and negated) in one call where they are adjacent, as in
-        # the model; positional arguments: the read-out runs every tick (~1.5 µs, was ~2.4).
-        sd = self._sensordata
-        a_l = self._wrench_adr["l"]
-        if self._wrenches_adjacent:
-            w = -sd[a_l : a_l + 12]  # negation makes a copy
-            wrench_l, wrench_r = w[:6], w[6:]
-        else:
-            a_r = self._wrench_adr["r"]
-            wrench_l, wrench_r = -sd[a_l : a_l + 6], -sd[a_r : a_r + 6]
+        # negate so standing on a foot reads fz > 0 (the foot pushing up on the leg). The
+        # state and both wrenches are read into one new array by one compiled call; the
+        # Measurement's arrays are views of it (contiguous, the tick's own).
+        nq, nv = self._nq, self._nv
+        buf = np.empty(nq + nv + 12)
+        read_state_compiled(self._qpos, self._qvel, self._sensordata, self._adr_l, self._adr_r, buf)
+        o = nq + nv
         bits = self._contact_bits
         return Measurement(
             float(self.data.time),
-            self._qpos.copy(),
-            self._qvel.copy(),
-            wrench_l,
-            wrench_r,
+            buf[:nq],
+            buf[nq:o],
+            buf[o : o + 6],
+            buf[o + 6 : o + 12],
             bool(bits & CONTACT_LEFT),
             bool(bits & CONTACT_RIGHT),
         )
