@@ -382,3 +382,44 @@ def test_read_state_compiled_is_the_python_and_measure_reads_what_mujoco_holds()
     kept = meas.qpos.copy()
     sim.step(np.zeros(sim.model.nu))
     assert np.array_equal(meas.qpos, kept) and not np.array_equal(d.qpos, kept)
+
+
+def test_the_leg_stage_kernel_is_its_python_reference_bit_for_bit_through_a_fall():
+    """`LegTargets.update` (one compiled call on packed inputs) against
+    `update_reference` (the stage in Python), fed the same inputs on every whole-body tick
+    of a 2 kHz walk pushed sideways until it falls: the same joint reference and feed-forward
+    bytes on every tick, through swings, double supports and stance feet in the air (the
+    held-pose branch). Measured: ~8 700 ticks, fall at ~6 s."""
+    from app.core.pushes import Push
+    from app.core.session import Session, SessionConfig
+
+    push = Push(force_n=350.0, direction_deg=0.0, start_s=3.3, duration_s=0.2)
+    session = Session(
+        SessionConfig(
+            scenario="walk-in-place", method="proposed", wholebody_hz=2000, pushes=(push,)
+        )
+    )
+    walker = session.walker
+    assert walker is not None
+    ref = LegTargets(walker.config, walker.legs.q_stand, walker.legs._pelvis_z)
+    fast = walker.legs.update
+    seen = {"ticks": 0, "differ": 0, "stance_in_air": 0, "swing": 0}
+
+    def both(meas, est, phase, bal, adj, target_yaw, ff_tick):  # noqa: ANN001, ANN202
+        out = fast(meas, est, phase, bal, adj, target_yaw, ff_tick)
+        want = ref.update_reference(meas, est, phase, bal, adj, target_yaw, ff_tick)
+        seen["ticks"] += 1
+        same = out.q_ref.tobytes() == want.q_ref.tobytes()
+        seen["differ"] += not (same and out.qd_ref.tobytes() == want.qd_ref.tobytes())
+        seen["swing"] += adj.swing_side is not None
+        seen["stance_in_air"] += (adj.swing_side != "l" and not meas.contact_left) or (
+            adj.swing_side != "r" and not meas.contact_right
+        )
+        return out
+
+    walker.legs.update = both  # type: ignore[method-assign]
+    while session.time_s < 7.0 and not session.sim.fallen:
+        session.tick()
+    assert session.sim.fallen
+    assert seen["ticks"] > 5000 and seen["swing"] > 1000 and seen["stance_in_air"] > 20
+    assert seen["differ"] == 0

@@ -4,9 +4,11 @@ feet's hold, and from them the legs' joint reference by IK with its velocity fee
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
+from numba.extending import register_jitable
 
 from controller.assets import HIP_IN_PELVIS_M, SHANK_M, SOLE_IN_ANKLE_M, THIGH_M
 from controller.footsteps import Phase
@@ -105,6 +107,141 @@ def leg_joint_refs(
 
 leg_joint_refs_compiled = compiled(leg_joint_refs)
 
+# The stage's float inputs, packed into one array by `LegTargets.update` (positions [m], yaws
+# [rad], velocities [m/s], times [s]): the measured pelvis (position, rotation rows, twist in
+# its frame), the feet's mean heading, CoM reference and estimate, reference and filtered CoM
+# velocity, unfiltered CoM velocity, both feet (x, y, yaw), the swing's lift-off (x, y, yaw),
+# its target (x, y), time in the SSP, its duration, the landing's planned yaw.
+(
+    _PELVIS_POS,
+    _PELVIS_ROT,
+    _TWIST,
+    _MID_YAW,
+    _COM_REF,
+    _COM,
+    _VCOM_REF,
+    _VCOM_F,
+    _VCOM,
+    _FOOT_L,
+    _FOOT_R,
+    _LIFTOFF,
+    _F_DES,
+    _T_SW,
+    _T_SSP,
+    _TARGET_YAW,
+) = (0, 3, 12, 18, 19, 21, 23, 25, 27, 29, 32, 35, 38, 40, 41, 42)
+LEG_INPUTS = 43
+# the stage's constants (`LegTargets`): kc, kv [s], pelvis height [m], feed-forward step h
+# [s], swing height [m], internal-motion feed-forward (1/0), thigh, shank [m], the hips in
+# the pelvis (left, right) and the sole in the ankle frame (x, y, z each) [m]
+LEG_CONSTANTS = 17
+
+
+@register_jitable
+def _wrap(a: float) -> float:
+    """`controller.frames.wrap_angle` with numpy's fmod, which numba compiles (fmod is exact:
+    the same bits as math.fmod)."""
+    w = np.fmod(a + math.pi, 2.0 * math.pi)
+    if w <= 0.0:
+        w += 2.0 * math.pi
+    return w - math.pi
+
+
+def leg_targets_kernel(
+    x: np.ndarray,
+    c: np.ndarray,
+    swing: int,
+    contact_l: bool,
+    contact_r: bool,
+    refresh: bool,
+    hold: np.ndarray,
+    q_ref: np.ndarray,
+    qd_ref: np.ndarray,
+) -> None:
+    """The leg stage's tick (`LegTargets.update_reference`, its Python reference) on packed
+    floats: ``x`` the inputs (LEG_INPUTS), ``c`` the constants (LEG_CONSTANTS); ``swing`` 0
+    left, 1 right, -1 none; ``hold`` (2, 4) each stance foot's held pose (x, y, yaw, 1 when
+    set), read and written; ``q_ref`` (set to the stand pose by the caller) and, with
+    ``refresh``, ``qd_ref`` get the legs' rows."""
+    kc, kv, pelvis_z, h, swing_h = c[0], c[1], c[2], c[3], c[4]
+    internal = c[5] != 0.0
+    thigh, shank = c[6], c[7]
+    sole_in_ankle = (c[14], c[15], c[16])
+    pm = (x[0], x[1], x[2])
+    prot = ((x[3], x[4], x[5]), (x[6], x[7], x[8]), (x[9], x[10], x[11]))
+    twist = (x[12], x[13], x[14], x[15], x[16], x[17])
+    cz, sz = math.cos(x[_MID_YAW]), math.sin(x[_MID_YAW])
+    level = ((cz, -sz, 0.0), (sz, cz, 0.0), (0.0, 0.0, 1.0))
+    vrx, vry = x[_VCOM_REF], x[_VCOM_REF + 1]
+    pelvis_pos = (
+        pm[0] + kc * (x[_COM_REF] - x[_COM]) + kv * (vrx - x[_VCOM_F]),
+        pm[1] + kc * (x[_COM_REF + 1] - x[_COM + 1]) + kv * (vry - x[_VCOM_F + 1]),
+        pelvis_z,
+    )
+    pvx, pvy = vrx, vry
+    if internal:
+        bvx, bvy, bvz = twist[0], twist[1], twist[2]
+        (r00, r01, r02), (r10, r11, r12), _ = prot
+        pvx -= x[_VCOM] - (r00 * bvx + r01 * bvy + r02 * bvz)
+        pvy -= x[_VCOM + 1] - (r10 * bvx + r11 * bvy + r12 * bvz)
+    for side in range(2):
+        lo = 0 if side == 0 else 6
+        hip = (c[8], c[9], c[10]) if side == 0 else (c[11], c[12], c[13])
+        if side == swing:
+            lx, ly, lyaw = x[_LIFTOFF], x[_LIFTOFF + 1], x[_LIFTOFF + 2]
+            fx, fy = x[_F_DES], x[_F_DES + 1]
+            target_yaw = lyaw + _wrap(x[_TARGET_YAW] - lyaw)
+            t_sw, t_ssp = x[_T_SW], x[_T_SSP]
+            sole_now = swing_pose_compiled(t_sw, t_ssp, lx, ly, fx, fy, lyaw, target_yaw, swing_h)
+            pel_now = (pm, prot)
+            if refresh:
+                pel_next = pelvis_ahead_compiled(pm, prot, twist, h)
+                sole_next = swing_pose_compiled(
+                    t_sw + h, t_ssp, lx, ly, fx, fy, lyaw, target_yaw, swing_h
+                )
+            else:
+                pel_next, sole_next = pel_now, sole_now
+        else:
+            f = _FOOT_L if side == 0 else _FOOT_R
+            if contact_l if side == 0 else contact_r:
+                sx, sy, syaw = x[f], x[f + 1], x[f + 2]
+                hold[side, 0], hold[side, 1], hold[side, 2], hold[side, 3] = sx, sy, syaw, 1.0
+                pel_now = (pelvis_pos, level)
+                if refresh:
+                    ahead = (pelvis_pos[0] + h * pvx, pelvis_pos[1] + h * pvy, pelvis_pos[2])
+                    pel_next = (ahead, level)
+                else:
+                    pel_next = pel_now
+            else:
+                if hold[side, 3] != 0.0:
+                    sx, sy, syaw = hold[side, 0], hold[side, 1], hold[side, 2]
+                else:
+                    sx, sy, syaw = x[f], x[f + 1], x[f + 2]
+                pel_now = (pm, prot)
+                if refresh:
+                    pel_next = pelvis_ahead_compiled(pm, prot, twist, h)
+                else:
+                    pel_next = pel_now
+            sole_now = sole_next = (sx, sy, 0.0, syaw)
+        leg_joint_refs_compiled(
+            hip,
+            thigh,
+            shank,
+            sole_in_ankle,
+            pel_now,
+            sole_now,
+            pel_next,
+            sole_next,
+            h,
+            refresh,
+            lo,
+            q_ref,
+            qd_ref,
+        )
+
+
+leg_targets_compiled = compiled(leg_targets_kernel)
+
 
 def _example_args() -> dict[str, tuple]:
     """Arguments of the tick's types for each kernel of this stage: floats, tuples of floats,
@@ -131,7 +268,36 @@ class LegTargets:
         self._pelvis_z = pelvis_z_m
         self._qd_ref = np.zeros(len(self.q_stand))
         self._ff_swing_side: str | None = None
-        self._stance_hold: dict[str, tuple[float, float, float]] = {}
+        self._stance_hold: dict[str, tuple[float, float, float]] = {}  # update_reference's
+        self._hold = np.zeros((2, 4))  # update's: (x, y, yaw, set) of each stance foot
+        consts = (
+            config.com_feedback_gain,
+            config.com_velocity_gain_s,
+            pelvis_z_m,
+            config.velocity_ff_step_s,
+            config.swing_height_m,
+            1.0 if config.pelvis_ff_internal_motion else 0.0,
+            THIGH_M,
+            SHANK_M,
+            *HIP_IN_PELVIS_M["l"],
+            *HIP_IN_PELVIS_M["r"],
+            *SOLE_IN_ANKLE_M,
+        )
+        self._consts = np.array(consts, dtype=float)
+        assert self._consts.shape == (LEG_CONSTANTS,)
+        self._inputs = np.zeros(LEG_INPUTS)  # rewritten every tick
+        self._kernel = entry_point(
+            leg_targets_compiled,
+            self._inputs,
+            self._consts,
+            -1,
+            True,
+            True,
+            True,
+            self._hold,
+            self.q_stand.copy(),
+            self._qd_ref.copy(),
+        )
         # The kernels' machine code for the tick's argument types: numba's dispatch typed the
         # nested pose tuples on every call, 1 µs of each leg's 2.3 µs (controller/jit.py).
         args = _example_args()
@@ -150,7 +316,74 @@ class LegTargets:
         ff_tick: bool,
     ) -> LegRefs:
         """``target_yaw_rad``: the planned yaw of the swing's landing (accumulating over
-        turns); ``ff_tick``: the velocity feed-forward's refresh tick."""
+        turns); ``ff_tick``: the velocity feed-forward's refresh tick. The work is
+        :func:`leg_targets_kernel`'s, compiled, on the inputs packed into one array;
+        :meth:`update_reference` is the same stage in Python (bit for bit, tested)."""
+        if adj.hold is not None:
+            side, (hx, hy, hyaw) = adj.hold
+            row = self._hold[0 if side == "l" else 1]
+            row[0], row[1], row[2], row[3] = hx, hy, hyaw, 1.0
+        swing_side = adj.swing_side
+        feet = est.feet
+        (lx, ly), (rx, ry) = feet.xy["l"], feet.xy["r"]
+        (p0, p1, p2), (r0, r1, r2) = est.pelvis_pos, est.pelvis_rot
+        if swing_side is not None:
+            lift, f_des = adj.liftoff, adj.f_des
+            assert lift is not None and f_des is not None
+            (ox, oy), oyaw = lift.xy.tolist(), lift.yaw_rad
+            fx, fy = f_des.tolist()
+            t_sw, t_ssp = phase.t_in_phase_s, phase.duration_s
+        else:
+            ox = oy = oyaw = fx = fy = t_sw = 0.0
+            t_ssp = 1.0
+        x = self._inputs
+        # fmt: off
+        x[:] = (
+            p0, p1, p2, *r0, *r1, *r2, *est.pelvis_twist,
+            feet.mid_yaw_rad,
+            bal.com_ref_x, bal.com_ref_y,
+            est.com_x, est.com_y,
+            bal.vcom_ref_x, bal.vcom_ref_y,
+            est.vcom_f_x, est.vcom_f_y,
+            est.vcom_x, est.vcom_y,
+            lx, ly, feet.yaw["l"],
+            rx, ry, feet.yaw["r"],
+            ox, oy, oyaw,
+            fx, fy,
+            t_sw, t_ssp, target_yaw_rad,
+        )
+        # fmt: on
+        q_ref = self.q_stand.copy()
+        refresh_ff = ff_tick or swing_side != self._ff_swing_side
+        qd_ref = self._qd_ref.copy() if refresh_ff else self._qd_ref
+        swing = -1 if swing_side is None else 0 if swing_side == "l" else 1
+        self._kernel(
+            x,
+            self._consts,
+            swing,
+            meas.contact_left,
+            meas.contact_right,
+            refresh_ff,
+            self._hold,
+            q_ref,
+            qd_ref,
+        )
+        self._ff_swing_side = swing_side
+        self._qd_ref = qd_ref
+        return LegRefs(q_ref, qd_ref)
+
+    def update_reference(
+        self,
+        meas: Measurement,
+        est: Estimate,
+        phase: Phase,
+        bal: BalanceRef,
+        adj: Adjustment,
+        target_yaw_rad: float,
+        ff_tick: bool,
+    ) -> LegRefs:
+        """:meth:`update` in Python: the reference of :func:`leg_targets_kernel` (an object
+        uses one of the two: each keeps the stance feet's holds its own way)."""
         cfg = self.config
         feet = est.feet
         swing_side = adj.swing_side
