@@ -287,18 +287,9 @@ class SteppingQp:
             o_lx, o_ly = offset_lb_xy.tolist()
             o_ux, o_uy = offset_ub_xy.tolist()
             t, t_nom = float(t_since_swing_start_s), float(t_ssp_nom_s)
-            data_sum = xi_x + xi_y + u0_x + u0_y + un_x + un_y + bn_x + bn_y + t + t_nom
-            # A lower bound of +inf (or an upper one of -inf) admits no point; NaN fails both.
-            lb_sum, ub_sum = s_lx + s_ly + o_lx + o_ly, s_ux + s_uy + o_ux + o_uy
-            inputs_ok = (
-                math.isfinite(data_sum)
-                and lb_sum < _INF
-                and ub_sum > -_INF
-                and s_lx <= s_ux
-                and s_ly <= s_uy
-                and o_lx <= o_ux
-                and o_ly <= o_uy
-            )
+            # numbers, not nested lists (an (2, 1) array unpacks into two lists): raises here
+            xi_x + xi_y + u0_x + u0_y + un_x + un_y + bn_x + bn_y  # noqa: B018
+            s_lx + s_ly + s_ux + s_uy + o_lx + o_ly + o_ux + o_uy  # noqa: B018
         except (AttributeError, TypeError, ValueError):
             # Converted here, the retry takes the fast path: no deeper recursion.
             t, t_nom = float(t_since_swing_start_s), float(t_ssp_nom_s)
@@ -307,6 +298,60 @@ class SteppingQp:
                 + (step_lb_xy, step_ub_xy, offset_lb_xy, offset_ub_xy)
             )
             return self.solve(xi, u0, t, u_nom, t_nom, b_nom, s_lb, s_ub, o_lb, o_ub)
+        return self.solve_xy(
+            (xi_x, xi_y),
+            (u0_x, u0_y),
+            t,
+            (un_x, un_y),
+            t_nom,
+            (bn_x, bn_y),
+            (s_lx, s_ly),
+            (s_ux, s_uy),
+            (o_lx, o_ly),
+            (o_ux, o_uy),
+            t0,
+        )
+
+    def solve_xy(
+        self,
+        xi_xy: tuple[float, float],
+        support_xy: tuple[float, float],
+        t_since_swing_start_s: float,
+        step_nom_xy: tuple[float, float],
+        t_ssp_nom_s: float,
+        offset_nom_xy: tuple[float, float],
+        step_lb_xy: tuple[float, float],
+        step_ub_xy: tuple[float, float],
+        offset_lb_xy: tuple[float, float],
+        offset_ub_xy: tuple[float, float],
+        t0: float | None = None,
+    ) -> SteppingSolution:
+        """:meth:`solve` on (x, y) pairs of Python floats, as the walking tick has them (no
+        arrays made and read back); ``t0``: when the call began (perf_counter; default now).
+        Never raises on numbers."""
+        if t0 is None:
+            t0 = time.perf_counter()
+        xi_x, xi_y = xi_xy
+        u0_x, u0_y = support_xy
+        un_x, un_y = step_nom_xy
+        bn_x, bn_y = offset_nom_xy
+        s_lx, s_ly = step_lb_xy
+        s_ux, s_uy = step_ub_xy
+        o_lx, o_ly = offset_lb_xy
+        o_ux, o_uy = offset_ub_xy
+        t, t_nom = t_since_swing_start_s, t_ssp_nom_s
+        data_sum = xi_x + xi_y + u0_x + u0_y + un_x + un_y + bn_x + bn_y + t + t_nom
+        # A lower bound of +inf (or an upper one of -inf) admits no point; NaN fails both.
+        lb_sum, ub_sum = s_lx + s_ly + o_lx + o_ly, s_ux + s_uy + o_ux + o_uy
+        inputs_ok = (
+            math.isfinite(data_sum)
+            and lb_sum < _INF
+            and ub_sum > -_INF
+            and s_lx <= s_ux
+            and s_ly <= s_uy
+            and o_lx <= o_ux
+            and o_ly <= o_uy
+        )
         omega = self.omega
         if not inputs_ok:
             reason = _why_inputs_fail(data_sum, (s_lx, s_ly, s_ux, s_uy, o_lx, o_ly, o_ux, o_uy))

@@ -185,7 +185,9 @@ class WalkingController:
                 if stepping is None
                 else (stepping.t_ssp_min_s, stepping.t_ssp_max_s)
             ),
-            step_box_local=None if problem is None else (problem.f_lb, problem.f_ub),
+            step_box_local=(
+                None if problem is None else (np.array(problem.f_lb), np.array(problem.f_ub))
+            ),
             step_box_yaw_rad=0.0 if problem is None else problem.frame.yaw_rad,
         )
 

@@ -30,15 +30,16 @@ _ZERO2 = np.zeros(2)  # read only
 
 class SteppingProblem(NamedTuple):
     """Eq. 7's data for one step, in the support ``frame``: nominal step F_nom and CP offset
-    b_nom, boxes on U (f_lb, f_ub) and b (b_lb, b_ub), all (2,) [m]."""
+    b_nom, boxes on U (f_lb, f_ub) and b (b_lb, b_ub), each an (x, y) pair of floats [m]
+    (`SteppingQp.solve_xy` takes them as they are)."""
 
     frame: SupportFrame
-    f_nom: np.ndarray
-    b_nom: np.ndarray
-    f_lb: np.ndarray
-    f_ub: np.ndarray
-    b_lb: np.ndarray
-    b_ub: np.ndarray
+    f_nom: tuple[float, float]
+    b_nom: tuple[float, float]
+    f_lb: tuple[float, float]
+    f_ub: tuple[float, float]
+    b_lb: tuple[float, float]
+    b_ub: tuple[float, float]
 
 
 class Adjustment(NamedTuple):
@@ -260,8 +261,8 @@ class StepAdjuster:
                 self._fix_problem = problem
         self.last_problem = problem
         frame = problem.frame
-        xi_l = np.array(frame.to_local(*xi.tolist()))
-        u0 = np.array(frame.to_local(*step.support_xy))
+        xi_l = frame.to_local(*xi.tolist())
+        u0 = frame.to_local(*step.support_xy)
         t_nom = self._step0.t_ssp_s  # the nominal SSP
         f_nom, b_nom, f_lb, f_ub, b_lb, b_ub = (
             problem.f_nom,
@@ -271,7 +272,8 @@ class StepAdjuster:
             problem.b_lb,
             problem.b_ub,
         )
-        sol = self.stepping.solve(xi_l, u0, t_sw, f_nom, t_nom, b_nom, f_lb, f_ub, b_lb, b_ub)
+        solve = self.stepping.solve_xy
+        sol = solve(xi_l, u0, t_sw, f_nom, t_nom, b_nom, f_lb, f_ub, b_lb, b_ub)
         found, solve_time = sol.found, sol.solve_time_s
         relaxed_b = False
         if not found:
@@ -279,46 +281,44 @@ class StepAdjuster:
             # end-of-step model of eq. 3 does not know) can make eq. 7 infeasible. Dropping
             # the box on b keeps the problem feasible (U and τ are still bounded) and still
             # penalises b − b_nom; the failure stays counted in the telemetry.
-            relaxed = self.stepping.solve(
-                xi_l, u0, t_sw, f_nom, t_nom, b_nom, f_lb, f_ub, b_nom - 10.0, b_nom + 10.0
-            )
+            bx, by = b_nom
+            relaxed = solve(
+                xi_l, u0, t_sw, f_nom, t_nom, b_nom, f_lb, f_ub,
+                (bx - 10.0, by - 10.0), (bx + 10.0, by + 10.0),
+            )  # fmt: skip
             solve_time += relaxed.solve_time_s
             if relaxed.found:
                 sol, relaxed_b = relaxed, True
         step_xy = np.array(frame.to_world(*sol.step_xy.tolist()))
-        limits = self._limits(sol, problem, u0, t_sw, relaxed_b)
+        limits = self._limits(sol, problem, u0[0], t_sw, relaxed_b)
         return step_xy, sol.t_ssp_s, found, solve_time, limits
 
     def _limits(
         self,
         sol: SteppingSolution,
         problem: SteppingProblem,
-        u0: np.ndarray,
+        u0x: float,
         t_sw: float,
         relaxed_b: bool,
     ) -> tuple[str, ...]:
-        """The bounds of eq. 7 this solution sits on (support frame), see walking/limits.py."""
+        """The bounds of eq. 7 this solution sits on (support frame), see walking/limits.py;
+        ``u0x``: the support foot's sagittal position in that frame."""
         if not sol.found:
             return ("stepping_failed",)
         assert self.stepping is not None
         qp_cfg = self.stepping.config
         reach = self.config.max_step_x_m
-        u0x = float(u0[0])
-        f_lb, f_ub = problem.f_lb.tolist(), problem.f_ub.tolist()
         out = on_box(
             "step",
             tuple(sol.step_xy.tolist()),
-            (f_lb[0], f_lb[1]),
-            (f_ub[0], f_ub[1]),
+            problem.f_lb,
+            problem.f_ub,
             (u0x - reach, u0x + reach),
         )
         if relaxed_b:
             out += ("stepping_relaxed",)
         else:
-            b_lb, b_ub = problem.b_lb.tolist(), problem.b_ub.tolist()
-            out += on_box(
-                "offset", tuple(sol.offset_xy.tolist()), (b_lb[0], b_lb[1]), (b_ub[0], b_ub[1])
-            )
+            out += on_box("offset", tuple(sol.offset_xy.tolist()), problem.b_lb, problem.b_ub)
         return out + on_timing(sol.t_ssp_s, t_sw, qp_cfg.t_ssp_min_s, qp_cfg.t_ssp_max_s)
 
     def _expected_drift(self, step: Step, t: float, t_sw: float) -> np.ndarray:
@@ -341,17 +341,18 @@ class StepAdjuster:
         xi = samples[i] + f * (samples[i + 1] - samples[i])
         pr = self._fix_problem
         fr = pr.frame
-        sol = self.stepping.solve(
-            np.array(fr.to_local(*xi.tolist())),
-            np.array(fr.to_local(*step.support_xy)),
+        bx, by = pr.b_nom
+        sol = self.stepping.solve_xy(
+            fr.to_local(*xi.tolist()),
+            fr.to_local(*step.support_xy),
             t_sw,
             pr.f_nom,
             self._step0.t_ssp_s,  # the nominal SSP
             pr.b_nom,
             pr.f_lb,
             pr.f_ub,
-            pr.b_nom - 10.0,  # the expected step only needs the equality, not b's box
-            pr.b_nom + 10.0,
+            (bx - 10.0, by - 10.0),  # the expected step only needs the equality, not b's box
+            (bx + 10.0, by + 10.0),
         )
         expected = np.array(fr.to_world(*sol.step_xy.tolist()))
         if at_freeze is None:
@@ -405,12 +406,4 @@ class StepAdjuster:
         # Leg reach: the landing stays within max_step_x_m of the support foot (sagittal).
         reach = self.config.max_step_x_m
         flx, fux = reach_interval(0.5 * (flx + fux), 0.5 * (fux - flx), u0x, reach)
-        return SteppingProblem(
-            frame,
-            np.array(f_nom),
-            np.array(b_nom),
-            np.array((flx, fly)),
-            np.array((fux, fuy)),
-            np.array(b_lb),
-            np.array(b_ub),
-        )
+        return SteppingProblem(frame, f_nom, b_nom, (flx, fly), (fux, fuy), b_lb, b_ub)
