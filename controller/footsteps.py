@@ -237,7 +237,9 @@ class StepSchedule:
         return s
 
     def _check_k(self, k: int, hi: int | None = None) -> int:
-        hi = self.n_steps - 1 if hi is None else hi
+        hi = len(self._steps) - 1 if hi is None else hi
+        if type(k) is int and 0 <= k <= hi:  # the tick's case, first (several calls a tick)
+            return k
         if int(k) != k or not 0 <= k <= hi:
             raise ValueError(f"step index k={k!r} is out of range: need an integer in [0, {hi}]")
         return int(k)
