@@ -25,19 +25,26 @@ from app.lab.config import LabConfig
 from app.lab.loop import Lab
 from tests.helpers import wait_for
 
-WARMUP_EPISODES = 10
-EPISODES = 30
-# Measured with this test on the shared 2 cores, 20 episodes after the first 10 (0.3 s of
-# sim time and one push each), 3 runs: RSS +2.4, -0.4, +1.6 MB (fit +65 ± 25, -124 ± 87,
-# +73 ± 28 kB/episode), 0 threads, Python heap +0.29 MB each time (the current episode's
-# Session and the loop's full timing deques, allocated after tracing began: an offset, not
-# growth). Leaks injected on purpose at the top of Lab._reset, each failing: the old Session
-# kept (RSS +177 MB, Python heap +6.1 MB), 300 kB malloc'd and touched but never freed (RSS
-# +9.4 MB, Python heap +0.31: only the RSS bound sees it), 300 kB of Python bytes kept (RSS
-# +7.0 MB, Python heap +6.1 MB). The RSS margin is twice the largest growth seen without a
-# leak (allocators grow in steps of ~2 MB when a heap or arena grows), and below what a leak
-# of 0.3 MB per episode gave (~130 MB/h at the soak's 430 episodes per hour).
-RSS_MARGIN_MB = 5.0
+WARMUP_EPISODES = 20
+EPISODES = 60
+# 40 episodes measured after 20 (was 20 after 10): on 2026-12-22 the 20-after-10 fit failed
+# without any leak -- standalone +321, +528, +681 kB/episode on the code of two sessions, and
+# once in CI (a +6 MB step at one episode) -- while 80 episodes in a row levelled off at
+# ~420 MB, 20-episode windows fitting +33, +96, -31 kB/episode. Twice the episodes cut the
+# fit's noise ~2.8x (its error falls as n^-1.5), and a leak's fitted growth doubles with the
+# window, so the bound below tells the two apart better than before.
+# Earlier, with 20 episodes after 10 and a bound of 5 MB over the window, measured with this test on
+# the shared 2 cores (0.3 s of sim time and one push each), 3 runs: RSS +2.4, -0.4, +1.6 MB (fit +65
+# ± 25, -124 ± 87, +73 ± 28 kB/episode), 0 threads, Python heap +0.29 MB each time (the current
+# episode's Session and the loop's full timing deques, allocated after tracing began: an offset, not
+# growth). Leaks injected on purpose at the top of Lab._reset, each failing: the old Session kept
+# (RSS +177 MB, Python heap +6.1 MB), 300 kB malloc'd and touched but never freed (RSS +9.4 MB,
+# Python heap +0.31: only the RSS bound sees it), 300 kB of Python bytes kept (RSS +7.0 MB, Python
+# heap +6.1 MB). That margin was twice the largest growth seen without a leak (allocators grow in
+# steps of ~2 MB when a heap or arena grows); the slope bound now sits between the fits without a
+# leak and the 0.3 MB-per-episode one (~130 MB/h at the soak's 430 episodes per hour), measured in
+# the test below.
+RSS_MARGIN_KB_PER_EPISODE = 200.0  # the fitted slope's bound; below it: allocator noise
 PYTHON_HEAP_MARGIN_MB = 1.5
 
 
@@ -92,8 +99,10 @@ def test_thirty_episodes_leave_no_threads_and_no_memory_behind(tmp_path):
     # 741.5 MB end to end, +5.3 MB, from a low sample to a high one, while the fit was
     # +58 ± 58 kB/episode). The leaks injected above grow it by 7-177 MB either way; the
     # 300 kB malloc leak measured again with this bound: fit +616 ± 95 kB/episode, fails.
-    fitted_mb = slope.slope * (len(rss) - 1)
-    assert fitted_mb < RSS_MARGIN_MB, f"RSS by episode after the warm-up: {rss}"
+    # With 40 episodes (2026-12-22): fits without a leak +111 ± 40 and -19 ± 28 kB/episode;
+    # the 300 kB malloc leak injected again at the top of Lab._reset: +355 ± 32, fails.
+    fitted_kb = 1e3 * slope.slope
+    assert fitted_kb < RSS_MARGIN_KB_PER_EPISODE, f"RSS by episode after the warm-up: {rss}"
 
 
 def test_a_long_episode_continues_in_new_files_each_complete(tmp_path):
