@@ -165,6 +165,69 @@ class TreeState:
 
 
 @register_jitable
+def _axis_world(rot: np.ndarray, axis: np.ndarray, i: int) -> tuple[float, float, float]:
+    """Joint i's unit axis in world: its rotation times the axis in its own frame."""
+    ax, ay, az = axis[i, 0], axis[i, 1], axis[i, 2]
+    return (
+        rot[i, 0, 0] * ax + rot[i, 0, 1] * ay + rot[i, 0, 2] * az,
+        rot[i, 1, 0] * ax + rot[i, 1, 1] * ay + rot[i, 1, 2] * az,
+        rot[i, 2, 0] * ax + rot[i, 2, 1] * ay + rot[i, 2, 2] * az,
+    )
+
+
+@register_jitable
+def _rotation_columns(
+    e0: float,
+    e1: float,
+    e2: float,
+    i: int,
+    col: int,
+    pos: np.ndarray,
+    sub_mass: np.ndarray,
+    sub_mc: np.ndarray,
+    total_mass: float,
+    descendant: np.ndarray,
+    frame_joint: np.ndarray,
+    frames: np.ndarray,
+    soles: np.ndarray,
+    com_jac: np.ndarray,
+    sole_jac: np.ndarray,
+) -> None:
+    """Column ``col`` of the CoM's and the soles' Jacobians for a unit rotation about the
+    world axis e through joint i's origin, which moves joint i's subtree (a revolute joint's
+    column, and each of the free flyer's three angular ones)."""
+    b0, b1, b2 = _cross(
+        e0,
+        e1,
+        e2,
+        sub_mc[i, 0] - sub_mass[i] * pos[i, 0],
+        sub_mc[i, 1] - sub_mass[i] * pos[i, 1],
+        sub_mc[i, 2] - sub_mass[i] * pos[i, 2],
+    )
+    com_jac[0, col] = b0 / total_mass
+    com_jac[1, col] = b1 / total_mass
+    com_jac[2, col] = b2 / total_mass
+    for s in range(2):
+        f = soles[s]
+        if not descendant[i, frame_joint[f]]:
+            continue
+        w0, w1, w2 = _cross(
+            e0,
+            e1,
+            e2,
+            frames[f, 0, 3] - pos[i, 0],
+            frames[f, 1, 3] - pos[i, 1],
+            frames[f, 2, 3] - pos[i, 2],
+        )
+        sole_jac[s, 0, col] = w0
+        sole_jac[s, 1, col] = w1
+        sole_jac[s, 2, col] = w2
+        sole_jac[s, 3, col] = e0
+        sole_jac[s, 4, col] = e1
+        sole_jac[s, 5, col] = e2
+
+
+@register_jitable
 def _cross(
     a0: float, a1: float, a2: float, b0: float, b1: float, b2: float
 ) -> tuple[float, float, float]:
@@ -241,7 +304,7 @@ def _kinematics(
                 + rot[p, r, 1] * placement_pos[i, 1]
                 + rot[p, r, 2] * placement_pos[i, 2]
             )
-        if kind[i] == 0:  # the free flyer: (x, y, z, quaternion x y z w); v in its frame
+        if kind[i] == FREE_FLYER:  # the free flyer: (x, y, z, quaternion x y z w); v in its frame
             iq, iv = idx_q[i], idx_v[i]
             x, y, z, w = q[iq + 3], q[iq + 4], q[iq + 5], q[iq + 6]
             tx, ty, tz = 2.0 * x, 2.0 * y, 2.0 * z
@@ -275,7 +338,7 @@ def _kinematics(
             angle = q[idx_q[i]]
             ca, sa = math.cos(angle), math.sin(angle)
             ax, ay, az = axis[i, 0], axis[i, 1], axis[i, 2]
-            if kind[i] == 1:
+            if kind[i] == REV_X:
                 j00, j01, j02, j10, j11, j12, j20, j21, j22 = (
                     1.0,
                     0.0,
@@ -287,7 +350,7 @@ def _kinematics(
                     sa,
                     ca,
                 )
-            elif kind[i] == 2:
+            elif kind[i] == REV_Y:
                 j00, j01, j02, j10, j11, j12, j20, j21, j22 = (
                     ca,
                     0.0,
@@ -299,7 +362,7 @@ def _kinematics(
                     0.0,
                     ca,
                 )
-            elif kind[i] == 3:
+            elif kind[i] == REV_Z:
                 j00, j01, j02, j10, j11, j12, j20, j21, j22 = (
                     ca,
                     -sa,
@@ -381,67 +444,27 @@ def _kinematics(
                 sole_jac[s, r, c] = 0.0
     for i in range(1, nj):
         iv = idx_v[i]
-        if kind[i] == 0:
+        if kind[i] == FREE_FLYER:
             for c in range(3):
+                # the base's translation along its axis c moves every body with it
                 for r in range(3):
                     com_jac[r, iv + c] = rot[i, r, c] * sub_mass[i] / total_mass
-                # the base's rotation about its own axis c moves every body
-                e0, e1, e2 = rot[i, 0, c], rot[i, 1, c], rot[i, 2, c]
-                b0, b1, b2 = _cross(
-                    e0,
-                    e1,
-                    e2,
-                    sub_mc[i, 0] - sub_mass[i] * pos[i, 0],
-                    sub_mc[i, 1] - sub_mass[i] * pos[i, 1],
-                    sub_mc[i, 2] - sub_mass[i] * pos[i, 2],
-                )
-                com_jac[0, iv + 3 + c] = b0 / total_mass
-                com_jac[1, iv + 3 + c] = b1 / total_mass
-                com_jac[2, iv + 3 + c] = b2 / total_mass
                 for s in range(2):
-                    f = soles[s]
-                    if not descendant[i, frame_joint[f]]:
-                        continue
-                    d0 = frames[f, 0, 3] - pos[i, 0]
-                    d1 = frames[f, 1, 3] - pos[i, 1]
-                    d2 = frames[f, 2, 3] - pos[i, 2]
-                    w0, w1, w2 = _cross(e0, e1, e2, d0, d1, d2)
-                    for r in range(3):
-                        sole_jac[s, r, iv + c] = rot[i, r, c]
-                        sole_jac[s, 3 + r, iv + 3 + c] = rot[i, r, c]
-                    sole_jac[s, 0, iv + 3 + c] = w0
-                    sole_jac[s, 1, iv + 3 + c] = w1
-                    sole_jac[s, 2, iv + 3 + c] = w2
+                    if descendant[i, frame_joint[soles[s]]]:
+                        for r in range(3):
+                            sole_jac[s, r, iv + c] = rot[i, r, c]
+                # and its rotation about that axis
+                _rotation_columns(
+                    rot[i, 0, c], rot[i, 1, c], rot[i, 2, c], i, iv + 3 + c, pos, sub_mass,
+                    sub_mc, total_mass, descendant, frame_joint, frames, soles, com_jac,
+                    sole_jac,
+                )  # fmt: skip
         else:
-            ax, ay, az = axis[i, 0], axis[i, 1], axis[i, 2]
-            e0 = rot[i, 0, 0] * ax + rot[i, 0, 1] * ay + rot[i, 0, 2] * az
-            e1 = rot[i, 1, 0] * ax + rot[i, 1, 1] * ay + rot[i, 1, 2] * az
-            e2 = rot[i, 2, 0] * ax + rot[i, 2, 1] * ay + rot[i, 2, 2] * az
-            b0, b1, b2 = _cross(
-                e0,
-                e1,
-                e2,
-                sub_mc[i, 0] - sub_mass[i] * pos[i, 0],
-                sub_mc[i, 1] - sub_mass[i] * pos[i, 1],
-                sub_mc[i, 2] - sub_mass[i] * pos[i, 2],
-            )
-            com_jac[0, iv] = b0 / total_mass
-            com_jac[1, iv] = b1 / total_mass
-            com_jac[2, iv] = b2 / total_mass
-            for s in range(2):
-                f = soles[s]
-                if not descendant[i, frame_joint[f]]:
-                    continue
-                d0 = frames[f, 0, 3] - pos[i, 0]
-                d1 = frames[f, 1, 3] - pos[i, 1]
-                d2 = frames[f, 2, 3] - pos[i, 2]
-                w0, w1, w2 = _cross(e0, e1, e2, d0, d1, d2)
-                sole_jac[s, 0, iv] = w0
-                sole_jac[s, 1, iv] = w1
-                sole_jac[s, 2, iv] = w2
-                sole_jac[s, 3, iv] = e0
-                sole_jac[s, 4, iv] = e1
-                sole_jac[s, 5, iv] = e2
+            e0, e1, e2 = _axis_world(rot, axis, i)
+            _rotation_columns(
+                e0, e1, e2, i, iv, pos, sub_mass, sub_mc, total_mass, descendant,
+                frame_joint, frames, soles, com_jac, sole_jac,
+            )  # fmt: skip
     # each leg's angular momentum about the CoM from its own joints' velocities:
     # sum over the leg's joints j and the bodies b below them of
     # qd_j (I_b,world a_j + m_b (c_b - c) x (a_j x (c_b - p_j)))
@@ -449,10 +472,7 @@ def _kinematics(
         lmx = 0.0
         lmy = 0.0
         for j in range(leg_first[s], leg_first[s] + 6):
-            ax, ay, az = axis[j, 0], axis[j, 1], axis[j, 2]
-            e0 = rot[j, 0, 0] * ax + rot[j, 0, 1] * ay + rot[j, 0, 2] * az
-            e1 = rot[j, 1, 0] * ax + rot[j, 1, 1] * ay + rot[j, 1, 2] * az
-            e2 = rot[j, 2, 0] * ax + rot[j, 2, 1] * ay + rot[j, 2, 2] * az
+            e0, e1, e2 = _axis_world(rot, axis, j)
             qd = v[idx_v[j]]
             hx = 0.0
             hy = 0.0

@@ -347,6 +347,17 @@ def test_contact_bits_compiled_is_the_python_on_random_lists_and_the_real_contac
         expected = contact_bits(pairs, geom_bit)
         assert contact_bits_compiled(pairs, geom_bit) == expected
         assert contact_bits_compiled(strided, geom_bit) == expected
+    # Both layouts of MuJoCo's contact view are compiled when a Sim is built, none in a tick
+    # (a process of its own: here the lists above compiled them already)
+    import subprocess
+    import sys
+
+    code = (
+        "from app.core.sim import Sim, contact_bits_compiled as k; Sim(); "
+        "print(sorted({s[0].layout for s in k.signatures}))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "['A', 'C']"
     sim = Sim()
     for _ in range(200):  # standing on both feet, under gravity only for 0.1 s
         sim.step(np.zeros(sim.model.nu))

@@ -111,7 +111,10 @@ class Sim:
         self._geom_bit[self.floor_geom] = 0
         for bit, side in ((CONTACT_LEFT, "l"), (CONTACT_RIGHT, "r")):
             self._geom_bit[self.model.geom_bodyid == self.foot_body[side]] = bit
-        contact_bits_compiled(np.zeros((1, 2), dtype=np.int32), self._geom_bit)  # compile now
+        # Compile (or load) now, not in a tick, for both layouts MuJoCo's contact view takes:
+        # strided (two or more contacts) and contiguous (exactly one).
+        for pairs in (np.zeros((2, 5), dtype=np.int32)[:, 1:3], np.zeros((1, 2), np.int32)):
+            contact_bits_compiled(pairs, self._geom_bit)
         self._contact_bits = 0
         self.pushes: list[Push] = []
         self.fall_reason: str | None = None
