@@ -150,6 +150,7 @@ class TreeState:
         self.out = np.zeros(sum(sizes) + 4 * nj)  # + the kernel's scratch (subtree sums)
         ends = np.cumsum((0, *sizes))
         self.com_offset = int(ends[5])  # where com (3) and then vcom (3) sit in ``out``
+        self.frames_offset = int(ends[7])  # where the frames' (4, 4) placements begin
         part = [self.out[a:b] for a, b in zip(ends[:-1], ends[1:], strict=True)]
         self.rot = part[0].reshape(nj, 3, 3)
         self.pos = part[1].reshape(nj, 3)

@@ -8,6 +8,7 @@ conversions from the MuJoCo layout of :mod:`controller.types` live here and nowh
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -62,7 +63,21 @@ class Robot:
         self.frame_row = dict(self._tree.frame_index)
         self.kin = TreeState(self._tree)
         tree_kinematics_compiled(self.q, self.v, self._tree.ints, self._tree.floats, self.kin.out)
-        self._com_at = self.kin.com_offset  # com and vcom: six floats in a row of kin.out
+        # Where tick_floats reads kin.out: com (and vcom), the frames, the three frame rows.
+        rows = self.frame_row
+        self._at = np.array(
+            (
+                self.kin.com_offset,
+                self.kin.frames_offset,
+                rows["pelvis"],
+                rows["l_sole_site"],
+                rows["r_sole_site"],
+            ),
+            dtype=np.int64,
+        )
+        self._tick_buf = np.zeros(TICK_FLOATS)
+        # The TICK_FLOATS of the last update as Python floats (one tolist a tick).
+        self.tick_floats: list[float] = self._tick_buf.tolist()
         # compile (or load) `update`'s kernel now, on scratch copies, not in the first tick
         nq, nv = self.model.nq, self.model.nv
         robot_update_compiled(
@@ -73,6 +88,8 @@ class Robot:
             self._tree.ints,
             self._tree.floats,
             self.kin.out.copy(),
+            self._at,
+            np.zeros(TICK_FLOATS),
         )
         self._pin_stale = True  # pinocchio's data is not on the last update's state yet
 
@@ -115,10 +132,12 @@ class Robot:
         """
         tree = self._tree
         out = self.kin.out
-        robot_update_compiled(qpos, qvel, self.q, self.v, tree.ints, tree.floats, out)
-        a = self._com_at
-        self.com_xyz = out[a : a + 3].tolist()
-        self.vcom_xyz = out[a + 3 : a + 6].tolist()
+        robot_update_compiled(
+            qpos, qvel, self.q, self.v, tree.ints, tree.floats, out, self._at, self._tick_buf
+        )
+        f = self.tick_floats = self._tick_buf.tolist()
+        self.com_xyz = f[TICK_COM : TICK_COM + 3]
+        self.vcom_xyz = f[TICK_VCOM : TICK_VCOM + 3]
         self._pin_stale = True
 
     def com(self) -> np.ndarray:
@@ -200,6 +219,49 @@ def to_pinocchio(qpos: np.ndarray, qvel: np.ndarray) -> tuple[np.ndarray, np.nda
 to_pinocchio_into_compiled = compiled(to_pinocchio_into)
 
 
+# `Robot.tick_floats`, the floats every whole-body tick reads, in this order: CoM xyz [m],
+# CoM velocity xyz [m/s], left and right sole site (x, y [m], yaw [rad] by atan2), pelvis
+# position xyz [m], its rotation by rows (9), the base twist v[:6] (pelvis frame).
+TICK_FLOATS = 30
+TICK_COM, TICK_VCOM, TICK_SOLE_L, TICK_SOLE_R, TICK_PELVIS, TICK_PELVIS_ROT, TICK_TWIST = (
+    0,
+    3,
+    6,
+    9,
+    12,
+    15,
+    24,
+)
+
+
+def tick_floats(
+    out: np.ndarray, v: np.ndarray, com_at: int, frames_at: int, rows: np.ndarray, dst: np.ndarray
+) -> None:
+    """The :data:`TICK_FLOATS` of the kinematics ``out`` (`TreeState`'s layout: CoM and
+    velocity from ``com_at``, the (4, 4) frames from ``frames_at``; ``rows``: the pelvis's,
+    the left and the right sole site's frame rows) and the base twist ``v[:6]`` into ``dst``
+    (the Python reference of the part of :data:`robot_update_compiled` after the kinematics;
+    the tick read them with ~10 small ``tolist`` calls and slices, ~5 µs in the loop)."""
+    for i in range(6):
+        dst[TICK_COM + i] = out[com_at + i]
+    for side in range(2):
+        b = frames_at + 16 * rows[1 + side]
+        o = TICK_SOLE_L + 3 * side
+        dst[o] = out[b + 3]
+        dst[o + 1] = out[b + 7]
+        dst[o + 2] = math.atan2(out[b + 4], out[b])  # yaw from R[1, 0], R[0, 0]
+    b = frames_at + 16 * rows[0]
+    for r in range(3):
+        dst[TICK_PELVIS + r] = out[b + 4 * r + 3]
+        for c in range(3):
+            dst[TICK_PELVIS_ROT + 3 * r + c] = out[b + 4 * r + c]
+    for i in range(6):
+        dst[TICK_TWIST + i] = v[i]
+
+
+tick_floats_compiled = compiled(tick_floats)
+
+
 def robot_update(
     qpos: np.ndarray,
     qvel: np.ndarray,
@@ -208,12 +270,17 @@ def robot_update(
     ints: np.ndarray,
     floats: np.ndarray,
     out: np.ndarray,
+    at: np.ndarray,
+    floats_out: np.ndarray,
 ) -> None:
-    """`Robot.update`'s work in one call: the state into pinocchio's layout, then the tree
-    kinematics on it (the reference of :data:`robot_update_compiled`; two calls from Python
-    cost ~2 µs more in the 2 kHz loop)."""
+    """`Robot.update`'s work in one call: the state into pinocchio's layout, the tree
+    kinematics on it, and the tick's floats from them (``at``: com offset, frames offset,
+    then :func:`tick_floats`' three frame rows) -- the reference of
+    :data:`robot_update_compiled` (separate calls from Python cost ~2 µs more each in the
+    2 kHz loop)."""
     to_pinocchio_into_compiled(qpos, qvel, q, v)
     tree_kinematics_compiled(q, v, ints, floats, out)
+    tick_floats_compiled(out, v, at[0], at[1], at[2:5], floats_out)
 
 
 robot_update_compiled = compiled(robot_update)

@@ -17,7 +17,19 @@ from controller.kinematics import (
     tree_kinematics,
     tree_kinematics_compiled,
 )
-from controller.robot import Robot
+from controller.robot import (
+    TICK_COM,
+    TICK_FLOATS,
+    TICK_PELVIS,
+    TICK_PELVIS_ROT,
+    TICK_SOLE_L,
+    TICK_SOLE_R,
+    TICK_TWIST,
+    TICK_VCOM,
+    Robot,
+    tick_floats,
+)
+from controller.walking.estimate import read_feet
 
 SOLES = ("l_sole_site", "r_sole_site")
 LEG_V = (6, 12)  # each leg's first velocity index in pinocchio's v
@@ -136,8 +148,29 @@ def test_robot_update_serves_the_tick_and_pinocchios_queries_alike(robot):
         np.testing.assert_allclose(kin.com_jac, robot.com_jacobian_cached(), rtol=0, atol=1e-13)
         np.testing.assert_allclose(robot.com_xyz, robot.com(), rtol=0, atol=1e-13)
         np.testing.assert_allclose(robot.vcom_xyz, robot.com_velocity(), rtol=0, atol=1e-13)
+        _check_tick_floats(robot)
         checked += 1
     assert checked >= 40
+
+
+def _check_tick_floats(robot: Robot) -> None:
+    """`Robot.tick_floats` (compiled, read by the estimator) is its Python reference bit for
+    bit, and says what its layout says: the soles' sites as `read_feet` reads them from the
+    frames, the pelvis's placement, the base twist, CoM and velocity as pinocchio has them."""
+    f = robot.tick_floats
+    ref = np.full(TICK_FLOATS, np.nan)
+    tick_floats(robot.kin.out, robot.v, *robot._at[:2], robot._at[2:], ref)
+    assert f == ref.tolist()
+    feet = read_feet(robot)
+    for side, o in (("l", TICK_SOLE_L), ("r", TICK_SOLE_R)):
+        assert tuple(f[o : o + 2]) == feet.xy[side] and f[o + 2] == feet.yaw[side]
+    pelvis = robot.frame_pose("pelvis")
+    np.testing.assert_allclose(f[TICK_PELVIS : TICK_PELVIS + 3], pelvis.translation, atol=1e-13)
+    rot = np.reshape(f[TICK_PELVIS_ROT : TICK_PELVIS_ROT + 9], (3, 3))
+    np.testing.assert_allclose(rot, pelvis.rotation, rtol=0, atol=1e-13)
+    assert f[TICK_TWIST : TICK_TWIST + 6] == robot.v[:6].tolist()
+    np.testing.assert_allclose(f[TICK_COM : TICK_COM + 3], robot.com(), rtol=0, atol=1e-13)
+    np.testing.assert_allclose(f[TICK_VCOM : TICK_VCOM + 3], robot.com_velocity(), atol=1e-13)
 
 
 def test_gravity_from_the_com_jacobian_is_pinocchios_rnea(robot):

@@ -82,17 +82,23 @@ class Estimator:
     def update(self, meas: Measurement) -> Estimate:
         robot = self.robot
         robot.update(meas.qpos, meas.qvel)
-        feet = read_feet(robot)
-        # CoM xy and CP = c + v_f / ω (floats), v_f the CoM velocity low-passed at 3 Hz.
-        cx, cy, _ = robot.com_xyz
-        vx, vy, _ = robot.vcom_xyz
+        # All the floats this stage reads, from one list (Robot.tick_floats' layout).
+        (
+            cx, cy, _, vx, vy, _,
+            lx, ly, yaw_l, rx, ry, yaw_r,
+            p0, p1, p2, r00, r01, r02, r10, r11, r12, r20, r21, r22,
+            b0, b1, b2, b3, b4, b5,
+        ) = robot.tick_floats  # fmt: skip
+        feet = Feet(
+            {"l": (lx, ly), "r": (rx, ry)}, {"l": yaw_l, "r": yaw_r}, mean_yaw(yaw_l, yaw_r)
+        )
+        # CP = c + v_f / ω (floats), v_f the CoM velocity low-passed at 3 Hz.
         a = self._alpha_lpf
         fx, fy = self._v_com_f
         fx += a * (vx - fx)
         fy += a * (vy - fy)
         self._v_com_f = (fx, fy)
         xix, xiy = cx + fx / self.omega, cy + fy / self.omega
-        ph = robot.kin.frames[robot.frame_row["pelvis"]].tolist()
         t = meas.time_s
         if t >= self._next_zmp_meas_s:  # telemetry only: 200 Hz is plenty
             self._next_zmp_meas_s = t + self.config.zmp_measure_period_s
@@ -108,16 +114,17 @@ class Estimator:
             vx,
             vy,
             feet,
-            (ph[0][3], ph[1][3], ph[2][3]),
-            (tuple(ph[0][:3]), tuple(ph[1][:3]), tuple(ph[2][:3])),  # type: ignore[arg-type]
-            tuple(robot.v[:6].tolist()),  # type: ignore[arg-type]
+            (p0, p1, p2),
+            ((r00, r01, r02), (r10, r11, r12), (r20, r21, r22)),
+            (b0, b1, b2, b3, b4, b5),
             self._zmp_meas,
         )
 
 
 # A foot is planned by its sole centre on the ground (the ZMP reference sits there).
 def read_feet(robot: Robot) -> Feet:
-    """Both soles' sites (read once per tick) from the robot's compiled kinematics."""
+    """Both soles' sites from the robot's kinematics frames (4x4 placements): the reference
+    of what :meth:`Estimator.update` reads from ``Robot.tick_floats`` (compiled)."""
     frames, rows = robot.kin.frames, robot.frame_row
     (l00, _, _, lx), (l10, _, _, ly), _, _ = frames[rows["l_sole_site"]].tolist()
     (r00, _, _, rx), (r10, _, _, ry), _, _ = frames[rows["r_sole_site"]].tolist()
