@@ -21,6 +21,7 @@ SSP samples (and the step itself) toward +x / +y.
 from __future__ import annotations
 
 import logging
+import math
 import time
 from dataclasses import dataclass
 from typing import NamedTuple, Protocol
@@ -312,14 +313,145 @@ class MpcSolution(NamedTuple):
     solve_time_s: float
 
 
-def _stacked_columns(top: FloatArray, bottom: FloatArray) -> FloatArray:
-    """``np.vstack([top, bottom])`` in column-major order, as each axis' piqp solve reads a
-    column: one array instead of a stack and its Fortran copy."""
-    n = top.shape[0]
-    out = np.empty((n + bottom.shape[0], top.shape[1]), order="F")
-    out[:n] = top
-    out[n:] = bottom
-    return out
+# What `mpc_prepare` returns: the QP can be solved, or why not.
+PREPARED, NON_FINITE_INPUT, INCONSISTENT_BOUNDS = 0, 1, 2
+
+
+def mpc_prepare(
+    lb: FloatArray,
+    ub: FloatArray,
+    sel: FloatArray,
+    df_lb: FloatArray,
+    df_ub: FloatArray,
+    xi0: FloatArray,
+    xi_ref: FloatArray,
+    prev: FloatArray,
+    use_df: bool,
+    z_lb: FloatArray,
+    z_ub: FloatArray,
+) -> int:
+    """`DenseBoxMpc.solve`'s checks and bounds in one pass: z's bounds (rows of ``lb`` /
+    ``ub`` on r, then ``df_lb`` / ``df_ub`` on dF with ``use_df``; a ΔF whose column of S_f is
+    all zero gets ±1 m, see `solve`) written into ``z_lb`` / ``z_ub`` (n_vars, 2); returns
+    PREPARED, NON_FINITE_INPUT (NaN or inf in the data, NaN in a bound; ±inf bounds mean "no
+    limit") or INCONSISTENT_BOUNDS (a lower bound above its upper one). The reference of
+    :data:`mpc_prepare_compiled`: it replaced ~12 numpy calls (~60 µs a solve in the loop)."""
+    n = lb.shape[0]
+    ok = True
+    for a in range(2):
+        ok = ok and math.isfinite(xi0[a]) and math.isfinite(prev[a])
+    for k in range(xi_ref.shape[0]):
+        for a in range(2):
+            ok = ok and math.isfinite(xi_ref[k, a])
+    for k in range(n):
+        for a in range(2):
+            z_lb[k, a] = lb[k, a]
+            z_ub[k, a] = ub[k, a]
+    if use_df:
+        for j in range(sel.shape[1]):
+            active = False
+            for k in range(n):
+                ok = ok and math.isfinite(sel[k, j])
+                active = active or sel[k, j] != 0.0
+            for a in range(2):
+                z_lb[n + j, a] = df_lb[j, a] if active else -1.0
+                z_ub[n + j, a] = df_ub[j, a] if active else 1.0
+    else:
+        for j in range(sel.shape[1]):
+            for k in range(n):
+                ok = ok and math.isfinite(sel[k, j])
+    if not ok:
+        return NON_FINITE_INPUT
+    consistent = True
+    for k in range(z_lb.shape[0]):
+        for a in range(2):
+            lo, hi = z_lb[k, a], z_ub[k, a]
+            if math.isnan(lo) or math.isnan(hi):
+                return NON_FINITE_INPUT
+            consistent = consistent and lo <= hi
+    return PREPARED if consistent else INCONSISTENT_BOUNDS
+
+
+mpc_prepare_compiled = compiled(mpc_prepare)
+
+
+def cp_mpc_gradient_into(
+    phi: FloatArray,
+    gamma_t_wxi: FloatArray,
+    two_w_p0: float,
+    s_f: FloatArray,
+    xi0: FloatArray,
+    xi_ref: FloatArray,
+    prev: FloatArray,
+    use_df: bool,
+    grad: FloatArray,
+) -> None:
+    """:func:`cp_mpc_gradient` written into ``grad`` (n_vars, 2), ``two_w_p0`` = 2 w_p[0]:
+    the same operations in the same order, its two matrix products by ``np.dot`` (numba's
+    calls the same BLAS product numpy's ``@`` does: bit for bit, tests/test_cp_mpc_kernels.py).
+    The reference of :data:`cp_mpc_gradient_into_compiled`."""
+    n = phi.shape[0]
+    free = np.empty((n, 2))
+    for k in range(n):
+        for a in range(2):
+            free[k, a] = phi[k] * xi0[a] - xi_ref[k + 1, a]
+    grad_p = 2.0 * np.dot(gamma_t_wxi, free)
+    for a in range(2):
+        grad_p[0, a] -= two_w_p0 * prev[a]
+    for k in range(n):
+        for a in range(2):
+            grad[k, a] = grad_p[k, a]
+    if use_df:
+        g_df = np.dot(s_f.T, grad_p)
+        for j in range(g_df.shape[0]):
+            for a in range(2):
+                grad[n + j, a] = g_df[j, a]
+
+
+cp_mpc_gradient_into_compiled = compiled(cp_mpc_gradient_into)
+
+
+def mpc_finish(
+    z: FloatArray,
+    sel: FloatArray,
+    phi: FloatArray,
+    gamma: FloatArray,
+    xi0: FloatArray,
+    use_df: bool,
+    zmp: FloatArray,
+    df: FloatArray,
+    cp_pred: FloatArray,
+) -> bool:
+    """From the solution z (n_vars, 2): the ZMP samples P = r + S_f dF (or P = z) into
+    ``zmp`` (N, 2), dF into ``df`` (2, 2; zero without footstep variables), the predicted CP
+    xi[0..N] = (xi0, phi xi0 + gamma P) into ``cp_pred`` (N+1, 2); False when any of them is
+    not finite. The reference of :data:`mpc_finish_compiled` (`DenseBoxMpc._solve_qp`'s
+    numpy did the same sums: S_f's 0/1 entries make its products exact in any order, and
+    gamma P is numpy's BLAS product)."""
+    n = zmp.shape[0]
+    for j in range(df.shape[0]):
+        for a in range(2):
+            df[j, a] = z[n + j, a] if use_df else 0.0
+    for k in range(n):
+        for a in range(2):
+            if use_df:
+                zmp[k, a] = z[k, a] + (sel[k, 0] * df[0, a] + sel[k, 1] * df[1, a])
+            else:
+                zmp[k, a] = z[k, a]
+    gz = np.dot(gamma, zmp)
+    finite = True
+    for a in range(2):
+        cp_pred[0, a] = xi0[a]
+        finite = finite and math.isfinite(df[0, a]) and math.isfinite(df[1, a])
+    for k in range(n):
+        for a in range(2):
+            v = phi[k] * xi0[a] + gz[k, a]
+            cp_pred[k + 1, a] = v
+            finite = finite and math.isfinite(v)
+    return finite
+
+
+mpc_finish_compiled = compiled(mpc_finish)
 
 
 def _check_shape(name: str, value: np.ndarray, shape: tuple[int, ...]) -> None:
@@ -465,27 +597,20 @@ class DenseBoxMpc:
         self._validate(*arrays)
         xi0, xi_ref, lb, ub, sel, prev, df_lb, df_ub = arrays
         cfg = self.config
-        if cfg.use_footstep_variables:
-            # A ΔF whose column of S_f is zero moves no ZMP sample: only w_f sees it, so its
-            # optimum is 0 and its box is irrelevant -- but a zero-width box there (lower ==
-            # upper) makes piqp report the whole QP primal infeasible. Such a ΔF gets ±1 m.
-            inactive = ~sel.any(axis=0)
-            if inactive.any():
-                df_lb, df_ub = df_lb.copy(), df_ub.copy()
-                df_lb[inactive], df_ub[inactive] = -1.0, 1.0
-            z_lb, z_ub = _stacked_columns(lb, df_lb), _stacked_columns(ub, df_ub)
-        else:
-            z_lb, z_ub = np.asfortranarray(lb), np.asfortranarray(ub)
-        # NaN or inf in the data, or NaN in the bounds, cannot be solved (+-inf bounds mean
-        # "no limit" and are allowed). One reduction per array: each numpy call costs ~us
-        # (more in this code, run once per 40 ticks and so never in the cache).
-        data_ok = np.isfinite(xi0.sum() + xi_ref.sum() + sel.sum() + prev.sum())
-        # lb <= ub everywhere is False at a NaN too: one test for the usual case, and only
-        # when it fails the two that tell the reasons apart.
-        if not data_ok or not (z_lb <= z_ub).all():
-            if not data_ok or np.isnan(z_lb).any() or np.isnan(z_ub).any():
-                return self._fallback("non-finite input", t0, *arrays)
-            # the caller's bug, not a numerical failure: say so
+        # One compiled pass (`mpc_prepare`): the bounds on z, column-major as each axis'
+        # solve reads a column, and the checks. A ΔF whose column of S_f is zero moves no ZMP
+        # sample: only w_f sees it, so its optimum is 0 and its box is irrelevant -- but a
+        # zero-width box there (lower == upper) makes piqp report the whole QP primal
+        # infeasible: such a ΔF gets ±1 m. NaN or inf in the data, or NaN in the bounds,
+        # cannot be solved (±inf bounds mean "no limit" and are allowed).
+        z_lb = np.empty((cfg.n_vars, 2), order="F")
+        z_ub = np.empty((cfg.n_vars, 2), order="F")
+        prepared = mpc_prepare_compiled(
+            lb, ub, sel, df_lb, df_ub, xi0, xi_ref, prev, cfg.use_footstep_variables, z_lb, z_ub
+        )
+        if prepared == NON_FINITE_INPUT:
+            return self._fallback("non-finite input", t0, *arrays)
+        if prepared == INCONSISTENT_BOUNDS:  # the caller's bug, not a numerical failure
             return self._fallback("inconsistent bounds (lower > upper)", t0, *arrays)
         try:
             sol = self._solve_qp(xi0, xi_ref, sel, prev, z_lb, z_ub, t0)
@@ -544,13 +669,11 @@ class DenseBoxMpc:
         else:
             ok = True
         n = cfg.n_samples
-        zmp = z[:n] + sel @ z[n:] if cfg.use_footstep_variables else z[:n].copy()
-        if cfg.use_footstep_variables:
-            df = np.ascontiguousarray(z[cfg.n_samples :])
-        else:
-            df = np.zeros((N_STEPS, 2))
-        cp_pred = self._predict(xi0, zmp)
-        if ok and not np.isfinite(cp_pred.sum() + df.sum()):
+        zmp, df, cp_pred = np.empty((n, 2)), np.empty((N_STEPS, 2)), np.empty((n + 1, 2))
+        finite = mpc_finish_compiled(
+            z, sel, self._phi, self._gamma, xi0, cfg.use_footstep_variables, zmp, df, cp_pred
+        )
+        if ok and not finite:
             ok, status_name = False, "non-finite solution"
         return MpcSolution(ok, status_name, zmp, df, cp_pred, time.perf_counter() - t0)
 
@@ -645,6 +768,7 @@ class CpMpc(DenseBoxMpc):
         self.model = cp_mpc_model(self.cp_config)
         super().__init__(self.cp_config, self.model.phi, self.model.gamma)
         self._hess_by_s_f: dict[bytes, FloatArray] = {}
+        self._two_w_p0 = float(2.0 * self.model.w_p[0])  # as cp_mpc_gradient forms it
 
     def _hessian(self, s_f: FloatArray) -> FloatArray:
         """The Hessian for ``s_f`` (read only), column-major as piqp takes it, from the cache
@@ -665,7 +789,33 @@ class CpMpc(DenseBoxMpc):
     def _gradient(
         self, s_f: FloatArray, xi0: FloatArray, xi_ref: FloatArray, prev: FloatArray
     ) -> FloatArray:
-        return cp_mpc_gradient(self.cp_config, self.model, s_f, xi0, xi_ref, prev)
+        """:func:`cp_mpc_gradient`, compiled (`cp_mpc_gradient_into`: bit for bit; numpy's ten
+        calls cost ~40 µs a solve in the loop), column-major."""
+        cfg, m = self.cp_config, self.model
+        grad = np.empty((cfg.n_vars, 2), order="F")
+        cp_mpc_gradient_into_compiled(
+            m.phi,
+            m.gamma_t_wxi,
+            self._two_w_p0,
+            s_f,
+            xi0,
+            xi_ref,
+            prev,
+            cfg.use_footstep_variables,
+            grad,
+        )
+        return grad
+
+
+@on_warm_up
+def _warm_up_solve() -> None:
+    """The compiled parts of a solve, with the argument types the balance stage passes."""
+    mpc = CpMpc()
+    n = mpc.cp_config.n_samples
+    box = np.full((n, 2), 0.1)
+    s_f = np.zeros((n, N_STEPS))
+    s_f[n // 2 :, 0] = 1.0
+    mpc.solve(np.zeros(2), np.zeros((n + 1, 2)), -box, box, s_f, np.zeros(2), -box[:2], box[:2])
 
 
 def benchmark_cp_mpc(
