@@ -434,3 +434,49 @@ def test_the_leg_stage_kernel_is_its_python_reference_bit_for_bit_through_a_fall
     assert session.sim.fallen
     assert seen["ticks"] > 5000 and seen["swing"] > 1000 and seen["stance_in_air"] > 20
     assert seen["differ"] == 0
+
+
+@pytest.mark.parametrize(
+    "changes",
+    [{}, {"angular_momentum_axes": "both"}, {"angular_momentum_cutoff_hz": 0.0}],
+    ids=["paper", "both-axes", "no-ldot"],
+)
+def test_the_contact_stage_kernel_is_its_python_reference_bit_for_bit_through_a_fall(changes):
+    """`ContactFeedforward.update` (one compiled call) against `update_reference` (the stage
+    in Python), each its own object with its own L̇ filter, fed the inputs of every
+    whole-body tick of a 2 kHz walk pushed sideways until it falls: the same torque bytes on
+    every tick, through swings of both legs and double supports; with L̇'s both axes and
+    with no L̇ too."""
+    import dataclasses
+
+    from app.core.pushes import Push
+    from app.core.session import Session, SessionConfig
+    from controller.walking.contact import ContactFeedforward
+
+    push = Push(force_n=350.0, direction_deg=0.0, start_s=3.3, duration_s=0.2)
+    session = Session(
+        SessionConfig(
+            scenario="walk-in-place", method="proposed", wholebody_hz=2000, pushes=(push,)
+        )
+    )
+    walker = session.walker
+    assert walker is not None
+    cfg = dataclasses.replace(walker.config, **changes)
+    fast = ContactFeedforward(walker.robot, cfg, walker.omega)
+    ref = ContactFeedforward(walker.robot, cfg, walker.omega)
+    inner = walker.contact.update
+    seen = {"ticks": 0, "differ": 0, "l": 0, "r": 0, None: 0}
+
+    def both(*args):  # noqa: ANN002, ANN202
+        got, want = fast.update(*args), ref.update_reference(*args)
+        seen["ticks"] += 1
+        seen["differ"] += got.tobytes() != want.tobytes()
+        seen[args[5]] += 1  # the swing side
+        return inner(*args)
+
+    walker.contact.update = both  # type: ignore[method-assign]
+    while session.time_s < 7.0 and not session.sim.fallen:
+        session.tick()
+    assert session.sim.fallen
+    assert seen["ticks"] > 5000 and min(seen["l"], seen["r"], seen[None]) > 500
+    assert seen["differ"] == 0

@@ -14,7 +14,7 @@ import math
 import numpy as np
 
 from controller.frames import SupportFrame
-from controller.jit import compiled, on_warm_up
+from controller.jit import compiled, entry_point, on_warm_up
 from controller.lipm import GRAVITY_MPS2
 from controller.robot import Robot
 from controller.walking.config import WalkingConfig
@@ -38,6 +38,33 @@ class ContactFeedforward:
             1.0,
             2 * math.pi * cfg.angular_momentum_cutoff_hz * cfg.dt_s * cfg.wholebody_every_ticks,
         )
+        # The compiled stage's filter state (`contact_feedforward`: L̇ x, y; a previous L?;
+        # its x, y) and constants, each formed as the Python reference forms it.
+        self._state = np.zeros(CONTACT_STATE)
+        self._consts = np.array(
+            (
+                self._alpha_ldot,
+                cfg.dt_s * cfg.wholebody_every_ticks,
+                robot.mass_kg * GRAVITY_MPS2,
+                robot.mass_kg * omega_per_s**2,
+                1.0 if cfg.angular_momentum_axes == "sagittal" else 0.0,
+                cfg.ankle_shift_x_m[0],
+                cfg.ankle_shift_x_m[1],
+                cfg.ankle_shift_y_m,
+            )
+        )
+        kin = robot.kin
+        self._kernel = entry_point(
+            contact_feedforward_compiled,
+            self._state,
+            -1,
+            *(0.0,) * 11,
+            self._consts,
+            kin.leg_momentum,
+            kin.sole_jac,
+            kin.com_jac,
+            np.empty(robot.n_joints),
+        )
 
     def update(
         self,
@@ -50,7 +77,48 @@ class ContactFeedforward:
         frame: SupportFrame,
     ) -> np.ndarray:
         """Feed-forward joint torques (33,) [N m]; ``frame``: the support foot's, whose axes
-        the single support's sole has (in double support the feet's mean heading is used)."""
+        the single support's sole has (in double support the feet's mean heading is used).
+        The work is :func:`contact_feedforward`'s, compiled; :meth:`update_reference` is
+        the same stage in Python (bit for bit, tested; an object uses one of the two: each
+        keeps the L̇ filter its own way)."""
+        (lx, ly), (rx, ry) = feet.xy["l"], feet.xy["r"]
+        kin = self.robot.kin
+        # A fresh array each tick (the servo holds it), filled by the kernel: an array made
+        # and returned by numba costs a call into its unpickler (~1-3 µs in the tick).
+        tau = np.empty(self.robot.n_joints)
+        self._kernel(
+            self._state,
+            -1 if swing_side is None else 0 if swing_side == "l" else 1,
+            com_x,
+            com_y,
+            zmp_des_x,
+            zmp_des_y,
+            lx,
+            ly,
+            rx,
+            ry,
+            frame.c,
+            frame.s,
+            feet.mid_yaw_rad,
+            self._consts,
+            kin.leg_momentum,
+            kin.sole_jac,
+            kin.com_jac,
+            tau,
+        )
+        return tau
+
+    def update_reference(
+        self,
+        com_x: float,
+        com_y: float,
+        zmp_des_x: float,
+        zmp_des_y: float,
+        feet: Feet,
+        swing_side: str | None,
+        frame: SupportFrame,
+    ) -> np.ndarray:
+        """:meth:`update` in Python: the reference of :func:`contact_feedforward`."""
         cfg = self.config
         loaded: tuple[str, ...]
         if swing_side is not None:
@@ -203,6 +271,97 @@ def contact_torques(
 
 
 contact_torques_compiled = compiled(contact_torques)
+
+
+CONTACT_STATE = 5  # L̇ filtered (x, y) [N m]; 1.0 when a previous L is kept; its (x, y)
+
+
+def contact_feedforward(
+    state: np.ndarray,
+    swing: int,
+    cx: float,
+    cy: float,
+    px: float,
+    py: float,
+    lx: float,
+    ly: float,
+    rx: float,
+    ry: float,
+    support_c: float,
+    support_s: float,
+    mid_yaw_rad: float,
+    consts: np.ndarray,
+    leg_momentum: np.ndarray,
+    sole_jac: np.ndarray,
+    com_jac: np.ndarray,
+    tau: np.ndarray,
+) -> None:
+    """`ContactFeedforward.update_reference`'s operations in its order, on floats: ``swing``
+    -1 (double support), 0 (left swings) or 1; CoM (cx, cy) and desired ZMP (px, py); the
+    soles' centres; the support frame's cos / sin; the feet's mean heading; ``consts`` (α of
+    the L̇ filter, the whole-body period [s], m g, m ω², 1.0 for L̇'s sagittal part only, the
+    ankle shift's x bounds and y half-width); the kinematics' leg momentum, soles' and CoM
+    Jacobians; τ into ``tau``; the L̇ filter in ``state`` (:data:`CONTACT_STATE`). Python's
+    min / max are spelled out (their order decides which of two equal or NaN values wins).
+    The reference of :data:`contact_feedforward_compiled`."""
+    alpha, dt, mg, w2 = consts[0], consts[1], consts[2], consts[3]
+    # the sole's axes: the support foot's in single support, the mean heading's in double
+    if swing < 0:
+        c, s = math.cos(mid_yaw_rad), math.sin(mid_yaw_rad)
+    else:
+        c, s = support_c, support_s
+    if alpha > 0.0:  # the swing leg's L̇, low-passed; 0 (decaying) in double support
+        fx, fy = state[0], state[1]
+        if swing < 0:
+            state[2] = 0.0
+            state[0], state[1] = fx - alpha * fx, fy - alpha * fy
+        else:
+            mx, my = leg_momentum[swing, 0], leg_momentum[swing, 1]
+            if state[2] != 0.0:
+                state[0] = fx + alpha * ((mx - state[3]) / dt - fx)
+                state[1] = fy + alpha * ((my - state[4]) / dt - fy)
+            state[2], state[3], state[4] = 1.0, mx, my
+    x, y = -state[1] / mg, state[0] / mg
+    sag, lat = c * x + s * y, -s * x + c * y
+    if consts[4] != 0.0:
+        lat = 0.0
+    shift_x, shift_y = c * sag - s * lat, s * sag + c * lat
+    fx, fy = w2 * (cx - px), w2 * (cy - py)
+    px, py = px + shift_x, py + shift_y
+    if swing < 0:
+        dx, dy = lx - rx, ly - ry
+        d2 = dx * dx + dy * dy
+        if 1e-9 > d2:
+            d2 = 1e-9
+        share_l = ((px - rx) * dx + (py - ry) * dy) / d2
+        if not 0.0 < share_l:  # max(0.0, share_l)
+            share_l = 0.0
+        if not share_l < 1.0:  # min(1.0, share_l)
+            share_l = 1.0
+        sx = share_l * lx + (1.0 - share_l) * rx
+        sy = share_l * ly + (1.0 - share_l) * ry
+    elif swing == 1:  # the left foot carries it all
+        share_l, sx, sy = 1.0, lx, ly
+    else:
+        share_l, sx, sy = 0.0, rx, ry
+    ex, ey = px - sx, py - sy
+    sag, lat = c * ex + s * ey, -s * ex + c * ey
+    lo_x, hi_x, half_y = consts[5], consts[6], consts[7]
+    if not lo_x < sag:  # max(lo_x, sag)
+        sag = lo_x
+    if not sag < hi_x:  # min(hi_x, ...)
+        sag = hi_x
+    if not -half_y < lat:
+        lat = -half_y
+    if not lat < half_y:
+        lat = half_y
+    res_x, res_y = c * sag - s * lat, s * sag + c * lat
+    contact_torques_compiled(
+        share_l, fx, fy, mg, res_x, res_y, sole_jac[0], sole_jac[1], com_jac, tau
+    )
+
+
+contact_feedforward_compiled = compiled(contact_feedforward)
 
 
 @on_warm_up
