@@ -645,6 +645,75 @@ def _axis_knots(axis: _Axis, w: _Weights) -> tuple[float, float]:
 _closed_form_compiled = compiled(_closed_form)
 
 
+@register_jitable
+def solve_common_case(
+    xi_x: float,
+    xi_y: float,
+    u0_x: float,
+    u0_y: float,
+    t: float,
+    un_x: float,
+    un_y: float,
+    t_nom: float,
+    bn_x: float,
+    bn_y: float,
+    s_lx: float,
+    s_ly: float,
+    s_ux: float,
+    s_uy: float,
+    o_lx: float,
+    o_ly: float,
+    o_ux: float,
+    o_uy: float,
+    omega: float,
+    t_min: float,
+    t_max: float,
+    tau_min: float,
+    tau_max: float,
+    w: _Weights,
+) -> tuple[bool, float, float, float, float, float, float]:
+    """`SteppingQp.solve_xy`'s closed-form path when it finds an optimum, for compiled
+    callers (controller/walking/step_adjustment.py): (True, U_x, U_y, T_ssp, tau, b_x, b_y)
+    by the same operations in the same order; (False, ...) wherever `solve_xy` would take
+    another branch (bad input, t past T_max, an exp that overflows -- Python raises there,
+    compiled code gives inf --, infeasible, not finite), which the caller then hands to
+    `solve_xy` itself."""
+    nan = math.nan
+    data_sum = xi_x + xi_y + u0_x + u0_y + un_x + un_y + bn_x + bn_y + t + t_nom
+    lb_sum, ub_sum = s_lx + s_ly + o_lx + o_ly, s_ux + s_uy + o_ux + o_uy
+    inputs_ok = (
+        math.isfinite(data_sum)
+        and lb_sum < _INF
+        and ub_sum > -_INF
+        and s_lx <= s_ux
+        and s_ly <= s_uy
+        and o_lx <= o_ux
+        and o_ly <= o_uy
+    )
+    if not inputs_ok or t > t_max:
+        return False, nan, nan, nan, nan, nan, nan
+    decay = math.exp(-omega * t)
+    tau_nom = math.exp(omega * t_nom)
+    if not (math.isfinite(decay) and math.isfinite(tau_nom)):
+        return False, nan, nan, nan, nan, nan, nan
+    tau_lb = tau_min if t <= t_min else 1.0 / decay
+    a_x, a_y = (xi_x - u0_x) * decay, (xi_y - u0_y) * decay
+    result = _closed_form_compiled(
+        (a_x, u0_x, un_x, bn_x, s_lx, s_ux, o_lx, o_ux),
+        (a_y, u0_y, un_y, bn_y, s_ly, s_uy, o_ly, o_uy),
+        w,
+        tau_lb,
+        tau_max,
+        tau_nom,
+    )
+    if result is None:
+        return False, nan, nan, nan, nan, nan, nan
+    step_x, step_y, tau, off_x, off_y = result
+    if not math.isfinite(step_x + step_y + tau + off_x + off_y):
+        return False, nan, nan, nan, nan, nan, nan
+    return True, step_x, step_y, math.log(tau) / omega, tau, off_x, off_y
+
+
 def _closed_form_entry(weights: _Weights) -> Any:
     """`_closed_form_compiled`'s machine code for its argument types, floats and tuples of
     them (controller/jit.py `entry_point`): numba's dispatch typed the nested tuples on every

@@ -480,3 +480,71 @@ def test_the_contact_stage_kernel_is_its_python_reference_bit_for_bit_through_a_
     assert session.sim.fallen
     assert seen["ticks"] > 5000 and min(seen["l"], seen["r"], seen[None]) > 500
     assert seen["differ"] == 0
+
+
+@pytest.mark.parametrize(
+    "setup",
+    [
+        {"method": "proposed"},
+        {"method": "proposed", "dsp_scaler": True},
+        {"method": "krause"},
+        {"method": "proposed", "scenario": "walk", "vx_mps": 0.2, "yaw_rate_radps": 0.3},
+    ],
+    ids=["proposed", "proposed-dsp", "krause", "proposed-walk-turning"],
+)
+def test_the_stepping_tick_kernel_is_its_python_reference_bit_for_bit(setup):
+    """`StepAdjuster._stepping_qp` (the compiled single-support path) against
+    `_stepping_qp_reference` on every single-support tick of a 2 kHz walk pushed sideways
+    with 300 N for 0.2 s (in place, or walking forward while turning): from the same adjuster
+    state, the same landing bytes, SSP time, status and bounds, and the same latched and
+    last problems after. The compiled path takes the ticks where eq. 7 is solved with or
+    without b's box (all of them here; 22 % of the DSP scaler run's need the relaxed solve);
+    a tick it cannot solve at all goes to the reference by design."""
+    from app.core.pushes import Push
+    from app.core.session import Session, SessionConfig
+
+    push = Push(force_n=300.0, direction_deg=90.0, start_s=3.4, duration_s=0.2)
+    session = Session(SessionConfig(wholebody_hz=2000, pushes=(push,), **setup))
+    walker = session.walker
+    assert walker is not None
+    adj = walker.adjuster
+    fast, ref = adj._stepping_qp, adj._stepping_qp_reference
+    seen = {"ticks": 0, "differ": 0, "reference_only": 0, "frozen": 0}
+
+    def state() -> tuple:
+        return adj._fix_problem, adj._fix_floats.tobytes(), adj.last_problem
+
+    def both(*args):  # noqa: ANN002, ANN202
+        before = state()
+        fell_back = []
+        adj._stepping_qp_reference = lambda *a: fell_back.append(1) or ref(*a)
+        got = fast(*args)
+        adj._stepping_qp_reference = ref
+        after = state()
+        adj._fix_problem, adj.last_problem = before[0], before[2]
+        adj._fix_floats = np.frombuffer(before[1]).copy()
+        want = ref(*args)
+        want_state = state()
+        seen["ticks"] += 1
+        seen["reference_only"] += bool(fell_back)
+        seen["frozen"] += args[5]
+        same = (
+            got[0].tobytes() == want[0].tobytes()
+            and got[1:3] == want[1:3]
+            and got[4] == want[4]
+            and after[0] == want_state[0]
+            and after[2] == want_state[2]
+        )
+        seen["differ"] += not same
+        adj._fix_problem, adj.last_problem = after[0], after[2]
+        adj._fix_floats = np.frombuffer(after[1]).copy()
+        return got
+
+    adj._stepping_qp = both  # type: ignore[method-assign]
+    end_s = 9.0 if setup.get("scenario") == "walk" else 7.0
+    while session.time_s < end_s and not session.sim.fallen:
+        session.tick()
+    assert seen["ticks"] > 2000 and seen["frozen"] > 200
+    assert seen["reference_only"] < 0.2 * seen["ticks"]
+    assert seen["differ"] == 0, seen
+    print(setup, seen, "fell" if session.sim.fallen else "stood")

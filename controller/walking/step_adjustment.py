@@ -9,6 +9,7 @@ support (`set_next_dsp`). Which stepping QP and scaler run is the method's
 
 from __future__ import annotations
 
+import time
 from typing import NamedTuple
 
 import numpy as np
@@ -16,6 +17,7 @@ import numpy as np
 from controller.dsp_scaler import DspScaler, DspScalerConfig
 from controller.footsteps import Phase, Step, StepSchedule
 from controller.frames import SupportFrame
+from controller.jit import entry_point
 from controller.methods import MethodSpec, stepping_bounds, stepping_nominals
 from controller.stepping import SteppingQp, SteppingSolution
 from controller.types import Measurement
@@ -24,8 +26,16 @@ from controller.walking.config import WalkingConfig
 from controller.walking.estimate import Estimate, Feet
 from controller.walking.landing import Liftoff, reach_interval, swing_anchor
 from controller.walking.limits import on_box, on_timing
+from controller.walking.stepping_tick import (
+    OUT_FLOATS,
+    PROBLEM_FLOATS,
+    limit_names,
+    stepping_tick_compiled,
+)
 
 _ZERO2 = np.zeros(2)  # read only
+# The problem inputs `stepping_tick` does not read when the problem is latched.
+_NO_BUILD = (0.0,) * 13
 
 
 class SteppingProblem(NamedTuple):
@@ -40,6 +50,12 @@ class SteppingProblem(NamedTuple):
     f_ub: tuple[float, float]
     b_lb: tuple[float, float]
     b_ub: tuple[float, float]
+
+
+def _problem_floats(problem: SteppingProblem) -> tuple[float, ...]:
+    """The problem's floats in `stepping_tick`'s layout (F_nom, b_nom, U's box, b's box)."""
+    return (*problem.f_nom, *problem.b_nom, *problem.f_lb, *problem.f_ub, *problem.b_lb,
+            *problem.b_ub)  # fmt: skip
 
 
 class Adjustment(NamedTuple):
@@ -108,6 +124,38 @@ class StepAdjuster:
         # Step 0 stays in the schedule (a planner keeps at least it): its SSP is the nominal
         # one, which the stepping QP never touches (it adjusts steps 1..n-2).
         self._step0 = schedule.step(0)
+        # The compiled single-support path (stepping_tick.py), for the closed form.
+        self._tick_kernel = None
+        self._problem_buf = np.zeros(PROBLEM_FLOATS)
+        self._fix_floats = np.zeros(PROBLEM_FLOATS)  # the latched problem's floats
+        self._tick_out = np.zeros(OUT_FLOATS)
+        qp = self.stepping
+        if qp is not None and qp.backend == "closed_form":
+            qc = qp.config
+            self._tick_consts = np.array(
+                (
+                    1.0 if spec.footstep_from_mpc else 0.0,
+                    *qc.step_half_width_xy_m,
+                    *qc.offset_half_width_xy_m,
+                    cfg.max_step_x_m,
+                    qp.omega,
+                    qp._t_ssp_min_s,
+                    qp._t_ssp_max_s,
+                    qp._tau_min,
+                    qp._tau_max,
+                ),
+                dtype=float,
+            )
+            self._tick_weights = qp._weights
+            self._tick_kernel = entry_point(
+                stepping_tick_compiled,
+                True,
+                *(0.0,) * 21,
+                self._tick_consts,
+                self._tick_weights,
+                self._problem_buf,
+                self._tick_out,
+            )
 
     def update(
         self,
@@ -247,7 +295,93 @@ class StepAdjuster:
         phase: Phase,
     ) -> tuple[np.ndarray, float, bool, float, tuple[str, ...]]:
         """Eq. 7 for ``step``, built and solved in the support frame; the step in world xy,
-        and the bounds the solution sits on."""
+        and the bounds the solution sits on. One compiled call
+        (controller/walking/stepping_tick.py) when the closed form finds an optimum;
+        :meth:`_stepping_qp_reference` otherwise, and with the piqp backend."""
+        t0 = time.perf_counter()
+        lift = self.liftoff
+        latched = frozen and self._fix_problem is not None
+        k = step.index
+        if (
+            self._tick_kernel is None
+            or lift is None
+            or lift.k != k
+            or phase.k != k
+            or phase.name != "ssp"
+        ):
+            return self._stepping_qp_reference(
+                step, xi, t_sw, plan, swing_side, frozen, frame, feet, phase
+            )
+        buf = self._problem_buf
+        sx, sy = step.support_xy
+        xi_x, xi_y = xi.tolist()
+        if latched:
+            assert self._fix_problem is not None
+            solve_frame = self._fix_problem.frame
+            buf[:] = self._fix_floats
+            ok = self._tick_kernel(
+                False, solve_frame.c, solve_frame.s, sx, sy, *_NO_BUILD,
+                xi_x, xi_y, t_sw, self._step0.t_ssp_s, self._tick_consts,
+                self._tick_weights, buf, self._tick_out,
+            )  # fmt: skip
+        else:
+            solve_frame = frame
+            sched = self.schedule
+            (lx, ly) = sched.landing_xy(k)
+            (d1x, d1y), (cpx, cpy), (crx, cry) = self._plan_at_ssp_end(plan, sched.t_ssp_end_s(k))
+            fx, fy = feet.xy[swing_side]
+            ox, oy = lift.xy.tolist()
+            ok = self._tick_kernel(
+                True, frame.c, frame.s, sx, sy, lx, ly, d1x, d1y, cpx, cpy, crx, cry,
+                fx, fy, ox, oy, phase.t_in_phase_s / phase.duration_s,
+                xi_x, xi_y, t_sw, self._step0.t_ssp_s, self._tick_consts,
+                self._tick_weights, buf, self._tick_out,
+            )  # fmt: skip
+        if not ok:
+            return self._stepping_qp_reference(
+                step, xi, t_sw, plan, swing_side, frozen, frame, feet, phase
+            )
+        if latched:
+            assert self._fix_problem is not None
+            problem = self._fix_problem
+        else:
+            f = buf.tolist()
+            problem = SteppingProblem(
+                frame,
+                (f[0], f[1]),
+                (f[2], f[3]),
+                (f[4], f[5]),
+                (f[6], f[7]),
+                (f[8], f[9]),
+                (f[10], f[11]),
+            )
+            if frozen:
+                self._fix_problem = problem
+                self._fix_floats = buf.copy()
+        self.last_problem = problem
+        ux, uy, t_ssp, _, bits, as_posed = self._tick_out.tolist()
+        return (
+            np.array((ux, uy)),
+            t_ssp,
+            as_posed != 0.0,
+            time.perf_counter() - t0,
+            limit_names(int(bits)),
+        )
+
+    def _stepping_qp_reference(
+        self,
+        step: Step,
+        xi: np.ndarray,
+        t_sw: float,
+        plan: MpcPlan,
+        swing_side: str,
+        frozen: bool,
+        frame: SupportFrame,
+        feet: Feet,
+        phase: Phase,
+    ) -> tuple[np.ndarray, float, bool, float, tuple[str, ...]]:
+        """:meth:`_stepping_qp` in Python (its reference, and its path where the compiled
+        one does not go)."""
         assert self.stepping is not None
         if frozen and self._fix_problem is not None:
             problem = self._fix_problem
@@ -259,6 +393,7 @@ class StepAdjuster:
             # and the predicted CP change every 20 ms and made F_opt jitter by ~1 cm).
             if frozen:
                 self._fix_problem = problem
+                self._fix_floats = np.array(_problem_floats(problem))
         self.last_problem = problem
         frame = problem.frame
         xi_l = frame.to_local(*xi.tolist())
