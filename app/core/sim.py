@@ -10,7 +10,7 @@ import numpy as np
 
 from app.core.pushes import Push
 from controller.assets import SCENE_XML
-from controller.jit import compiled
+from controller.jit import compiled, entry_point
 from controller.types import Measurement
 
 # A fall: the pelvis origin below this height (it stands at ~0.93 m and walks at ~0.90 m),
@@ -57,6 +57,40 @@ read_state_compiled = compiled(read_state)
 # Compiled: the Python loop over ~16 contacts cost ~4 µs a tick on its own, ~9 µs inside the
 # walking loop (its lists read cold); the compiled call ~1 µs, most of it MuJoCo's contact view.
 contact_bits_compiled = compiled(contact_bits)
+
+
+def contact_bits_first(geom_pairs: np.ndarray, n: int, geom_bit: np.ndarray) -> int:
+    """:func:`contact_bits` of the first ``n`` rows of ``geom_pairs`` (the reference of
+    :data:`contact_bits_first_compiled`, which `Sim` calls on its standing view of MuJoCo's
+    contact list)."""
+    bits = 0
+    for i in range(n):
+        bits |= geom_bit[geom_pairs[i, 0]] | geom_bit[geom_pairs[i, 1]]
+    return bits
+
+
+contact_bits_first_compiled = compiled(contact_bits_first)
+
+
+def standing_contact_view(data: mujoco.MjData) -> np.ndarray | None:
+    """The geom pairs of MuJoCo's contact list as one view made once, its rows reaching to
+    the end of the arena; None while it cannot be made (fewer than two contacts now: the
+    binding then gives no row stride).
+
+    MuJoCo lays the contact list out at the start of mjData's arena on every step
+    (``mj_clearEfc``: ``d->contact = (mjContact*) d->arena``) and the arena lives as long
+    as the mjData, so the view made from one step's list reads every later step's first
+    ``ncon`` rows. Through the binding (``data.contact.geom``, a new list wrapper and
+    array each time) the read cost ~5-7 µs a tick in the 2 kHz loop, ~1 µs this way.
+    `Sim.reset` checks the address; tests/test_sim_contacts.py every tick of walks."""
+    if data.ncon < 2:
+        return None
+    pairs = data.contact.geom
+    stride = pairs.strides[0]  # sizeof(mjContact)
+    rows = int(data.narena) // stride - 1  # (the geom pair sits inside its row's bytes)
+    view = np.lib.stride_tricks.as_strided(pairs, shape=(rows, 2), strides=(stride, 4))
+    view.flags.writeable = False
+    return view
 
 
 @dataclass(frozen=True)
@@ -116,6 +150,13 @@ class Sim:
         for pairs in (np.zeros((2, 5), dtype=np.int32)[:, 1:3], np.zeros((1, 2), np.int32)):
             contact_bits_compiled(pairs, self._geom_bit)
         self._contact_bits = 0
+        self._contact_view: np.ndarray | None = None  # standing_contact_view, made by reset
+        self._contact_kernel = entry_point(
+            contact_bits_first_compiled,
+            np.zeros((2, 5), dtype=np.int32)[:, 1:3],
+            0,
+            self._geom_bit,
+        )
         self.pushes: list[Push] = []
         self.fall_reason: str | None = None
         self.fell_at_s: float | None = None
@@ -126,6 +167,11 @@ class Sim:
         key = self.model.key(keyframe or self.config.keyframe).id
         mujoco.mj_resetDataKeyframe(self.model, self.data, key)
         mujoco.mj_forward(self.model, self.data)
+        view = self._contact_view
+        if view is not None and self.data.ncon:  # the list has not moved (see its maker)
+            now = self.data.contact.geom.__array_interface__["data"][0]
+            if now != view.__array_interface__["data"][0]:
+                raise RuntimeError("MuJoCo's contact list moved: its standing view is stale")
         self._update_contacts()
         self.pushes = []
         self._active_pushes: tuple[int, ...] = ()
@@ -238,9 +284,16 @@ class Sim:
     def _update_contacts(self) -> None:
         # (data.contact holds the ncon contacts of this step, no more.)
         data = self.data
-        self._contact_bits = (
-            contact_bits_compiled(data.contact.geom, self._geom_bit) if data.ncon else 0
-        )
+        n = data.ncon
+        view = self._contact_view
+        if view is None and n >= 2:
+            view = self._contact_view = standing_contact_view(data)
+        if view is not None and n <= view.shape[0]:
+            self._contact_bits = self._contact_kernel(view, n, self._geom_bit)
+        else:  # no view yet (fewer than two contacts so far), or more rows than the arena's
+            self._contact_bits = (
+                contact_bits_compiled(data.contact.geom, self._geom_bit) if n else 0
+            )
 
     def _fall_check(self) -> str | None:
         z = float(self._pelvis_xpos[2])
