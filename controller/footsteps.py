@@ -203,6 +203,8 @@ class StepSchedule:
         self._steps: list[Step] = []
         self._starts: list[float] = [self._t_stand_s]  # starts[j] valid for j < len; [n] = end
         self._starts_lo: list[float] = [0.0]  # rounding residue of each start [s]
+        # (from, until [s], k, phase name, its start [s], its duration [s]) of `locate`
+        self._phase_memo: tuple[float, float, int, str, float, float] | None = None
         for st in steps:
             self._adopt(st)
         self._final_xy = check_xy("final_xy", final_xy)
@@ -215,9 +217,11 @@ class StepSchedule:
         self._steps.append(st)
 
     def _invalidate_from(self, k: int) -> None:
-        """Step k's duration changed: the starts of steps k+1.. are stale."""
+        """Step k's duration changed: the starts of steps k+1.. are stale (and the phase
+        `locate` keeps)."""
         del self._starts[k + 1 :]
         del self._starts_lo[k + 1 :]
+        self._phase_memo = None
 
     def _starts_through(self, j: int) -> list[float]:
         """The start list, valid at least through index j (j <= n_steps)."""
@@ -300,7 +304,14 @@ class StepSchedule:
         return tuple(self._starts_through(k_hi + 1)[k_lo : k_hi + 2])
 
     def locate(self, t_s: float) -> Phase:
-        """The step and phase that contain time ``t_s`` [s] (intervals are half-open)."""
+        """The step and phase that contain time ``t_s`` [s] (intervals are half-open).
+
+        The last phase found is kept with the times it spans (`_phase_memo`, cleared with
+        the start times whenever a duration changes or steps go): the tick asks ~300 times
+        per phase, and the search cost ~4 µs a tick in the 2 kHz loop."""
+        memo = self._phase_memo
+        if memo is not None and memo[0] <= t_s < memo[1]:
+            return Phase(memo[2], memo[3], t_s - memo[4], memo[5])
         starts = self._starts_through(self.n_steps)
         if t_s < starts[0]:
             return Phase(-1, "stand", t_s, self._t_stand_s)
@@ -308,14 +319,18 @@ class StepSchedule:
         if k >= self.n_steps:
             return Phase(self.n_steps, "done", t_s - starts[-1], math.inf)
         st = self._steps[k]
+        t_k, t_next = starts[k], starts[k + 1]  # t_k <= t_s < t_next
         # Compare absolute times (the same sums as t_ssp_start_s/t_ssp_end_s), so a time
         # equal to a boundary reported by those methods falls in the later phase.
-        t_ssp0 = starts[k] + st.t_dsp_in_s
+        t_ssp0 = t_k + st.t_dsp_in_s
         if t_s < t_ssp0:
-            return Phase(k, "dsp_in", t_s - starts[k], st.t_dsp_in_s)
+            self._phase_memo = (t_k, min(t_ssp0, t_next), k, "dsp_in", t_k, st.t_dsp_in_s)
+            return Phase(k, "dsp_in", t_s - t_k, st.t_dsp_in_s)
         t_ssp1 = t_ssp0 + st.t_ssp_s
         if t_s < t_ssp1:
+            self._phase_memo = (t_ssp0, min(t_ssp1, t_next), k, "ssp", t_ssp0, st.t_ssp_s)
             return Phase(k, "ssp", t_s - t_ssp0, st.t_ssp_s)
+        self._phase_memo = (t_ssp1, t_next, k, "dsp_out", t_ssp1, st.t_dsp_out_s)
         return Phase(k, "dsp_out", t_s - t_ssp1, st.t_dsp_out_s)
 
     def landing_xy(self, k: int) -> XY:
@@ -418,6 +433,7 @@ class StepSchedule:
         del self._steps[n_keep:]
         del self._starts[n_keep + 1 :]
         del self._starts_lo[n_keep + 1 :]
+        self._phase_memo = None
         self._final_xy, self._final_yaw_rad = final, yaw
 
     def copy(self) -> StepSchedule:

@@ -261,3 +261,40 @@ def test_planner_refuses_bad_settings() -> None:
         VelocityPlanner(n_preview=0)
     with pytest.raises(ValueError, match=r"step_width_m=-0\.2"):
         VelocityPlanner(step_width_m=-0.2)
+
+
+def test_locate_keeps_its_last_phase_only_while_the_schedule_keeps_its_times():
+    """`locate` answers from the phase it found last while the time stays inside it; every
+    change of timing (SSP re-timed, DSP scaled, a step appended, steps truncated, a step's
+    duration set directly) drops that phase: the answers equal a fresh search's (the kept
+    phase forgotten first) at 20 000 times, forward as the tick asks and at random."""
+    rng = np.random.default_rng(7)
+    s = plan_in_place(n_steps=10)
+
+    def fresh(t: float):  # noqa: ANN202
+        s._phase_memo = None
+        return s.locate(t)
+
+    t = 1.9
+    kept = 0
+    for i in range(20_000):
+        t = float(rng.uniform(0.0, s.t_walk_end_s + 1.0)) if i % 50 == 0 else t + 5e-4
+        op = rng.integers(0, 400)
+        k = int(rng.integers(1, s.n_steps - 1))
+        if op == 0:
+            s.set_current_ssp(k, float(rng.uniform(0.3, 0.9)))
+        elif op == 1:
+            s.set_next_dsp(k, float(rng.uniform(0.05, 0.4)))
+        elif op == 2:
+            s.append_step((0.0, 0.1 if s.step(s.n_steps - 1).support == "R" else -0.1), 0.0,
+                          0.15, 0.6, 0.15)  # fmt: skip
+        elif op == 3 and s.n_steps > 4:
+            s.truncate(s.n_steps - 1, s.landing_xy(s.n_steps - 2), 0.0)
+        elif op == 4:
+            s.step(k).t_dsp_in_s = float(rng.uniform(0.05, 0.3))
+        memo = s._phase_memo
+        kept += memo is not None and memo[0] <= t < memo[1]
+        got = s.locate(t)
+        assert got == fresh(t), (i, t)
+        assert s.locate(t) == got  # (now from the kept phase)
+    assert kept > 12_000  # most answers came from the kept phase (measured: 14 271)
