@@ -236,6 +236,32 @@ def test_servo_torque_compiled_is_pd_torque_bit_for_bit():
             assert np.array_equal(fast, want) and np.array_equal(ref, want)
 
 
+def test_servo_stage_reads_arrays_of_any_layout():
+    """`Servo.track` / `hold` call the kernel's machine code typed for any layout: strided
+    views of the references and the state give what their contiguous copies give (and what
+    `pd_torque` gives)."""
+    from controller.walking.servo import Servo
+
+    names = Robot().joint_names
+    kp, kd = gains_for(names)
+    rng = np.random.default_rng(22)
+    for _ in range(50):
+        refs = rng.normal(0.0, 1.0, (33, 3, 2))  # [:, i, 0]: strided columns
+        qpos, qvel = rng.normal(0.0, 1.0, (40, 2)), rng.normal(0.0, 1.0, (39, 2))
+        q_ref, qd_ref, tau_ff = (refs[:, i, 0] for i in range(3))
+        strided = Measurement(0.0, qpos[:, 0], qvel[:, 0])
+        dense = Measurement(0.0, qpos[:, 0].copy(), qvel[:, 0].copy())
+        servo_a, servo_b = Servo(names), Servo(names)
+        got = servo_a.track(strided, q_ref, qd_ref, tau_ff).torque
+        want = servo_b.track(dense, q_ref.copy(), qd_ref.copy(), tau_ff.copy()).torque
+        assert np.array_equal(got, want)
+        pd = pd_torque(kp, kd, q_ref, qpos[7:, 0], qvel[6:, 0] - qd_ref, tau_ff)
+        assert np.array_equal(got, pd)
+        later = Measurement(0.001, qpos[:, 0], qvel[:, 0])
+        held = servo_a.hold(later).torque
+        assert np.array_equal(held, servo_b.hold(Measurement(0.001, dense.qpos, dense.qvel)).torque)
+
+
 def test_to_pinocchio_compiled_is_bit_for_bit_and_pinocchio_agrees(robot_states):
     robot, states = robot_states
     q, v = np.full(40, np.nan), np.full(39, np.nan)  # the compiled kernel writes every entry

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from controller.jit import compiled, on_warm_up
+from controller.jit import compiled, entry_point, on_warm_up
 from controller.joint_pd import gains_for
 from controller.types import Command, Measurement
 
@@ -22,6 +22,15 @@ class Servo:
     def __init__(self, joint_names: list[str]) -> None:
         self.kp, self.kd = gains_for(joint_names)
         self._held: tuple[float, np.ndarray, np.ndarray, np.ndarray] | None = None
+        # The kernel's machine code, typed for arrays of any layout ('A': a strided view is
+        # read right, unlike an entry point made for contiguous ones): numba's dispatch
+        # typed the ten arguments on every call, ~0.4-0.7 µs of a 2 kHz tick.
+        n = len(joint_names)
+        any_n, any_q, any_v = (np.zeros((m, 2))[:, 0] for m in (n, n + 7, n + 6))
+        self._torque = entry_point(
+            servo_torque_compiled, self.kp, self.kd, any_n, any_n, any_n, False, 0.0, any_q,
+            any_v, any_n,
+        )  # fmt: skip
 
     @property
     def holding(self) -> bool:
@@ -37,9 +46,7 @@ class Servo:
     ) -> Command:
         """A whole-body tick: PD on the new reference; it is held until the next one."""
         tau = np.empty(len(self.kp))
-        servo_torque_compiled(
-            self.kp, self.kd, q_ref, qd_ref, tau_ff, False, 0.0, meas.qpos, meas.qvel, tau
-        )
+        self._torque(self.kp, self.kd, q_ref, qd_ref, tau_ff, False, 0.0, meas.qpos, meas.qvel, tau)
         self._held = (meas.time_s, q_ref, qd_ref, tau_ff)
         return Command(torque=tau)
 
@@ -50,9 +57,7 @@ class Servo:
         t0, q_ref, qd_ref, tau_ff = self._held
         tau = np.empty(len(self.kp))
         dt_s = meas.time_s - t0
-        servo_torque_compiled(
-            self.kp, self.kd, q_ref, qd_ref, tau_ff, True, dt_s, meas.qpos, meas.qvel, tau
-        )
+        self._torque(self.kp, self.kd, q_ref, qd_ref, tau_ff, True, dt_s, meas.qpos, meas.qvel, tau)
         return Command(torque=tau)
 
 
