@@ -15,7 +15,7 @@ import numpy as np
 import pinocchio as pin
 
 from controller.assets import ROBOT_XML
-from controller.jit import compiled, on_warm_up
+from controller.jit import compiled, entry_point, on_warm_up
 from controller.kinematics import KinematicTree, TreeState, tree_kinematics_compiled
 from controller.lipm import GRAVITY_MPS2
 
@@ -78,18 +78,22 @@ class Robot:
         self._tick_buf = np.zeros(TICK_FLOATS)
         # The TICK_FLOATS of the last update as Python floats (one tolist a tick).
         self.tick_floats: list[float] = self._tick_buf.tolist()
-        # compile (or load) `update`'s kernel now, on scratch copies, not in the first tick
+        # `update`'s kernel as machine code for its argument types, compiled (or loaded) now,
+        # not in the first tick: the state in any layout ('A': strided views are read right),
+        # the rest the robot's own arrays. (numba's dispatch typed the nine arguments on
+        # every call, ~0.5-1 µs of a tick.)
         nq, nv = self.model.nq, self.model.nv
-        robot_update_compiled(
-            np.zeros(nq),
-            np.zeros(nv),
-            np.zeros(nq),
-            np.zeros(nv),
+        self._update_kernel = entry_point(
+            robot_update_compiled,
+            np.zeros((nq, 2))[:, 0],
+            np.zeros((nv, 2))[:, 0],
+            self.q,
+            self.v,
             self._tree.ints,
             self._tree.floats,
-            self.kin.out.copy(),
+            self.kin.out,
             self._at,
-            np.zeros(TICK_FLOATS),
+            self._tick_buf,
         )
         self._pin_stale = True  # pinocchio's data is not on the last update's state yet
 
@@ -132,7 +136,7 @@ class Robot:
         """
         tree = self._tree
         out = self.kin.out
-        robot_update_compiled(
+        self._update_kernel(
             qpos, qvel, self.q, self.v, tree.ints, tree.floats, out, self._at, self._tick_buf
         )
         f = self.tick_floats = self._tick_buf.tolist()

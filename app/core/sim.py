@@ -135,8 +135,17 @@ class Sim:
             self._wrench_adr[side] = int(f_adr)
         self._adr_l, self._adr_r = self._wrench_adr["l"], self._wrench_adr["r"]
         self._nq, self._nv = self.model.nq, self.model.nv
-        read_state_compiled(  # compile (or load) now, not in the first tick
-            self._qpos, self._qvel, self._sensordata, 0, 0, np.empty(self._nq + self._nv + 12)
+        # The read-out's machine code for these arrays (MjData's own: contiguous), compiled
+        # (or loaded) now, not in the first tick; numba's dispatch typed its six arguments
+        # on every call.
+        self._read_state = entry_point(
+            read_state_compiled,
+            self._qpos,
+            self._qvel,
+            self._sensordata,
+            0,
+            0,
+            np.empty(self._nq + self._nv + 12),
         )
         # Robot geoms never collide with each other (contype/conaffinity), so every contact is
         # geom-vs-floor: a bit per geom (floor 0, left foot 1, right foot 2, rest 4) OR-ed
@@ -322,7 +331,7 @@ class Sim:
         # Measurement's arrays are views of it (contiguous, the tick's own).
         nq, nv = self._nq, self._nv
         buf = np.empty(nq + nv + 12)
-        read_state_compiled(self._qpos, self._qvel, self._sensordata, self._adr_l, self._adr_r, buf)
+        self._read_state(self._qpos, self._qvel, self._sensordata, self._adr_l, self._adr_r, buf)
         o = nq + nv
         bits = self._contact_bits
         return Measurement(
