@@ -103,6 +103,11 @@ class KinematicTree:
             int(np.array_equal(model.jointPlacements[i].rotation, np.eye(3))) for i in range(nj)
         ]
         self.frame_index = {n: k for k, n in enumerate(frames)}
+        # whether joint i moves the left / right sole (the sole's joint is i or below it):
+        # (nj, 2), not the whole (nj, nj) descendant table, which made the kernel's inputs
+        # 11 kB instead of 2 kB
+        sole_joint = [model.frames[frames[n]].parentJoint for n in soles]
+        moves_sole = descendant[:, sole_joint]
         self.nj, self.nf, self.nv = nj, nf, model.nv
         fr = [model.frames[frames[n]] for n in frames]
         self.total_mass_kg = float(sum(model.inertias[i].mass for i in range(nj)))
@@ -117,7 +122,7 @@ class KinematicTree:
                 [self.frame_index[n] for n in soles],
                 leg_first,
                 identity,
-                descendant.ravel(),
+                moves_sole.ravel(),
             ]
         ).astype(np.int64)
         self.floats = np.concatenate(
@@ -187,8 +192,7 @@ def _rotation_columns(
     sub_mass: np.ndarray,
     sub_mc: np.ndarray,
     total_mass: float,
-    descendant: np.ndarray,
-    frame_joint: np.ndarray,
+    moves_sole: np.ndarray,
     frames: np.ndarray,
     soles: np.ndarray,
     com_jac: np.ndarray,
@@ -210,7 +214,7 @@ def _rotation_columns(
     com_jac[2, col] = b2 / total_mass
     for s in range(2):
         f = soles[s]
-        if not descendant[i, frame_joint[f]]:
+        if not moves_sole[i, s]:
             continue
         w0, w1, w2 = _cross(
             e0,
@@ -249,7 +253,7 @@ def _kinematics(
     mass: np.ndarray,
     lever: np.ndarray,
     inertia: np.ndarray,
-    descendant: np.ndarray,
+    moves_sole: np.ndarray,
     frame_joint: np.ndarray,
     frame_rot: np.ndarray,
     frame_pos: np.ndarray,
@@ -451,20 +455,20 @@ def _kinematics(
                 for r in range(3):
                     com_jac[r, iv + c] = rot[i, r, c] * sub_mass[i] / total_mass
                 for s in range(2):
-                    if descendant[i, frame_joint[soles[s]]]:
+                    if moves_sole[i, s]:
                         for r in range(3):
                             sole_jac[s, r, iv + c] = rot[i, r, c]
                 # and its rotation about that axis
                 _rotation_columns(
                     rot[i, 0, c], rot[i, 1, c], rot[i, 2, c], i, iv + 3 + c, pos, sub_mass,
-                    sub_mc, total_mass, descendant, frame_joint, frames, soles, com_jac,
+                    sub_mc, total_mass, moves_sole, frames, soles, com_jac,
                     sole_jac,
                 )  # fmt: skip
         else:
             e0, e1, e2 = _axis_world(rot, axis, i)
             _rotation_columns(
-                e0, e1, e2, i, iv, pos, sub_mass, sub_mc, total_mass, descendant,
-                frame_joint, frames, soles, com_jac, sole_jac,
+                e0, e1, e2, i, iv, pos, sub_mass, sub_mc, total_mass, moves_sole,
+                frames, soles, com_jac, sole_jac,
             )  # fmt: skip
     # each leg's angular momentum about the CoM from its own joints' velocities:
     # sum over the leg's joints j and the bodies b below them of
@@ -536,7 +540,7 @@ def tree_kinematics(
     o += 2
     identity = ints[o : o + nj]
     o += nj
-    descendant = ints[o : o + nj * nj].reshape((nj, nj))
+    moves_sole = ints[o : o + 2 * nj].reshape((nj, 2))
     o = 0
     axis = floats[o : o + 3 * nj].reshape((nj, 3))
     o += 3 * nj
@@ -594,7 +598,7 @@ def tree_kinematics(
         mass,
         lever,
         inertia,
-        descendant,
+        moves_sole,
         frame_joint,
         frame_rot,
         frame_pos,
