@@ -297,8 +297,9 @@ class StepAdjuster:
         """Eq. 7 for ``step``, built and solved in the support frame; the step in world xy,
         and the bounds the solution sits on. One compiled call
         (controller/walking/stepping_tick.py) when the closed form finds an optimum;
-        :meth:`_stepping_qp_reference` otherwise, and with the piqp backend."""
-        t0 = time.perf_counter()
+        :meth:`_stepping_qp_reference` otherwise, and with the piqp backend. Its solve time
+        is the compiled call's (the problem, the solve and its bounds; the Python one's is
+        `solve_xy`'s alone)."""
         lift = self.liftoff
         latched = frozen and self._fix_problem is not None
         k = step.index
@@ -319,6 +320,7 @@ class StepAdjuster:
             assert self._fix_problem is not None
             solve_frame = self._fix_problem.frame
             buf[:] = self._fix_floats
+            t0 = time.perf_counter()
             ok = self._tick_kernel(
                 False, solve_frame.c, solve_frame.s, sx, sy, *_NO_BUILD,
                 xi_x, xi_y, t_sw, self._step0.t_ssp_s, self._tick_consts,
@@ -331,12 +333,14 @@ class StepAdjuster:
             (d1x, d1y), (cpx, cpy), (crx, cry) = self._plan_at_ssp_end(plan, sched.t_ssp_end_s(k))
             fx, fy = feet.xy[swing_side]
             ox, oy = lift.xy.tolist()
+            t0 = time.perf_counter()
             ok = self._tick_kernel(
                 True, frame.c, frame.s, sx, sy, lx, ly, d1x, d1y, cpx, cpy, crx, cry,
                 fx, fy, ox, oy, phase.t_in_phase_s / phase.duration_s,
                 xi_x, xi_y, t_sw, self._step0.t_ssp_s, self._tick_consts,
                 self._tick_weights, buf, self._tick_out,
             )  # fmt: skip
+        solve_time = time.perf_counter() - t0
         if not ok:
             return self._stepping_qp_reference(
                 step, xi, t_sw, plan, swing_side, frozen, frame, feet, phase
@@ -364,7 +368,7 @@ class StepAdjuster:
             np.array((ux, uy)),
             t_ssp,
             as_posed != 0.0,
-            time.perf_counter() - t0,
+            solve_time,
             limit_names(int(bits)),
         )
 
