@@ -284,7 +284,10 @@ class Sim:
                 self._write_push_wrenches(t, active)
         mujoco.mj_step(self.model, self.data)
         self._update_contacts()
-        if self.fall_reason is None:
+        # `_fall_check`'s two tests first, inline (a call every tick cost ~1 µs at 2 kHz)
+        if self.fall_reason is None and (
+            self._pelvis_xpos[2] < FALL_PELVIS_HEIGHT_M or self._contact_bits & CONTACT_OTHER
+        ):
             reason = self._fall_check()
             if reason is not None:
                 self.fall_reason = reason
