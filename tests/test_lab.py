@@ -242,12 +242,19 @@ def test_pacing_builds_no_backlog_when_slower_than_real_time(lab):
     assert abs(wall * lab.speed - advanced - dropped) <= cfg.max_backlog_s + tol
     assert info["lag_ms_p99"] <= 1e3 * (cfg.max_backlog_s + 0.0005) + 1e-6
     # Fast again: sim time advances at most speed x wall time + what it may owe (the cap,
-    # plus the wall time of the burst the cap is applied after).
-    s0, w0 = session.time_s, time.perf_counter()
+    # plus the wall time of the burst the cap is applied after). The wall clock brackets the
+    # two sim-time reads (read before the first, after the last): a GIL hand-over between a
+    # read and its clock would let the loop advance sim time the wall window does not hold
+    # (~3x real time while it catches up: 5 ms of wall, 15 ms of sim).
+    w0 = time.perf_counter()
+    s0 = session.time_s
     time.sleep(1.0)
     advanced = session.time_s - s0
     wall = time.perf_counter() - w0
-    owed = cfg.max_backlog_s + cfg.max_burst_wall_s * lab.speed + 0.01
+    # The burst ends after the tick that crosses its end: one slow tick (2 ms + ~0.5 ms) past
+    # it; 10 ms for the iteration's snapshot and housekeeping. (Measured margins without the
+    # slow tick's term: 0.8-6.8 ms, and one CI run over by 0.3 ms.)
+    owed = cfg.max_backlog_s + (cfg.max_burst_wall_s + 0.0025) * lab.speed + 0.01
     assert advanced <= wall * lab.speed + owed
     assert info["realtime_factor"] > 0.0
 
