@@ -17,6 +17,8 @@ process that ticks in real time or forks (the lab loop, sweep workers, forked tr
 
 from __future__ import annotations
 
+import logging
+import time
 from collections.abc import Callable
 from typing import Any, TypeVar
 
@@ -24,6 +26,7 @@ import numba
 
 F = TypeVar("F", bound=Callable[..., Any])
 
+_LOG = logging.getLogger(__name__)
 _WARM_UPS: list[Callable[[], None]] = []
 _warm = False
 
@@ -60,10 +63,14 @@ def on_warm_up(fn: Callable[[], None]) -> Callable[[], None]:
 
 
 def warm_up() -> None:
-    """Compile (or load from the cache) every kernel, once per process."""
+    """Compile (or load from the cache) every kernel, once per process; says so in the log,
+    as the first time in a checkout takes ~20 s with nothing else to show."""
     global _warm
     if _warm:
         return
+    _LOG.info("loading the controller's kernels (the first time in a checkout: compiling, ~20 s)")
+    t0 = time.perf_counter()
     for fn in _WARM_UPS:
         fn()
     _warm = True
+    _LOG.info("kernels ready in %.1f s", time.perf_counter() - t0)
