@@ -20,7 +20,7 @@ import pytest
 
 from app.bench.process_stats import process_sample
 from app.bench.soak_stats import fit_slope
-from app.lab.commands import PushCommand, ResetCommand
+from app.lab.commands import PlayCommand, PushCommand, ResetCommand
 from app.lab.config import LabConfig
 from app.lab.loop import Lab
 from tests.helpers import wait_for
@@ -48,6 +48,30 @@ RSS_MARGIN_KB_PER_EPISODE = 200.0  # the fitted slope's bound; below it: allocat
 PYTHON_HEAP_MARGIN_MB = 1.5
 
 
+def _set_playing(lab: Lab, playing: bool) -> None:
+    ticket = lab.submit(PlayCommand(playing))
+    assert ticket.wait(10.0) and ticket.error is None
+
+
+def _tracemalloc_switch(lab: Lab, on: bool) -> None:
+    """tracemalloc started or stopped with the lab paused: switching it swaps Python's raw
+    allocator, which CPython 3.11 does not do safely against another thread's raw
+    allocations (python/cpython#128679), and the tick's compiled kernels allocate that way
+    (numba's runtime uses PyMem_RawMalloc). Measured: a thread calling the MPC gradient's
+    kernel in a loop while the main thread starts and stops tracemalloc segfaults within
+    40 s; numpy's allocations in its place do not; this test crashed at (or right after)
+    `tracemalloc.stop()`, inside that kernel, in 3 of 17 runs here and once in CI on
+    2026-12-22, since the MPC's gradient is compiled; with the loop paused: 0 in 7."""
+    _set_playing(lab, False)
+    try:
+        if on:
+            tracemalloc.start()
+        else:
+            tracemalloc.stop()
+    finally:
+        _set_playing(lab, True)
+
+
 def _episode(lab: Lab, k: int) -> None:
     t0 = lab.state()["time_s"]
     push = lab.submit(PushCommand(60.0, (30.0 * k) % 360.0, 0.1), source="test")
@@ -68,17 +92,18 @@ def test_thirty_episodes_leave_no_threads_and_no_memory_behind(tmp_path):
             _episode(lab, k)
         gc.collect()
         warm = process_sample()
-        tracemalloc.start()  # Python allocations from here on that are still alive at the end
+        _tracemalloc_switch(lab, True)  # Python allocations from here on alive at the end
         for k in range(WARMUP_EPISODES, EPISODES):
             _episode(lab, k)
             rss.append(process_sample().rss_mb)
         gc.collect()
         python_heap_mb = tracemalloc.get_traced_memory()[0] / 2**20
-        tracemalloc.stop()
+        _tracemalloc_switch(lab, False)
         last = process_sample()
         episode = lab.state()["episode"]
     finally:
-        tracemalloc.stop()
+        if tracemalloc.is_tracing():  # (a failure above): stop it with the loop paused
+            _tracemalloc_switch(lab, False)
         lab.stop()
     growth = last.rss_mb - warm.rss_mb
     slope = fit_slope(range(len(rss)), rss)
