@@ -126,6 +126,12 @@ class Robot:
         )
         return q, v
 
+    @property
+    def tick_buffer(self) -> np.ndarray:
+        """The array :attr:`tick_floats` is read from (TICK_FLOATS), rewritten in place by
+        every :meth:`update`: for kernels of the same tick only (read, never write it)."""
+        return self._tick_buf
+
     def update(self, qpos: np.ndarray, qvel: np.ndarray) -> None:
         """The state, converted into :attr:`q` / :attr:`v` (pinocchio's layout) in place by
         the compiled :func:`to_pinocchio_into`, and the compiled kinematics on it into

@@ -72,7 +72,7 @@ class WalkingController:
         self.estimator = Estimator(robot, cfg, self.omega)
         self.balance = Balance(spec, cfg, schedule, self.omega, c)
         self.adjuster = StepAdjuster(spec, cfg, schedule, self.omega)
-        self.legs = LegTargets(cfg, q_stand, pelvis_z)
+        self.legs = LegTargets(cfg, q_stand, pelvis_z, robot.tick_buffer)
         self.contact = ContactFeedforward(robot, cfg, self.omega)
         self.servo = Servo(robot.joint_names)
         self.ticks = 0  # control ticks run

@@ -5,6 +5,7 @@ feet's hold, and from them the legs' joint reference by IK with its velocity fee
 from __future__ import annotations
 
 import math
+import struct
 from typing import NamedTuple
 
 import numpy as np
@@ -15,6 +16,16 @@ from controller.footsteps import Phase
 from controller.frames import yaw_toward
 from controller.ik import Rot3, Vec3, ankle_pose_compiled, leg_ik_compiled, rot_z_rows
 from controller.jit import compiled, entry_point, on_warm_up
+from controller.robot import (
+    TICK_COM,
+    TICK_FLOATS,
+    TICK_PELVIS,
+    TICK_PELVIS_ROT,
+    TICK_SOLE_L,
+    TICK_SOLE_R,
+    TICK_TWIST,
+    TICK_VCOM,
+)
 from controller.swing import swing_pose_compiled
 from controller.types import Measurement
 from controller.walking.balance import BalanceRef
@@ -107,30 +118,22 @@ def leg_joint_refs(
 
 leg_joint_refs_compiled = compiled(leg_joint_refs)
 
-# The stage's float inputs, packed into one array by `LegTargets.update` (positions [m], yaws
-# [rad], velocities [m/s], times [s]): the measured pelvis (position, rotation rows, twist in
-# its frame), the feet's mean heading, CoM reference and estimate, reference and filtered CoM
-# velocity, unfiltered CoM velocity, both feet (x, y, yaw), the swing's lift-off (x, y, yaw),
-# its target (x, y), time in the SSP, its duration, the landing's planned yaw.
-(
-    _PELVIS_POS,
-    _PELVIS_ROT,
-    _TWIST,
-    _MID_YAW,
-    _COM_REF,
-    _COM,
-    _VCOM_REF,
-    _VCOM_F,
-    _VCOM,
-    _FOOT_L,
-    _FOOT_R,
-    _LIFTOFF,
-    _F_DES,
-    _T_SW,
-    _T_SSP,
-    _TARGET_YAW,
-) = (0, 3, 12, 18, 19, 21, 23, 25, 27, 29, 32, 35, 38, 40, 41, 42)
-LEG_INPUTS = 43
+# The stage's float inputs besides the estimate's (which the kernel reads from the robot's
+# `Robot.tick_buffer`, TICK_FLOATS: the measured pelvis, CoM and its velocity, both soles),
+# packed into one array by `LegTargets.update` (positions [m], yaws [rad], velocities [m/s],
+# times [s]): the feet's mean heading, the CoM reference, the reference and filtered CoM
+# velocity, the swing's lift-off (x, y, yaw), its target (x, y), time in the SSP, its
+# duration, the landing's planned yaw.
+_MID_YAW, _COM_REF, _VCOM_REF, _VCOM_F, _LIFTOFF, _F_DES, _T_SW, _T_SSP, _TARGET_YAW = (
+    0, 1, 3, 5, 7, 10, 12, 13, 14
+)  # fmt: skip
+LEG_INPUTS = 15
+# the kernel reads the pelvis's position, rotation and twist as one run of the estimate's floats
+assert TICK_PELVIS_ROT == TICK_PELVIS + 3 and TICK_TWIST == TICK_PELVIS + 12
+# `struct` writes the 15 floats into the input array's bytes in ~0.5 µs; a slice assignment
+# of the tuple cost ~1 µs warm, ~3 µs in the 2 kHz loop (and 37 floats before the estimate's
+# were read from the robot's buffer).
+_PACK_INPUTS = struct.Struct(f"{LEG_INPUTS}d").pack_into
 # the stage's constants (`LegTargets`): kc, kv [s], pelvis height [m], feed-forward step h
 # [s], swing height [m], internal-motion feed-forward (1/0), thigh, shank [m], the hips in
 # the pelvis (left, right) and the sole in the ankle frame (x, y, z each) [m]
@@ -148,6 +151,7 @@ def _wrap(a: float) -> float:
 
 
 def leg_targets_kernel(
+    e: np.ndarray,
     x: np.ndarray,
     c: np.ndarray,
     swing: int,
@@ -159,7 +163,8 @@ def leg_targets_kernel(
     qd_ref: np.ndarray,
 ) -> None:
     """The leg stage's tick (`LegTargets.update_reference`, its Python reference) on packed
-    floats: ``x`` the inputs (LEG_INPUTS), ``c`` the constants (LEG_CONSTANTS); ``swing`` 0
+    floats: ``e`` the estimate's (`Robot.tick_buffer`, TICK_FLOATS), ``x`` the rest of the
+    inputs (LEG_INPUTS), ``c`` the constants (LEG_CONSTANTS); ``swing`` 0
     left, 1 right, -1 none; ``hold`` (2, 4) each stance foot's held pose (x, y, yaw, 1 when
     set), read and written; ``q_ref`` (set to the stand pose by the caller) and, with
     ``refresh``, ``qd_ref`` get the legs' rows."""
@@ -167,23 +172,28 @@ def leg_targets_kernel(
     internal = c[5] != 0.0
     thigh, shank = c[6], c[7]
     sole_in_ankle = (c[14], c[15], c[16])
-    pm = (x[0], x[1], x[2])
-    prot = ((x[3], x[4], x[5]), (x[6], x[7], x[8]), (x[9], x[10], x[11]))
-    twist = (x[12], x[13], x[14], x[15], x[16], x[17])
+    p = TICK_PELVIS  # the pelvis position, its rotation by rows and its twist, in a row
+    pm = (e[p], e[p + 1], e[p + 2])
+    prot = (
+        (e[p + 3], e[p + 4], e[p + 5]),
+        (e[p + 6], e[p + 7], e[p + 8]),
+        (e[p + 9], e[p + 10], e[p + 11]),
+    )
+    twist = (e[p + 12], e[p + 13], e[p + 14], e[p + 15], e[p + 16], e[p + 17])
     cz, sz = math.cos(x[_MID_YAW]), math.sin(x[_MID_YAW])
     level = ((cz, -sz, 0.0), (sz, cz, 0.0), (0.0, 0.0, 1.0))
     vrx, vry = x[_VCOM_REF], x[_VCOM_REF + 1]
     pelvis_pos = (
-        pm[0] + kc * (x[_COM_REF] - x[_COM]) + kv * (vrx - x[_VCOM_F]),
-        pm[1] + kc * (x[_COM_REF + 1] - x[_COM + 1]) + kv * (vry - x[_VCOM_F + 1]),
+        pm[0] + kc * (x[_COM_REF] - e[TICK_COM]) + kv * (vrx - x[_VCOM_F]),
+        pm[1] + kc * (x[_COM_REF + 1] - e[TICK_COM + 1]) + kv * (vry - x[_VCOM_F + 1]),
         pelvis_z,
     )
     pvx, pvy = vrx, vry
     if internal:
         bvx, bvy, bvz = twist[0], twist[1], twist[2]
         (r00, r01, r02), (r10, r11, r12), _ = prot
-        pvx -= x[_VCOM] - (r00 * bvx + r01 * bvy + r02 * bvz)
-        pvy -= x[_VCOM + 1] - (r10 * bvx + r11 * bvy + r12 * bvz)
+        pvx -= e[TICK_VCOM] - (r00 * bvx + r01 * bvy + r02 * bvz)
+        pvy -= e[TICK_VCOM + 1] - (r10 * bvx + r11 * bvy + r12 * bvz)
     for side in range(2):
         lo = 0 if side == 0 else 6
         hip = (c[8], c[9], c[10]) if side == 0 else (c[11], c[12], c[13])
@@ -202,9 +212,9 @@ def leg_targets_kernel(
             else:
                 pel_next, sole_next = pel_now, sole_now
         else:
-            f = _FOOT_L if side == 0 else _FOOT_R
+            f = TICK_SOLE_L if side == 0 else TICK_SOLE_R
             if contact_l if side == 0 else contact_r:
-                sx, sy, syaw = x[f], x[f + 1], x[f + 2]
+                sx, sy, syaw = e[f], e[f + 1], e[f + 2]
                 hold[side, 0], hold[side, 1], hold[side, 2], hold[side, 3] = sx, sy, syaw, 1.0
                 pel_now = (pelvis_pos, level)
                 if refresh:
@@ -216,7 +226,7 @@ def leg_targets_kernel(
                 if hold[side, 3] != 0.0:
                     sx, sy, syaw = hold[side, 0], hold[side, 1], hold[side, 2]
                 else:
-                    sx, sy, syaw = x[f], x[f + 1], x[f + 2]
+                    sx, sy, syaw = e[f], e[f + 1], e[f + 2]
                 pel_now = (pm, prot)
                 if refresh:
                     pel_next = pelvis_ahead_compiled(pm, prot, twist, h)
@@ -262,8 +272,21 @@ class LegTargets:
     """Owns the stand pose, the pelvis height, the stance feet's hold poses and the held
     joint velocity feed-forward."""
 
-    def __init__(self, config: WalkingConfig, q_stand: np.ndarray, pelvis_z_m: float) -> None:
+    def __init__(
+        self,
+        config: WalkingConfig,
+        q_stand: np.ndarray,
+        pelvis_z_m: float,
+        estimate_floats: np.ndarray | None = None,
+    ) -> None:
+        """``estimate_floats``: the robot's `Robot.tick_buffer`, which the estimator's
+        `Robot.update` refreshes every whole-body tick; :meth:`update` reads the estimate
+        there (the measured pelvis, CoM, soles), so it must be the buffer of the robot the
+        estimate passed to it was made on (None: only :meth:`update_reference` is used)."""
         self.config = config
+        self._estimate_floats = (
+            np.zeros(TICK_FLOATS) if estimate_floats is None else estimate_floats
+        )
         self.q_stand = np.asarray(q_stand, dtype=float).copy()
         self._pelvis_z = pelvis_z_m
         self._qd_ref = np.zeros(len(self.q_stand))
@@ -285,9 +308,11 @@ class LegTargets:
         )
         self._consts = np.array(consts, dtype=float)
         assert self._consts.shape == (LEG_CONSTANTS,)
-        self._inputs = np.zeros(LEG_INPUTS)  # rewritten every tick
+        self._inputs = np.zeros(LEG_INPUTS)  # rewritten every tick, through its bytes:
+        self._input_bytes = self._inputs.data  # (a memoryview of its buffer)
         self._kernel = entry_point(
             leg_targets_compiled,
+            self._estimate_floats,
             self._inputs,
             self._consts,
             -1,
@@ -317,16 +342,14 @@ class LegTargets:
     ) -> LegRefs:
         """``target_yaw_rad``: the planned yaw of the swing's landing (accumulating over
         turns); ``ff_tick``: the velocity feed-forward's refresh tick. The work is
-        :func:`leg_targets_kernel`'s, compiled, on the inputs packed into one array;
+        :func:`leg_targets_kernel`'s, compiled, on the robot's estimate floats and the other
+        inputs packed into one array;
         :meth:`update_reference` is the same stage in Python (bit for bit, tested)."""
         if adj.hold is not None:
             side, (hx, hy, hyaw) = adj.hold
             row = self._hold[0 if side == "l" else 1]
             row[0], row[1], row[2], row[3] = hx, hy, hyaw, 1.0
         swing_side = adj.swing_side
-        feet = est.feet
-        (lx, ly), (rx, ry) = feet.xy["l"], feet.xy["r"]
-        (p0, p1, p2), (r0, r1, r2) = est.pelvis_pos, est.pelvis_rot
         if swing_side is not None:
             lift, f_des = adj.liftoff, adj.f_des
             assert lift is not None and f_des is not None
@@ -336,29 +359,33 @@ class LegTargets:
         else:
             ox = oy = oyaw = fx = fy = t_sw = 0.0
             t_ssp = 1.0
-        x = self._inputs
-        # fmt: off
-        x[:] = (
-            p0, p1, p2, *r0, *r1, *r2, *est.pelvis_twist,
-            feet.mid_yaw_rad,
-            bal.com_ref_x, bal.com_ref_y,
-            est.com_x, est.com_y,
-            bal.vcom_ref_x, bal.vcom_ref_y,
-            est.vcom_f_x, est.vcom_f_y,
-            est.vcom_x, est.vcom_y,
-            lx, ly, feet.yaw["l"],
-            rx, ry, feet.yaw["r"],
-            ox, oy, oyaw,
-            fx, fy,
-            t_sw, t_ssp, target_yaw_rad,
+        # (the estimate's pelvis, CoM and soles: the kernel reads them from the robot's buffer)
+        _PACK_INPUTS(
+            self._input_bytes,
+            0,
+            est.feet.mid_yaw_rad,
+            bal.com_ref_x,
+            bal.com_ref_y,
+            bal.vcom_ref_x,
+            bal.vcom_ref_y,
+            est.vcom_f_x,
+            est.vcom_f_y,
+            ox,
+            oy,
+            oyaw,
+            fx,
+            fy,
+            t_sw,
+            t_ssp,
+            target_yaw_rad,
         )
-        # fmt: on
         q_ref = self.q_stand.copy()
         refresh_ff = ff_tick or swing_side != self._ff_swing_side
         qd_ref = self._qd_ref.copy() if refresh_ff else self._qd_ref
         swing = -1 if swing_side is None else 0 if swing_side == "l" else 1
         self._kernel(
-            x,
+            self._estimate_floats,
+            self._inputs,
             self._consts,
             swing,
             meas.contact_left,
