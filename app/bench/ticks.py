@@ -300,4 +300,7 @@ def run_bench(seconds: float = 2.0) -> str:
     for hz in (default_hz, 2000.0):
         stages, whole, bare = bench_stages(walk_s, hz)
         lines += _stage_lines(f"whole-body layer at {hz:g} Hz", stages, whole, bare)
+    from app.bench.kernel_floor import bench_kernel_floor, floor_lines
+
+    lines += floor_lines(*bench_kernel_floor(walk_s))
     return "\n".join(lines)
