@@ -112,8 +112,10 @@ class Step:
                 raise ValueError(f"index={value!r} is not allowed: need an integer >= 0")
             value = value if name == "support" else int(value)
         object.__setattr__(self, name, value)
-        if owner is not None and name in _DURATIONS:
-            owner._invalidate_from(self.index)
+        if owner is not None:
+            owner.revision += 1
+            if name in _DURATIONS:
+                owner._invalidate_from(self.index)
 
 
 class Phase(NamedTuple):
@@ -205,6 +207,9 @@ class StepSchedule:
         self._starts_lo: list[float] = [0.0]  # rounding residue of each start [s]
         # (from, until [s], k, phase name, its start [s], its duration [s]) of `locate`
         self._phase_memo: tuple[float, float, int, str, float, float] | None = None
+        # Counts every change of the schedule (a step's timing or place, steps added or
+        # dropped, the final landing): what was read from it holds while it stays the same.
+        self.revision = 0
         for st in steps:
             self._adopt(st)
         self._final_xy = check_xy("final_xy", final_xy)
@@ -215,6 +220,7 @@ class StepSchedule:
     def _adopt(self, st: Step) -> None:
         object.__setattr__(st, "_owner", self)
         self._steps.append(st)
+        self.revision += 1
 
     def _invalidate_from(self, k: int) -> None:
         """Step k's duration changed: the starts of steps k+1.. are stale (and the phase
@@ -383,6 +389,7 @@ class StepSchedule:
             self._final_xy = check_xy("xy", xy)
             if yaw_rad is not None:
                 self._final_yaw_rad = _check_finite("yaw_rad", yaw_rad)
+            self.revision += 1
 
     def set_next_dsp(self, k: int, t_dsp_s: float) -> None:
         """Set the double support after SSP k to ``t_dsp_s`` [s], half to t_dsp_out_k and
@@ -435,6 +442,7 @@ class StepSchedule:
         del self._starts_lo[n_keep + 1 :]
         self._phase_memo = None
         self._final_xy, self._final_yaw_rad = final, yaw
+        self.revision += 1
 
     def copy(self) -> StepSchedule:
         """An independent deep copy (new Step objects)."""

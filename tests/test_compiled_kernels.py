@@ -454,6 +454,7 @@ def test_the_leg_stage_kernel_is_its_python_reference_bit_for_bit_through_a_fall
         )
         return out
 
+    walker.quiet = None  # every tick the full one, through the stage under test
     walker.legs.update = both  # type: ignore[method-assign]
     while session.time_s < 7.0 and not session.sim.fallen:
         session.tick()
@@ -500,6 +501,7 @@ def test_the_contact_stage_kernel_is_its_python_reference_bit_for_bit_through_a_
         seen[args[5]] += 1  # the swing side
         return inner(*args)
 
+    walker.quiet = None  # every tick the full one, through the stage under test
     walker.contact.update = both  # type: ignore[method-assign]
     while session.time_s < 7.0 and not session.sim.fallen:
         session.tick()
@@ -566,6 +568,7 @@ def test_the_stepping_tick_kernel_is_its_python_reference_bit_for_bit(setup):
         adj._fix_floats = np.frombuffer(after[1]).copy()
         return got
 
+    walker.quiet = None  # every tick the full one, through the stage under test
     adj._stepping_qp = both  # type: ignore[method-assign]
     end_s = 9.0 if setup.get("scenario") == "walk" else 7.0
     while session.time_s < end_s and not session.sim.fallen:

@@ -82,6 +82,26 @@ class ContactFeedforward:
         the same stage in Python (bit for bit, tested; an object uses one of the two: each
         keeps the L̇ filter its own way)."""
         (lx, ly), (rx, ry) = feet.xy["l"], feet.xy["r"]
+        return self.update_floats(
+            com_x, com_y, zmp_des_x, zmp_des_y, lx, ly, rx, ry, swing_side, frame,
+            feet.mid_yaw_rad,
+        )  # fmt: skip
+
+    def update_floats(
+        self,
+        com_x: float,
+        com_y: float,
+        zmp_des_x: float,
+        zmp_des_y: float,
+        left_x: float,
+        left_y: float,
+        right_x: float,
+        right_y: float,
+        swing_side: str | None,
+        frame: SupportFrame,
+        mid_yaw_rad: float,
+    ) -> np.ndarray:
+        """:meth:`update` on the soles' centres and the feet's mean heading as floats."""
         kin = self.robot.kin
         # A fresh array each tick (the servo holds it), filled by the kernel: an array made
         # and returned by numba costs a call into its unpickler (~1-3 µs in the tick).
@@ -93,13 +113,13 @@ class ContactFeedforward:
             com_y,
             zmp_des_x,
             zmp_des_y,
-            lx,
-            ly,
-            rx,
-            ry,
+            left_x,
+            left_y,
+            right_x,
+            right_y,
             frame.c,
             frame.s,
-            feet.mid_yaw_rad,
+            mid_yaw_rad,
             self._consts,
             kin.leg_momentum,
             kin.sole_jac,

@@ -21,6 +21,7 @@ from controller.walking.config import WalkingConfig
 from controller.walking.contact import ContactFeedforward
 from controller.walking.estimate import Estimator, support_frame
 from controller.walking.leg_targets import LegTargets
+from controller.walking.quiet_tick import QuietTick, quiet_parts
 from controller.walking.servo import Servo
 from controller.walking.step_adjustment import StepAdjuster
 
@@ -82,6 +83,9 @@ class WalkingController:
         self.summary: TickSummary | None = None
         self._telemetry: Telemetry | None = Telemetry.empty()
         self._tel_parts: tuple[Any, ...] = ()
+        # The whole-body ticks where nothing but the state moves, in flat floats
+        # (controller/walking/quiet_tick.py); None: every tick the full one (the reference).
+        self.quiet: QuietTick | None = QuietTick(self)
 
     # -- what others read ----------------------------------------------------------------------
     @property
@@ -113,7 +117,10 @@ class WalkingController:
         first read and then the same object until the next whole-body tick."""
         tel = self._telemetry
         if tel is None:
-            tel = self._telemetry = self._build_telemetry(*self._tel_parts)
+            parts = self._tel_parts
+            if parts[0] is quiet_parts:  # a quiet tick's record: the stages' results first
+                parts = quiet_parts(*parts[1:])
+            tel = self._telemetry = self._build_telemetry(*parts)
         return tel
 
     def _build_telemetry(
@@ -225,6 +232,11 @@ class WalkingController:
             self._planner.update(meas.time_s)
         if n % cfg.wholebody_every_ticks != 0 and self.servo.holding:
             return self.servo.hold(meas)
+        quiet = self.quiet
+        if quiet is not None:
+            cmd_quiet = quiet.tick(meas, n)
+            if cmd_quiet is not None:
+                return cmd_quiet
         t = meas.time_s
         dt = cfg.dt_s * cfg.wholebody_every_ticks  # the whole-body layer's period
         sched = self.schedule
@@ -283,4 +295,6 @@ class WalkingController:
             self.adjuster.last_problem if in_ssp else None,
         )
         self._telemetry = None
+        if quiet is not None:
+            quiet.capture(t, phase, adj.swing_side)
         return cmd

@@ -359,26 +359,42 @@ class LegTargets:
         else:
             ox = oy = oyaw = fx = fy = t_sw = 0.0
             t_ssp = 1.0
+        q_ref, qd_ref = self.update_floats(
+            meas, swing_side, ff_tick, est.feet.mid_yaw_rad, bal.com_ref_x, bal.com_ref_y,
+            bal.vcom_ref_x, bal.vcom_ref_y, est.vcom_f_x, est.vcom_f_y, ox, oy, oyaw, fx, fy,
+            t_sw, t_ssp, target_yaw_rad,
+        )  # fmt: skip
+        return LegRefs(q_ref, qd_ref)
+
+    def update_floats(
+        self,
+        meas: Measurement,
+        swing_side: str | None,
+        ff_tick: bool,
+        mid_yaw_rad: float,
+        com_ref_x: float,
+        com_ref_y: float,
+        vcom_ref_x: float,
+        vcom_ref_y: float,
+        vcom_f_x: float,
+        vcom_f_y: float,
+        liftoff_x: float,
+        liftoff_y: float,
+        liftoff_yaw_rad: float,
+        f_des_x: float,
+        f_des_y: float,
+        t_sw_s: float,
+        t_ssp_s: float,
+        target_yaw_rad: float,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`update` on its floats (the lift-off, target and times only matter with a
+        ``swing_side``), with no stance hold to take: (q_ref, q̇_ref)."""
         # (the estimate's pelvis, CoM and soles: the kernel reads them from the robot's buffer)
         _PACK_INPUTS(
-            self._input_bytes,
-            0,
-            est.feet.mid_yaw_rad,
-            bal.com_ref_x,
-            bal.com_ref_y,
-            bal.vcom_ref_x,
-            bal.vcom_ref_y,
-            est.vcom_f_x,
-            est.vcom_f_y,
-            ox,
-            oy,
-            oyaw,
-            fx,
-            fy,
-            t_sw,
-            t_ssp,
-            target_yaw_rad,
-        )
+            self._input_bytes, 0, mid_yaw_rad, com_ref_x, com_ref_y, vcom_ref_x, vcom_ref_y,
+            vcom_f_x, vcom_f_y, liftoff_x, liftoff_y, liftoff_yaw_rad, f_des_x, f_des_y, t_sw_s,
+            t_ssp_s, target_yaw_rad,
+        )  # fmt: skip
         q_ref = self.q_stand.copy()
         refresh_ff = ff_tick or swing_side != self._ff_swing_side
         qd_ref = self._qd_ref.copy() if refresh_ff else self._qd_ref
@@ -397,7 +413,7 @@ class LegTargets:
         )
         self._ff_swing_side = swing_side
         self._qd_ref = qd_ref
-        return LegRefs(q_ref, qd_ref)
+        return q_ref, qd_ref
 
     def update_reference(
         self,

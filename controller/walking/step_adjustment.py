@@ -218,7 +218,9 @@ class StepAdjuster:
             if frozen and f_opt is not None and self._f_fix is not None:
                 fr = self._fix_problem.frame if self._fix_problem is not None else frame
                 f_fix = self._f_fix
-                if cfg.dsp.error_reference == "plan":
+                # (the expected drift feeds only the scaler's error: ~20 µs a tick for nothing
+                # with the scaler off)
+                if cfg.dsp.error_reference == "plan" and self.scaler.config.enabled:
                     f_fix = f_fix + self._expected_drift(step, t, t_sw)
                 self.scaler.update(
                     dt,

@@ -1,0 +1,99 @@
+"""The quiet whole-body tick (controller/walking/quiet_tick.py) against the full one.
+
+Two sessions of the same episode run side by side, one with the quiet path (the default), one
+with every tick the full one (`walker.quiet = None`, the reference). On every tick: the same
+state bytes, the same tick summary and the same telemetry, field for field (solve times
+aside: each session times its own solves). Through pushes, falls, turning and walking with
+the velocity planner, the DSP scaler, methods with and without the stepping QP, at 2 kHz and
+at the 500 Hz whole-body rate. Each case also asserts that most walking ticks were quiet, so
+a quiet path that never engages cannot pass."""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import numpy as np
+import pytest
+
+from app.core.session import Session, SessionConfig, scenario_pushes
+
+TIMES = {"mpc_solve_time_s", "stepping_solve_time_s"}  # each session times its own solves
+
+CASES = {
+    "proposed+scaler, Fig. 3(a), 2 kHz": dict(
+        scenario="paper-fig3a", method="proposed", dsp_scaler=True, wholebody_hz=2000
+    ),
+    "proposed, turning walk, 2 kHz": dict(
+        scenario="walk", method="proposed", wholebody_hz=2000, vx_mps=0.15, yaw_rate_radps=0.25
+    ),
+    "zmp-mpc, Fig. 4(a), 2 kHz": dict(scenario="paper-fig4a", method="zmp-mpc", wholebody_hz=2000),
+    "fixed (no stepping), Fig. 3(a), 2 kHz": dict(
+        scenario="paper-fig3a", method="fixed", wholebody_hz=2000
+    ),
+    "proposed+scaler, Fig. 3(a), 500 Hz": dict(
+        scenario="paper-fig3a", method="proposed", dsp_scaler=True, wholebody_hz=500
+    ),
+}
+
+
+def _same(a: Any, b: Any) -> bool:
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        return (
+            isinstance(a, np.ndarray)
+            and isinstance(b, np.ndarray)
+            and a.shape == b.shape
+            and a.tobytes() == b.tobytes()
+        )
+    if isinstance(a, tuple) and isinstance(b, tuple):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b, strict=True))
+    if isinstance(a, float) and isinstance(b, float) and np.isnan(a) and np.isnan(b):
+        return True
+    return bool(a == b) and type(a) is type(b)
+
+
+def _differences(quiet: Session, full: Session) -> list[str]:
+    out = []
+    if quiet.sim.data.qpos.tobytes() != full.sim.data.qpos.tobytes():
+        out.append("qpos")
+    sq, sf = quiet.tick_summary, full.tick_summary
+    if (sq is None) != (sf is None):
+        out.append("summary")
+    elif sq is not None and sf is not None:
+        for name in sq._fields:
+            if name not in TIMES and not _same(getattr(sq, name), getattr(sf, name)):
+                out.append(f"summary.{name}")
+    tq, tf = quiet.telemetry, full.telemetry
+    assert tq is not None and tf is not None
+    for f in dataclasses.fields(tq):
+        if f.name not in TIMES and not _same(getattr(tq, f.name), getattr(tf, f.name)):
+            out.append(f"telemetry.{f.name}")
+    return out
+
+
+@pytest.mark.parametrize("case", list(CASES), ids=list(CASES))
+def test_quiet_ticks_are_the_full_ticks_bit_for_bit(case: str) -> None:
+    config = SessionConfig(**CASES[case])
+    quiet, full = Session(config), Session(config)
+    for s in (quiet, full):
+        for p in scenario_pushes(config.scenario, s.config):
+            s.add_push(p)
+    assert full.walker is not None and quiet.walker is not None
+    full.walker.quiet = None
+    counter = quiet.walker.quiet
+    assert counter is not None
+    differ: dict[str, int] = {}
+    ticks = 0
+    # (to 8 s, or half a second into a fall)
+    while quiet.time_s < 8.0 and not (
+        quiet.sim.fallen and quiet.time_s > quiet.sim.fell_at_s + 0.5
+    ):
+        quiet.tick()
+        full.tick()
+        ticks += 1
+        for d in _differences(quiet, full):
+            differ[d] = differ.get(d, 0) + 1
+    assert differ == {}
+    wholebody_ticks = ticks // full.walker.config.wholebody_every_ticks
+    walking = wholebody_ticks * (quiet.time_s - 2.0) / quiet.time_s  # after the 2 s stand
+    assert counter.ticks > 0.6 * walking, (counter.ticks, walking)
