@@ -31,7 +31,7 @@ from controller.telemetry import TickSummary
 from controller.types import Command, Measurement
 from controller.walking.balance import BalanceRef, MpcPlan
 from controller.walking.estimate import Estimate, Feet, measured_zmp
-from controller.walking.step_adjustment import _ZERO2, Adjustment, SteppingProblem
+from controller.walking.step_adjustment import _NO_BUILD, _ZERO2, Adjustment, SteppingProblem
 from controller.walking.stepping_tick import limit_names
 
 if TYPE_CHECKING:
@@ -53,6 +53,8 @@ class _Quiet(NamedTuple):
     swing_side: str | None
     stepping: bool  # the compiled stepping tick runs (an adjustable SSP)
     t_freeze_s: float  # time in the SSP from which the problem latches [s]
+    frozen: bool  # captured after the freeze: the quiet ticks are the frozen ones
+    step: Any  # the current Step (None outside the schedule)
     # the stepping tick's per-step inputs: support xy, landing xy, ΔF₁, predicted / reference
     # CP at the SSP's end, the lift-off xy
     step_inputs: tuple[float, ...]
@@ -109,14 +111,19 @@ class QuietTick:
         support_xy = None
         if plan is None:
             return
+        frozen = False
         if swing_side is not None:
             if step is None or lift is None or lift.k != k or adjuster._f_des is None:
                 return
             support_xy = step.support_xy
-            # the freeze (F_fix, the latched problem, the scaler's error) is a full tick's
+            # The freeze (F_fix and the plan of the expected drift kept, the problem latched)
+            # is a full tick's; the ticks after it are quiet again, frozen.
             t_freeze = phase.duration_s - ctrl.config.fix_margin_s
+            frozen = t - memo[4] >= t_freeze
+            if frozen and adjuster._f_fix is None:
+                return
             if adjuster.stepping is not None and 1 <= k <= sched.n_steps - 2:
-                if adjuster._tick_kernel is None:
+                if adjuster._tick_kernel is None or (frozen and adjuster._fix_problem is None):
                     return
                 stepping = True
                 (d1x, d1y), (cpx, cpy), (crx, cry) = adjuster._plan_at_ssp_end(
@@ -139,6 +146,8 @@ class QuietTick:
             swing_side,
             stepping,
             t_freeze,
+            frozen,
+            step,
             step_inputs,
             lift,
             0.0 if lift is None else lift.yaw_rad,
@@ -164,8 +173,9 @@ class QuietTick:
         ):
             return None
         t_sw = t - q.phase_start_s  # (as `locate` forms it)
-        if t_sw >= q.t_freeze_s:
-            return None  # the freeze: the problem latches, the scaler's error runs
+        frozen = t_sw >= q.t_freeze_s
+        if frozen != q.frozen:
+            return None  # the freeze: F_fix and the problem latch in a full tick
         est_stage, bal_stage, adjuster = ctrl.estimator, ctrl.balance, ctrl.adjuster
         robot = ctrl.robot
         dt = self._dt
@@ -217,21 +227,36 @@ class QuietTick:
             sx, sy, llx, lly, d1x, d1y, cpx, cpy, cfx, cfy, ox, oy = q.step_inputs
             swx, swy = (lx, ly) if swing_side == "l" else (rx, ry)
             buf, out = adjuster._problem_buf, adjuster._tick_out
-            t0 = time.perf_counter()
-            ok = kernel(
-                True, frame.c, frame.s, sx, sy, llx, lly, d1x, d1y, cpx, cpy, cfx, cfy,
-                swx, swy, ox, oy, t_sw / t_ssp,
-                xix, xiy, t_sw, adjuster._step0.t_ssp_s, adjuster._tick_consts,
-                adjuster._tick_weights, buf, out,
-            )  # fmt: skip
+            fixed = adjuster._fix_problem
+            if frozen:  # the latched problem, in its frame (StepAdjuster._stepping_qp)
+                assert fixed is not None
+                fr = fixed.frame
+                buf[:] = adjuster._fix_floats
+                t0 = time.perf_counter()
+                ok = kernel(
+                    False, fr.c, fr.s, sx, sy, *_NO_BUILD, xix, xiy, t_sw,
+                    adjuster._step0.t_ssp_s, adjuster._tick_consts, adjuster._tick_weights,
+                    buf, out,
+                )  # fmt: skip
+            else:
+                t0 = time.perf_counter()
+                ok = kernel(
+                    True, frame.c, frame.s, sx, sy, llx, lly, d1x, d1y, cpx, cpy, cfx, cfy,
+                    swx, swy, ox, oy, t_sw / t_ssp,
+                    xix, xiy, t_sw, adjuster._step0.t_ssp_s, adjuster._tick_consts,
+                    adjuster._tick_weights, buf, out,
+                )  # fmt: skip
             step_time = time.perf_counter() - t0
             if not ok:
                 return None
-            f = buf.tolist()
-            problem = SteppingProblem(
-                frame, (f[0], f[1]), (f[2], f[3]), (f[4], f[5]), (f[6], f[7]), (f[8], f[9]),
-                (f[10], f[11]),
-            )  # fmt: skip
+            if frozen:
+                problem = fixed
+            else:
+                f = buf.tolist()
+                problem = SteppingProblem(
+                    frame, (f[0], f[1]), (f[2], f[3]), (f[4], f[5]), (f[6], f[7]),
+                    (f[8], f[9]), (f[10], f[11]),
+                )  # fmt: skip
             ux, uy, t_opt, _, bits, as_posed = out.tolist()
             t_ssp_opt = t_opt
             f_opt = np.array((ux, uy))
@@ -245,12 +270,15 @@ class QuietTick:
             est_stage._zmp_meas = measured_zmp(robot, meas)
         if problem is not None:
             adjuster.last_problem = problem
-            adjuster._f_des = f_opt
-            t_new = max(t_opt, t_sw + 2 * dt)
-            if abs(t_new - t_ssp) > 1e-4:
-                ctrl.schedule.set_current_ssp(q.k, t_new)
-                retimed = True
-        adjuster.scaler.update(dt, False, _ZERO2, _ZERO2)
+            if not frozen:
+                adjuster._f_des = f_opt
+                revision = ctrl.schedule.revision
+                adjuster._retime(q.k, t_opt, t_sw, t_ssp, dt)
+                retimed = ctrl.schedule.revision != revision
+        if swing_side is not None:
+            adjuster._scaler_tick(dt, frozen, f_opt, frame, q.step, t, t_sw)
+        else:
+            adjuster.scaler.update(dt, False, _ZERO2, _ZERO2)
         f_des = adjuster._f_des
         # Stage 4, leg targets (LegTargets.update, no stance hold to take)
         if swing_side is not None:

@@ -204,33 +204,12 @@ class StepAdjuster:
                 )
                 if not frozen:
                     f_des = self._f_des = f_opt
-                    # A step cannot end in the past: at least one more tick of swing.
-                    t_new = max(t_ssp_opt, t_sw + 2 * dt)
-                    # Re-timing the schedule costs ~20 µs; 0.1 ms changes are below a tick.
-                    if abs(t_new - t_ssp) > 1e-4:
-                        sched.set_current_ssp(k, t_new)
+                    self._retime(k, t_ssp_opt, t_sw, t_ssp, dt)
             if frozen and self._f_fix is None:
                 self._f_fix = f_des.copy()
                 # the plan the "expected drift" follows
                 self._fix_plan = (plan.solution.cp_pred_xy, plan.t0_s, None)
-            # Eq. 8 counts F_opt − F_fix only inside the fix window (after the freeze), in
-            # the support frame (its gains and the outward rule are sagittal / lateral).
-            if frozen and f_opt is not None and self._f_fix is not None:
-                fr = self._fix_problem.frame if self._fix_problem is not None else frame
-                f_fix = self._f_fix
-                # (the expected drift feeds only the scaler's error: ~20 µs a tick for nothing
-                # with the scaler off)
-                if cfg.dsp.error_reference == "plan" and self.scaler.config.enabled:
-                    f_fix = f_fix + self._expected_drift(step, t, t_sw)
-                self.scaler.update(
-                    dt,
-                    True,
-                    fr.to_local(*f_opt.tolist()),
-                    fr.to_local(*f_fix.tolist()),
-                    fr.to_local(*step.support_xy),
-                )
-            else:
-                self.scaler.update(dt, False, _ZERO2, _ZERO2)
+            self._scaler_tick(dt, frozen, f_opt, frame, step, t, t_sw)
         else:
             self.scaler.update(dt, False, _ZERO2, _ZERO2)
             if phase.name == "dsp_out" and self._landed_step != k and step is not None:
@@ -257,6 +236,44 @@ class StepAdjuster:
             hold,
             limits,
         )
+
+    def _retime(self, k: int, t_ssp_opt_s: float, t_sw: float, t_ssp: float, dt: float) -> None:
+        """The stepping QP's SSP time for step k, before the freeze."""
+        # A step cannot end in the past: at least one more tick of swing.
+        t_new = max(t_ssp_opt_s, t_sw + 2 * dt)
+        # Re-timing the schedule costs ~20 µs; 0.1 ms changes are below a tick.
+        if abs(t_new - t_ssp) > 1e-4:
+            self.schedule.set_current_ssp(k, t_new)
+
+    def _scaler_tick(
+        self,
+        dt: float,
+        frozen: bool,
+        f_opt: np.ndarray | None,
+        frame: SupportFrame,
+        step: Step,
+        t: float,
+        t_sw: float,
+    ) -> None:
+        """The DSP scaler's step in single support (eq. 8)."""
+        # Eq. 8 counts F_opt − F_fix only inside the fix window (after the freeze), in
+        # the support frame (its gains and the outward rule are sagittal / lateral).
+        if frozen and f_opt is not None and self._f_fix is not None:
+            fr = self._fix_problem.frame if self._fix_problem is not None else frame
+            f_fix = self._f_fix
+            # (the expected drift feeds only the scaler's error: ~20 µs a tick for nothing
+            # with the scaler off)
+            if self.config.dsp.error_reference == "plan" and self.scaler.config.enabled:
+                f_fix = f_fix + self._expected_drift(step, t, t_sw)
+            self.scaler.update(
+                dt,
+                True,
+                fr.to_local(*f_opt.tolist()),
+                fr.to_local(*f_fix.tolist()),
+                fr.to_local(*step.support_xy),
+            )
+        else:
+            self.scaler.update(dt, False, _ZERO2, _ZERO2)
 
     def _touchdown(
         self, meas: Measurement, step: Step, feet: Feet
