@@ -118,7 +118,7 @@ class WalkingController:
         tel = self._telemetry
         if tel is None:
             parts = self._tel_parts
-            if parts[0] is quiet_parts:  # a quiet tick's record: the stages' results first
+            if parts and parts[0] is quiet_parts:  # a quiet tick's record: the stages' first
                 parts = quiet_parts(*parts[1:])
             tel = self._telemetry = self._build_telemetry(*parts)
         return tel

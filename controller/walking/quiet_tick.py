@@ -31,11 +31,20 @@ from controller.telemetry import TickSummary
 from controller.types import Command, Measurement
 from controller.walking.balance import BalanceRef, MpcPlan
 from controller.walking.estimate import Estimate, Feet, measured_zmp
-from controller.walking.step_adjustment import _NO_BUILD, _ZERO2, Adjustment, SteppingProblem
+from controller.walking.step_adjustment import (
+    _NO_BUILD,
+    _ZERO2,
+    Adjustment,
+    problem_from_floats,
+)
 from controller.walking.stepping_tick import limit_names
 
 if TYPE_CHECKING:
     from controller.walking.controller import WalkingController
+
+
+_S_OFF = np.zeros(2)  # the disabled scaler's S (read only)
+_S_OFF.flags.writeable = False
 
 
 class _Quiet(NamedTuple):
@@ -74,9 +83,6 @@ class QuietTick:
         cfg = ctrl.config
         self._dt = cfg.dt_s * cfg.wholebody_every_ticks
         self.ticks = 0  # quiet ticks run (tests and benchmarks read it)
-
-    def forget(self) -> None:
-        self._quiet = None
 
     # -- the full tick's part --------------------------------------------------------------------
     def capture(self, t: float, phase: Any, swing_side: str | None) -> None:
@@ -249,14 +255,8 @@ class QuietTick:
             step_time = time.perf_counter() - t0
             if not ok:
                 return None
-            if frozen:
-                problem = fixed
-            else:
-                f = buf.tolist()
-                problem = SteppingProblem(
-                    frame, (f[0], f[1]), (f[2], f[3]), (f[4], f[5]), (f[6], f[7]),
-                    (f[8], f[9]), (f[10], f[11]),
-                )  # fmt: skip
+            # the problem as floats, a SteppingProblem only when read (~1.5 µs a tick)
+            problem = fixed if frozen else (frame, buf.tolist())
             ux, uy, t_opt, _, bits, as_posed = out.tolist()
             t_ssp_opt = t_opt
             f_opt = np.array((ux, uy))
@@ -269,7 +269,11 @@ class QuietTick:
             est_stage._next_zmp_meas_s = t + est_stage.config.zmp_measure_period_s
             est_stage._zmp_meas = measured_zmp(robot, meas)
         if problem is not None:
-            adjuster.last_problem = problem
+            if frozen:
+                adjuster.last_problem = fixed
+            else:
+                adjuster._last_problem_floats = problem  # type: ignore[assignment]
+                adjuster._last_problem = None
             if not frozen:
                 adjuster._f_des = f_opt
                 revision = ctrl.schedule.revision
@@ -314,16 +318,19 @@ class QuietTick:
             step_found,
             step_time,
         )
+        scaler = adjuster.scaler
+        if scaler.config.enabled:
+            dsp_S, dsp_s = scaler.S, scaler.s  # noqa: N806
+        else:  # (S stays zero, s is 0: the scaler's own answers, without a copy a tick)
+            dsp_S, dsp_s = _S_OFF, 0.0  # noqa: N806
+        # One flat record (the robot's floats as the list it made): the stages' named
+        # results are made from it when the telemetry is read (`quiet_parts`).
         ctrl._tel_parts = (
-            quiet_parts,
-            (t, q, t_sw, frame, all_limits, problem, adjuster.scaler.S, adjuster.scaler.s),
-            (cx, cy, xix, xiy, fx, fy, vx, vy, lx, ly, yaw_l, rx, ry, yaw_r, mid_yaw),
-            ((p0, p1, p2), ((r00, r01, r02), (r10, r11, r12), (r20, r21, r22))),
-            (b0, b1, b2, b3, b4, b5),
-            est_stage._zmp_meas,
-            (pdx, pdy, zrx, zry, crx, cry, gx, gy, vrx, vry),
-            (f_des, f_opt, t_ssp_opt, step_found, step_time, adjuster._f_fix, limits),
-        )
+            quiet_parts, t, q, t_sw, frame, all_limits, problem, dsp_S, dsp_s,
+            robot.tick_floats, xix, xiy, fx, fy, mid_yaw, est_stage._zmp_meas,
+            pdx, pdy, zrx, zry, crx, cry, gx, gy, vrx, vry,
+            f_des, f_opt, t_ssp_opt, step_found, step_time, adjuster._f_fix, limits,
+        )  # fmt: skip
         ctrl._telemetry = None
         self.ticks += 1
         if retimed:
@@ -334,33 +341,49 @@ class QuietTick:
 
 
 def quiet_parts(
-    head: tuple[Any, ...],
-    est_f: tuple[float, ...],
-    pelvis: tuple[Any, Any],
-    twist: tuple[float, float, float, float, float, float],
+    t: float,
+    q: _Quiet,
+    t_sw: float,
+    frame: SupportFrame,
+    limits: tuple[str, ...],
+    problem: Any,
+    dsp_S: np.ndarray,  # noqa: N803
+    dsp_s: float,
+    tf: list[float],
+    xix: float,
+    xiy: float,
+    fx: float,
+    fy: float,
+    mid_yaw: float,
     zmp_meas: np.ndarray,
-    bal_f: tuple[float, ...],
-    adj_f: tuple[Any, ...],
+    *rest: Any,
 ) -> tuple[Any, ...]:
     """A quiet tick's record as the full tick's `_tel_parts` (the stages' named results),
     made when its telemetry is read."""
     from controller.footsteps import Phase
 
-    t, q, t_sw, frame, limits, problem, dsp_S, dsp_s = head  # noqa: N806
-    cx, cy, xix, xiy, fx, fy, vx, vy, lx, ly, yaw_l, rx, ry, yaw_r, mid_yaw = est_f
+    (
+        cx, cy, _, vx, vy, _,
+        lx, ly, yaw_l, rx, ry, yaw_r,
+        p0, p1, p2, r00, r01, r02, r10, r11, r12, r20, r21, r22,
+        b0, b1, b2, b3, b4, b5,
+    ) = tf  # fmt: skip
+    pdx, pdy, zrx, zry, crx, cry, gx, gy, vrx, vry = rest[:10]
+    f_des, f_opt, t_ssp_opt, step_found, step_time, f_fix, adj_limits = rest[10:]
     feet = Feet({"l": (lx, ly), "r": (rx, ry)}, {"l": yaw_l, "r": yaw_r}, mid_yaw)
     est = Estimate(
-        cx, cy, xix, xiy, np.array((xix, xiy)), fx, fy, vx, vy, feet, pelvis[0], pelvis[1],
-        twist, zmp_meas,
+        cx, cy, xix, xiy, np.array((xix, xiy)), fx, fy, vx, vy, feet, (p0, p1, p2),
+        ((r00, r01, r02), (r10, r11, r12), (r20, r21, r22)), (b0, b1, b2, b3, b4, b5),
+        zmp_meas,
     )  # fmt: skip
-    pdx, pdy, zrx, zry, crx, cry, gx, gy, vrx, vry = bal_f
     bal = BalanceRef(pdx, pdy, zrx, zry, crx, cry, gx, gy, vrx, vry, q.plan)
-    f_des, f_opt, t_ssp_opt, step_found, step_time, f_fix, adj_limits = adj_f
     adj = Adjustment(
         q.swing_side, q.liftoff, f_des, f_opt, t_ssp_opt, step_found, step_time, f_fix, dsp_S,
         dsp_s, None, adj_limits,
     )  # fmt: skip
     phase = Phase(q.k, q.phase, t_sw, q.phase_duration_s)
+    if type(problem) is tuple:  # (frame, floats) of a problem the tick built (not latched)
+        problem = problem_from_floats(*problem)
     in_ssp = q.swing_side is not None
     return (
         t,

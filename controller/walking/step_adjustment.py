@@ -52,6 +52,13 @@ class SteppingProblem(NamedTuple):
     b_ub: tuple[float, float]
 
 
+def problem_from_floats(frame: SupportFrame, f: list[float]) -> SteppingProblem:
+    """A problem from `stepping_tick`'s layout (`_problem_floats`'), in ``frame``."""
+    return SteppingProblem(
+        frame, (f[0], f[1]), (f[2], f[3]), (f[4], f[5]), (f[6], f[7]), (f[8], f[9]), (f[10], f[11])
+    )
+
+
 def _problem_floats(problem: SteppingProblem) -> tuple[float, ...]:
     """The problem's floats in `stepping_tick`'s layout (F_nom, b_nom, U's box, b's box)."""
     return (*problem.f_nom, *problem.b_nom, *problem.f_lb, *problem.f_ub, *problem.b_lb,
@@ -118,7 +125,9 @@ class StepAdjuster:
         # changes every mpc_every_ticks, the SSP end when the QP re-times the step
         self._plan_memo: tuple[MpcPlan, float, _PlanAtSspEnd] | None = None
         # The last stepping problem solved (its boxes feed the capture region's drawing).
-        self.last_problem: SteppingProblem | None = None
+        self._last_problem: SteppingProblem | None = None
+        # (frame, floats) of a problem the quiet tick solved, made a SteppingProblem on read
+        self._last_problem_floats: tuple[SupportFrame, list[float]] | None = None
         self._late_landing: tuple[int, str] | None = None  # (step, side) landed in the air
         self.landings: dict[int, np.ndarray] = {}
         # Step 0 stays in the schedule (a planner keeps at least it): its SSP is the nominal
@@ -156,6 +165,19 @@ class StepAdjuster:
                 self._problem_buf,
                 self._tick_out,
             )
+
+    @property
+    def last_problem(self) -> SteppingProblem | None:
+        """The last stepping problem solved (its boxes feed the capture region's drawing)."""
+        pending = self._last_problem_floats
+        if pending is not None:
+            self._last_problem = problem_from_floats(*pending)
+            self._last_problem_floats = None
+        return self._last_problem
+
+    @last_problem.setter
+    def last_problem(self, problem: SteppingProblem | None) -> None:
+        self._last_problem, self._last_problem_floats = problem, None
 
     def update(
         self,
@@ -368,16 +390,7 @@ class StepAdjuster:
             assert self._fix_problem is not None
             problem = self._fix_problem
         else:
-            f = buf.tolist()
-            problem = SteppingProblem(
-                frame,
-                (f[0], f[1]),
-                (f[2], f[3]),
-                (f[4], f[5]),
-                (f[6], f[7]),
-                (f[8], f[9]),
-                (f[10], f[11]),
-            )
+            problem = problem_from_floats(frame, buf.tolist())
             if frozen:
                 self._fix_problem = problem
                 self._fix_floats = buf.copy()
