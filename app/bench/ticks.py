@@ -133,6 +133,10 @@ STAGES = (
     ("contact feed-forward", "contact", "update"),
     ("joint servo, whole-body tick", "servo", "track"),
     ("joint servo, held reference", "servo", "hold"),
+    # the whole-body ticks where nothing but the state moves run the stages above in flat
+    # floats (controller/walking/quiet_tick.py): not through their rows, but this one (its
+    # servo call is in the servo's row)
+    ("quiet whole-body tick (estimate to contact)", "quiet", "tick"),
     ("physics (Sim.step: mj_step + contacts)", "sim", "step"),
 )
 
@@ -141,17 +145,26 @@ TIMERS = "stage timers (their clock reads)"
 
 
 def _timed(
-    owner: object, method: str, totals: dict[str, float], key: str, calls: dict[str, int]
+    owner: object,
+    method: str,
+    totals: dict[str, float],
+    key: str,
+    calls: dict[str, int],
+    inside: list[float],
 ) -> None:
     """Replace ``owner.method`` (on the instance) by a wrapper that adds its CPU time and
-    counts its calls."""
+    counts its calls; the time of timed calls made inside it is left to their own rows
+    (``inside``: the wrappers' shared stack of their children's time)."""
     inner = getattr(owner, method)
     clock = time.thread_time
 
     def wrapper(*args: object, **kwargs: object) -> object:
+        inside.append(0.0)
         t0 = clock()
         out = inner(*args, **kwargs)
-        totals[key] += clock() - t0
+        elapsed = clock() - t0
+        totals[key] += elapsed - inside.pop()
+        inside[-1] += elapsed
         calls[key] += 1
         return out
 
@@ -193,11 +206,13 @@ def bench_stages(seconds: float, wholebody_hz: float) -> tuple[dict[str, float],
         "legs": walker.legs,
         "contact": walker.contact,
         "servo": walker.servo,
+        "quiet": walker.quiet,
     }
     totals = dict.fromkeys((label for label, _, _ in STAGES), 0.0)
     calls = dict.fromkeys(totals, 0)
+    inside = [0.0]
     for label, owner, method in STAGES:
-        _timed(owners[owner], method, totals, label, calls)
+        _timed(owners[owner], method, totals, label, calls, inside)
     ref, ref_torque, ref_every = _reference_physics()
     n = int(seconds / session.sim.dt_s)
     clock, mj_step = time.thread_time, mujoco.mj_step
