@@ -47,15 +47,16 @@ def _same(a: Any, b: Any) -> bool:
         )
     if isinstance(a, tuple) and isinstance(b, tuple):
         return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b, strict=True))
-    if isinstance(a, float) and isinstance(b, float) and np.isnan(a) and np.isnan(b):
-        return True
+    if isinstance(a, float) and isinstance(b, float):  # bit for bit: -0.0 is not 0.0
+        return np.float64(a).tobytes() == np.float64(b).tobytes()
     return bool(a == b) and type(a) is type(b)
 
 
 def _differences(quiet: Session, full: Session) -> list[str]:
     out = []
-    if quiet.sim.data.qpos.tobytes() != full.sim.data.qpos.tobytes():
-        out.append("qpos")
+    for name in ("qpos", "qvel", "ctrl"):
+        if getattr(quiet.sim.data, name).tobytes() != getattr(full.sim.data, name).tobytes():
+            out.append(name)
     sq, sf = quiet.tick_summary, full.tick_summary
     if (sq is None) != (sf is None):
         out.append("summary")

@@ -43,10 +43,6 @@ if TYPE_CHECKING:
     from controller.walking.controller import WalkingController
 
 
-_S_OFF = np.zeros(2)  # the disabled scaler's S (read only)
-_S_OFF.flags.writeable = False
-
-
 class _Quiet(NamedTuple):
     """What a full tick left for the quiet ticks after it (`QuietTick.capture`)."""
 
@@ -321,8 +317,8 @@ class QuietTick:
         scaler = adjuster.scaler
         if scaler.config.enabled:
             dsp_S, dsp_s = scaler.S, scaler.s  # noqa: N806
-        else:  # (S stays zero, s is 0: the scaler's own answers, without a copy a tick)
-            dsp_S, dsp_s = _S_OFF, 0.0  # noqa: N806
+        else:  # (S stays zero, s is 0: the scaler's own answers, without its property calls)
+            dsp_S, dsp_s = np.zeros(2), 0.0  # noqa: N806
         # One flat record (the robot's floats as the list it made): the stages' named
         # results are made from it when the telemetry is read (`quiet_parts`).
         ctrl._tel_parts = (
