@@ -1,4 +1,6 @@
-"""The walking controller: the paper's Fig. 1 as six stages run in order every tick."""
+"""The walking controller: the paper's Fig. 1 as six stages run in order every tick (on the
+quiet ticks, where nothing but the state moves, the same stages in flat floats:
+controller/walking/quiet_tick.py)."""
 
 from __future__ import annotations
 
@@ -224,7 +226,8 @@ class WalkingController:
     def tick(self, meas: Measurement) -> Command:
         """One 0.5 ms control tick: the joint servo always; every ``wholebody_every_ticks``
         ticks first estimate → balance → step adjustment → leg targets → contact
-        feed-forward."""
+        feed-forward, through the stages' updates (the full tick) or, on a quiet tick, the
+        same operations in `QuietTick.tick` (bit for bit, tests/test_quiet_tick.py)."""
         cfg = self.config
         n = self.ticks
         self.ticks = n + 1
