@@ -49,14 +49,9 @@ def bench_kernel_floor(seconds: float) -> tuple[dict[str, float], float, float]:
     """Per 2 kHz tick [s]: each compiled kernel's CPU time, the MPC's (`Balance._solve`,
     whole) and mj_step's inside the walking loop (proposed, in place, after the 2 s stand);
     the whole tick; the bare mj_step of a second, standing model stepped after each tick."""
-    from app.bench.ticks import _reference_physics, timer_read_s
-    from app.core.session import Session, SessionConfig
+    from app.bench.ticks import timed_ticks, timer_read_s, walking_after_stand
 
-    session = Session(
-        SessionConfig(scenario="walk-in-place", method="proposed", wholebody_hz=2000.0)
-    )
-    while session.time_s < 2.0:
-        session.tick()
+    session = walking_after_stand(2000.0)
     walker = session.walker
     assert walker is not None
     owners = {
@@ -77,26 +72,12 @@ def bench_kernel_floor(seconds: float) -> tuple[dict[str, float], float, float]:
         totals[label], calls[label] = 0.0, 0
         setattr(obj, attr, _timed_call(fn, totals, calls, label))
     totals[PHYSICS], calls[PHYSICS] = 0.0, 0
-    ref, ref_torque, ref_every = _reference_physics()
-    clock, mj_step = time.thread_time, mujoco.mj_step
     import app.core.sim as sim_module
 
     # Sim.step calls mujoco.mj_step through its module: time it there, for this run only.
     sim_module.mujoco = _MujocoWithTimedStep(totals, calls)  # type: ignore[assignment]
-    n = int(seconds / session.sim.dt_s)
-    whole = phys = 0.0
     try:
-        for i in range(n):
-            if i % ref_every == 0:
-                ref.reset()
-                ref.data.ctrl[:] = ref_torque
-            t0 = clock()
-            session.tick()
-            t1 = clock()
-            mj_step(ref.model, ref.data)
-            t2 = clock()
-            whole += t1 - t0
-            phys += t2 - t1
+        whole, phys, n = timed_ticks(session, seconds)
     finally:
         sim_module.mujoco = mujoco  # type: ignore[assignment]
     read_s = timer_read_s()

@@ -7,6 +7,7 @@ measured back to back (full tick / bare physics) are what to compare.
 from __future__ import annotations
 
 import time
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -57,6 +58,40 @@ def _reference_physics() -> tuple[Sim, np.ndarray, int]:
     ref = Sim()
     torque = StandingController(Robot(), ref.data.qpos[7:].copy()).tick(ref.measure()).torque
     return ref, torque, int(round(1.0 / ref.dt_s))
+
+
+def walking_after_stand(wholebody_hz: float) -> Any:
+    """A `Session` walking in place (proposed) at ``wholebody_hz``, past its 2 s stand."""
+    from app.core.session import Session, SessionConfig
+
+    session = Session(
+        SessionConfig(scenario="walk-in-place", method="proposed", wholebody_hz=wholebody_hz)
+    )
+    while session.time_s < 2.0:
+        session.tick()
+    return session
+
+
+def timed_ticks(session: Any, seconds: float) -> tuple[float, float, int]:
+    """``seconds`` of ``session``'s ticks, each followed by a bare `mj_step` of a standing
+    reference model (`_reference_physics`): CPU time of all the ticks, of all the reference
+    steps, and the ticks run."""
+    ref, ref_torque, ref_every = _reference_physics()
+    n = int(seconds / session.sim.dt_s)
+    clock, mj_step = time.thread_time, mujoco.mj_step
+    whole = phys = 0.0
+    for i in range(n):
+        if i % ref_every == 0:
+            ref.reset()
+            ref.data.ctrl[:] = ref_torque
+        t0 = clock()
+        session.tick()
+        t1 = clock()
+        mj_step(ref.model, ref.data)
+        t2 = clock()
+        whole += t1 - t0
+        phys += t2 - t1
+    return whole, phys, n
 
 
 def bench_walking(seconds: float, wholebody_hz: float) -> dict[str, np.ndarray]:
@@ -189,13 +224,7 @@ def bench_stages(seconds: float, wholebody_hz: float) -> tuple[dict[str, float],
     reads (`timer_read_s`, measured in the same run: 0.35-1.2 µs each, two per stage call)
     are taken out of the stages and shown as a row of their own; the wrappers' Python (~0.3
     µs a call) stays in "the rest"."""
-    from app.core.session import Session, SessionConfig
-
-    session = Session(
-        SessionConfig(scenario="walk-in-place", method="proposed", wholebody_hz=wholebody_hz)
-    )
-    while session.time_s < 2.0:
-        session.tick()
+    session = walking_after_stand(wholebody_hz)
     walker = session.walker
     assert walker is not None
     owners = {
@@ -213,21 +242,7 @@ def bench_stages(seconds: float, wholebody_hz: float) -> tuple[dict[str, float],
     inside = [0.0]
     for label, owner, method in STAGES:
         _timed(owners[owner], method, totals, label, calls, inside)
-    ref, ref_torque, ref_every = _reference_physics()
-    n = int(seconds / session.sim.dt_s)
-    clock, mj_step = time.thread_time, mujoco.mj_step
-    whole = phys = 0.0
-    for i in range(n):
-        if i % ref_every == 0:
-            ref.reset()
-            ref.data.ctrl[:] = ref_torque
-        t0 = clock()
-        session.tick()
-        t1 = clock()
-        mj_step(ref.model, ref.data)
-        t2 = clock()
-        whole += t1 - t0
-        phys += t2 - t1
+    whole, phys, n = timed_ticks(session, seconds)
     # Each timed call reads the clock twice; about one read's cost lands inside the stage it
     # times, the other outside it: both are taken out of their places and shown apart.
     read_s = timer_read_s()
