@@ -65,6 +65,15 @@ class SupportFrame:
         self._m_local: FloatArray | None = None
         self._m_world: FloatArray | None = None
 
+    @classmethod
+    def from_parts(cls, yaw_rad: float, c: float, s: float) -> SupportFrame:
+        """The frame of ``yaw_rad`` whose cos and sin were computed already (``c``, ``s``:
+        math.cos and math.sin of it, as ``__init__`` computes them; a compiled kernel's)."""
+        frame = cls.__new__(cls)
+        frame.yaw_rad, frame.c, frame.s = yaw_rad, c, s
+        frame._m_local = frame._m_world = None
+        return frame
+
     def to_local(self, x: float, y: float) -> tuple[float, float]:
         c, s = self.c, self.s
         return c * x + s * y, -s * x + c * y

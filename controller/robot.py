@@ -49,9 +49,6 @@ class Robot:
             self.frame_ids[f"{side}_ankle"] = self.model.getFrameId(f"{side}_ankle_roll_link")
         self.q = pin.neutral(self.model)
         self.v = np.zeros(self.model.nv)
-        # CoM and its velocity after :meth:`update` (world xyz [m], [m/s]) as floats.
-        self.com_xyz: list[float] = [0.0, 0.0, 0.0]
-        self.vcom_xyz: list[float] = [0.0, 0.0, 0.0]
         # The compiled kinematics: the frames above by row (`frame_row`), the soles' Jacobians
         # left then right, the legs' momentum from their first joints (hip yaw).
         self._tree = KinematicTree(
@@ -76,8 +73,9 @@ class Robot:
             dtype=np.int64,
         )
         self._tick_buf = np.zeros(TICK_FLOATS)
-        # The TICK_FLOATS of the last update as Python floats (one tolist a tick).
-        self.tick_floats: list[float] = self._tick_buf.tolist()
+        # The TICK_FLOATS of the last update as Python floats, made on first read (the quiet
+        # tick's compiled estimate reads the buffer itself).
+        self._tick_list: list[float] | None = None
         # `update`'s kernel as machine code for its argument types, compiled (or loaded) now,
         # not in the first tick: the state in any layout ('A': strided views are read right),
         # the rest the robot's own arrays. (numba's dispatch typed the nine arguments on
@@ -145,10 +143,41 @@ class Robot:
         self._update_kernel(
             qpos, qvel, self.q, self.v, tree.ints, tree.floats, out, self._at, self._tick_buf
         )
-        f = self.tick_floats = self._tick_buf.tolist()
-        self.com_xyz = f[TICK_COM : TICK_COM + 3]
-        self.vcom_xyz = f[TICK_VCOM : TICK_VCOM + 3]
+        self._tick_list = None
         self._pin_stale = True
+
+    @property
+    def update_arrays(self) -> tuple[np.ndarray, ...]:
+        """The arrays :func:`robot_update` takes after the state (q, v, the tree, the
+        kinematics' outputs, where the tick floats are read, the tick buffer), for a compiled
+        caller that does :meth:`update`'s work itself and then calls :meth:`updated`."""
+        tree = self._tree
+        return (self.q, self.v, tree.ints, tree.floats, self.kin.out, self._at, self._tick_buf)
+
+    def updated(self) -> None:
+        """Say that :func:`robot_update` was run on :attr:`update_arrays` (as :meth:`update`
+        runs it): what is read from them is made again on its next read."""
+        self._tick_list = None
+        self._pin_stale = True
+
+    @property
+    def tick_floats(self) -> list[float]:
+        """The :data:`TICK_FLOATS` of the last update as Python floats (one tolist an
+        update, on first read)."""
+        f = self._tick_list
+        if f is None:
+            f = self._tick_list = self._tick_buf.tolist()
+        return f
+
+    @property
+    def com_xyz(self) -> list[float]:
+        """CoM after :meth:`update`, world xyz [m], as floats."""
+        return self.tick_floats[TICK_COM : TICK_COM + 3]
+
+    @property
+    def vcom_xyz(self) -> list[float]:
+        """CoM velocity after :meth:`update`, world xyz [m/s], as floats."""
+        return self.tick_floats[TICK_VCOM : TICK_VCOM + 3]
 
     def com(self) -> np.ndarray:
         """CoM position [m] in world (3,), after :meth:`update`."""

@@ -18,6 +18,8 @@ import mujoco
 
 # (label, owner in the session, attribute holding the compiled call)
 KERNELS = (
+    ("quiet tick: robot update, estimate, balance", "quiet", "_estimate"),
+    ("quiet tick: legs, contact, servo", "quiet", "_body"),
     ("kinematics + tick floats (Robot.update)", "robot", "_update_kernel"),
     ("leg targets", "legs", "_kernel"),
     ("contact feed-forward", "contact", "_kernel"),
@@ -61,6 +63,7 @@ def bench_kernel_floor(seconds: float) -> tuple[dict[str, float], float, float]:
         "servo": walker.servo,
         "adjuster": walker.adjuster,
         "sim": session.sim,
+        "quiet": walker.quiet,
     }
     totals: dict[str, float] = {}
     calls: dict[str, int] = {}

@@ -6,8 +6,11 @@ the same MPC plan (it is re-solved every 40 ticks), a schedule no one re-timed, 
 no freeze. On those ticks `WalkingController.tick` spends ~60 µs of Python between the
 compiled kernels on the stages' named results (the estimate, the balance references, the
 adjustment, the phase, the support frame, ...) that the next stage unpacks again. A quiet
-tick does the same operations, in the same order, on plain floats straight into the kernels,
-and makes the named results only if someone reads the telemetry.
+tick does the same operations, in the same order, in two compiled calls on the stages' own
+arrays (controller/walking/quiet_kernels.py: the robot's update, the estimate and the balance
+in one; the legs, the contact feed-forward and the servo in the other) with the stepping tick
+and the schedule's and scaler's Python between them, and makes the named results only if
+someone reads the telemetry.
 
 What makes a tick quiet is kept by the last full tick (`QuietTick.capture`): the phase's time
 interval, the schedule's revision and the MPC plan it ran on, and what it read from them (the
@@ -22,15 +25,32 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
-from controller.frames import SupportFrame, mean_yaw
+from controller.frames import SupportFrame
+from controller.jit import entry_point
 from controller.telemetry import TickSummary
 from controller.types import Command, Measurement
 from controller.walking.balance import BalanceRef, MpcPlan
 from controller.walking.estimate import Estimate, Feet, measured_zmp
+from controller.walking.quiet_kernels import (
+    CAP_ALPHA,
+    CAP_CP_REF,
+    CAP_DT,
+    CAP_FLOATS,
+    CAP_OMEGA_BAL,
+    CAP_OMEGA_EST,
+    CAP_SUPPORT,
+    CAP_T0,
+    CAP_TS,
+    CAP_ZMP_DES,
+    RES_FLOATS,
+    quiet_body_compiled,
+    quiet_estimate_compiled,
+)
 from controller.walking.step_adjustment import (
     _NO_BUILD,
     _ZERO2,
@@ -54,7 +74,6 @@ class _Quiet(NamedTuple):
     phase_duration_s: float
     k: int
     phase: str
-    support_left: bool | None  # None: no current step (the feet's mean heading)
     swing_side: str | None
     stepping: bool  # the compiled stepping tick runs (an adjustable SSP)
     t_freeze_s: float  # time in the SSP from which the problem latches [s]
@@ -64,9 +83,11 @@ class _Quiet(NamedTuple):
     # CP at the SSP's end, the lift-off xy
     step_inputs: tuple[float, ...]
     liftoff: Any  # Liftoff | None
+    liftoff_xy: tuple[float, float]
     liftoff_yaw_rad: float
     target_yaw_rad: float
     support_xy: tuple[float, float] | None  # for the telemetry, in single support
+    swing: int  # the kernels' swing: 0 left, 1 right, -1 none
 
 
 class QuietTick:
@@ -79,6 +100,40 @@ class QuietTick:
         cfg = ctrl.config
         self._dt = cfg.dt_s * cfg.wholebody_every_ticks
         self.ticks = 0  # quiet ticks run (tests and benchmarks read it)
+        # The two compiled calls' arrays (controller/walking/quiet_kernels.py): the stages'
+        # own, which their updates read and write as well.
+        robot, legs, contact = ctrl.robot, ctrl.legs, ctrl.contact
+        kin = robot.kin
+        self._robot_arrays = robot.update_arrays
+        self._leg_arrays = (legs._inputs, legs._consts, legs._hold, legs.q_stand)
+        self._contact_arrays = (
+            contact._state,
+            contact._consts,
+            kin.leg_momentum,
+            kin.sole_jac,
+            kin.com_jac,
+        )
+        self._servo_gains = (ctrl.servo.kp, ctrl.servo.kd)
+        self._n_joints = nj = robot.n_joints
+        self._cap = np.zeros(CAP_FLOATS)  # the per-walk constants now, the rest by `capture`
+        self._cap[CAP_ALPHA] = ctrl.estimator._alpha_lpf
+        self._cap[CAP_OMEGA_EST] = ctrl.estimator.omega
+        self._cap[CAP_TS] = ctrl.balance.config.mpc_ts_s
+        self._cap[CAP_OMEGA_BAL] = ctrl.balance.omega
+        self._cap[CAP_DT] = self._dt
+        self._res = np.zeros(RES_FLOATS)
+        # their machine code for these arrays (the state's in any layout, as `Robot.update`)
+        any_q, any_v = np.zeros((robot.model.nq, 2))[:, 0], np.zeros((robot.model.nv, 2))[:, 0]
+        self._estimate: Callable[..., None] = entry_point(
+            quiet_estimate_compiled, any_q, any_v, *self._robot_arrays, self._cap,
+            *(0.0,) * 5, self._res,
+        )  # fmt: skip
+        out = np.empty(nj)
+        self._body: Callable[..., None] = entry_point(
+            quiet_body_compiled, robot.tick_buffer, self._res, -1, True, True, True,
+            *(0.0,) * 8, *self._leg_arrays, out, out, *self._contact_arrays, out,
+            *self._servo_gains, any_q, any_v, out,
+        )  # fmt: skip
 
     # -- the full tick's part --------------------------------------------------------------------
     def capture(self, t: float, phase: Any, swing_side: str | None) -> None:
@@ -144,7 +199,6 @@ class QuietTick:
             memo[5],
             k,
             phase.name,
-            None if step is None else step.support == "L",
             swing_side,
             stepping,
             t_freeze,
@@ -152,10 +206,16 @@ class QuietTick:
             step,
             step_inputs,
             lift,
+            (0.0, 0.0) if lift is None else tuple(lift.xy.tolist()),
             0.0 if lift is None else lift.yaw_rad,
             float(sched.landing_yaw_rad(k)) if swing_side is not None else 0.0,
             support_xy,
+            -1 if swing_side is None else 0 if swing_side == "l" else 1,
         )
+        cap = self._cap
+        cap[CAP_SUPPORT] = 0.0 if step is None else 1.0 if step.support == "L" else 2.0
+        cap[CAP_T0] = plan.t0_s
+        cap[CAP_ZMP_DES : CAP_CP_REF + 4] = plan.first[0] + plan.first[1] + plan.first[2]
 
     # -- the quiet tick ------------------------------------------------------------------------
     def tick(self, meas: Measurement, n: int) -> Command | None:
@@ -181,41 +241,27 @@ class QuietTick:
         est_stage, bal_stage, adjuster = ctrl.estimator, ctrl.balance, ctrl.adjuster
         robot = ctrl.robot
         dt = self._dt
-        # Stage 1, the estimate (Estimator.update)
-        robot.update(meas.qpos, meas.qvel)
+        # Stages 1 and 2, the estimate and balance between solves (Estimator.update,
+        # Balance.update), compiled: into ``res``, the robot's floats first.
+        res = self._res
+        self._estimate(
+            meas.qpos, meas.qvel, *self._robot_arrays, self._cap, t, *est_stage._v_com_f,
+            *bal_stage._c_ref, res,
+        )  # fmt: skip
+        robot.updated()
+        r = res.tolist()
         (
-            cx, cy, _, vx, vy, _,
-            lx, ly, yaw_l, rx, ry, yaw_r,
-            p0, p1, p2, r00, r01, r02, r10, r11, r12, r20, r21, r22,
-            b0, b1, b2, b3, b4, b5,
-        ) = robot.tick_floats  # fmt: skip
-        mid_yaw = mean_yaw(yaw_l, yaw_r)
-        a = est_stage._alpha_lpf
-        fx, fy = est_stage._v_com_f
-        fx += a * (vx - fx)
-        fy += a * (vy - fy)
-        omega = est_stage.omega
-        xix, xiy = cx + fx / omega, cy + fy / omega
-        # the support frame (support_frame)
-        frame = SupportFrame(
-            mid_yaw if q.support_left is None else yaw_l if q.support_left else yaw_r
-        )
-        # Stage 2, balance between solves (Balance.update)
-        plan = q.plan
-        frac = min(1.0, max(0.0, (t - plan.t0_s) / bal_stage.config.mpc_ts_s))
-        (p0x, p0y, p1x, p1y), (z0x, z0y, z1x, z1y), (c0x, c0y, c1x, c1y) = plan.first
-        pdx, pdy = p0x + frac * (p1x - p0x), p0y + frac * (p1y - p0y)
-        zrx, zry = z0x + frac * (z1x - z0x), z0y + frac * (z1y - z0y)
-        crx, cry = c0x + frac * (c1x - c0x), c0y + frac * (c1y - c0y)
-        w = bal_stage.omega
-        gx, gy = bal_stage._c_ref
-        gx += dt * w * (crx - gx)
-        gy += dt * w * (cry - gy)
-        vrx, vry = w * (crx - gx), w * (cry - gy)
+            _, _, _, _, _, _,
+            lx, ly, _, rx, ry, _,
+            _, _, _, _, _, _, _, _, _, _, _, _,
+            _, _, _, _, _, _,
+            fx, fy, xix, xiy, mid_yaw, yaw, fc, fs, pdx, pdy, _, _, crx, cry, gx, gy, _, _,
+        ) = r  # fmt: skip
+        frame = SupportFrame.from_parts(yaw, fc, fs)
         # Stage 3, step adjustment (StepAdjuster.update, an SSP before its freeze or a double
         # support after its touchdown): the stepping tick first, as the only part that can
         # refuse (a problem the closed form cannot solve goes to the full tick, with nothing
-        # written yet)
+        # written yet but the robot's update, which the full tick does again)
         swing_side = q.swing_side
         f_opt = None
         t_ssp_opt = None
@@ -243,7 +289,7 @@ class QuietTick:
             else:
                 t0 = time.perf_counter()
                 ok = kernel(
-                    True, frame.c, frame.s, sx, sy, llx, lly, d1x, d1y, cpx, cpy, cfx, cfy,
+                    True, fc, fs, sx, sy, llx, lly, d1x, d1y, cpx, cpy, cfx, cfy,
                     swx, swy, ox, oy, t_sw / t_ssp,
                     xix, xiy, t_sw, adjuster._step0.t_ssp_s, adjuster._tick_consts,
                     adjuster._tick_weights, buf, out,
@@ -280,26 +326,31 @@ class QuietTick:
         else:
             adjuster.scaler.update(dt, False, _ZERO2, _ZERO2)
         f_des = adjuster._f_des
-        # Stage 4, leg targets (LegTargets.update, no stance hold to take)
+        # Stages 4-6, leg targets (LegTargets.update_floats, no stance hold to take), contact
+        # feed-forward and the joint servo, compiled
         if swing_side is not None:
             assert f_des is not None
-            (ox, oy), oyaw = q.liftoff.xy.tolist(), q.liftoff_yaw_rad
+            (ox, oy), oyaw = q.liftoff_xy, q.liftoff_yaw_rad
             fdx, fdy = f_des.tolist()
             leg_t_sw, leg_t_ssp = t_sw, t_ssp
         else:
             ox = oy = oyaw = fdx = fdy = leg_t_sw = 0.0
             leg_t_ssp = 1.0
         legs = ctrl.legs
-        q_ref, qd_ref = legs.update_floats(
-            meas, swing_side, n % cfg.velocity_ff_every_ticks == 0,
-            mid_yaw, gx, gy, vrx, vry, fx, fy, ox, oy, oyaw, fdx, fdy, leg_t_sw, leg_t_ssp,
-            q.target_yaw_rad,
+        refresh = n % cfg.velocity_ff_every_ticks == 0 or swing_side != legs._ff_swing_side
+        qd_ref = legs._qd_ref.copy() if refresh else legs._qd_ref
+        nj = self._n_joints
+        q_ref, tau_ff, tau = np.empty(nj), np.empty(nj), np.empty(nj)
+        self._body(
+            robot.tick_buffer, res, q.swing, meas.contact_left, meas.contact_right, refresh,
+            ox, oy, oyaw, fdx, fdy, leg_t_sw, leg_t_ssp, q.target_yaw_rad, *self._leg_arrays,
+            q_ref, qd_ref, *self._contact_arrays, tau_ff, *self._servo_gains, meas.qpos,
+            meas.qvel, tau,
         )  # fmt: skip
-        # Stage 5, contact feed-forward; stage 6, the joint servo
-        tau_ff = ctrl.contact.update_floats(
-            cx, cy, pdx, pdy, lx, ly, rx, ry, swing_side, frame, mid_yaw
-        )
-        cmd = ctrl.servo.track(meas, q_ref, qd_ref, tau_ff)
+        legs._ff_swing_side = swing_side
+        legs._qd_ref = qd_ref
+        ctrl.servo._held = (t, q_ref, qd_ref, tau_ff)
+        plan = q.plan
         sol = plan.solution
         all_limits = plan.limits + limits if limits else plan.limits
         ctrl.summary = TickSummary(
@@ -319,13 +370,12 @@ class QuietTick:
             dsp_S, dsp_s = scaler.S, scaler.s  # noqa: N806
         else:  # (S stays zero, s is 0: the scaler's own answers, without its property calls)
             dsp_S, dsp_s = np.zeros(2), 0.0  # noqa: N806
-        # One flat record (the robot's floats as the list it made): the stages' named
-        # results are made from it when the telemetry is read (`quiet_parts`).
+        # One flat record (the compiled estimate's floats as the list read above): the
+        # stages' named results are made from it when the telemetry is read (`quiet_parts`).
         ctrl._tel_parts = (
-            quiet_parts, t, q, t_sw, frame, all_limits, problem, dsp_S, dsp_s,
-            robot.tick_floats, xix, xiy, fx, fy, mid_yaw, est_stage._zmp_meas,
-            pdx, pdy, zrx, zry, crx, cry, gx, gy, vrx, vry,
-            f_des, f_opt, t_ssp_opt, step_found, step_time, adjuster._f_fix, limits,
+            quiet_parts, t, q, t_sw, frame, all_limits, problem, dsp_S, dsp_s, r,
+            est_stage._zmp_meas, f_des, f_opt, t_ssp_opt, step_found, step_time,
+            adjuster._f_fix, limits,
         )  # fmt: skip
         ctrl._telemetry = None
         self.ticks += 1
@@ -333,7 +383,7 @@ class QuietTick:
             from controller.footsteps import Phase
 
             self.capture(t, Phase(q.k, q.phase, t_sw, t_ssp), swing_side)
-        return cmd
+        return Command(torque=tau)
 
 
 def quiet_parts(
@@ -345,17 +395,18 @@ def quiet_parts(
     problem: Any,
     dsp_S: np.ndarray,  # noqa: N803
     dsp_s: float,
-    tf: list[float],
-    xix: float,
-    xiy: float,
-    fx: float,
-    fy: float,
-    mid_yaw: float,
+    r: list[float],
     zmp_meas: np.ndarray,
-    *rest: Any,
+    f_des: np.ndarray | None,
+    f_opt: np.ndarray | None,
+    t_ssp_opt: float | None,
+    step_found: bool,
+    step_time: float,
+    f_fix: np.ndarray | None,
+    adj_limits: tuple[str, ...],
 ) -> tuple[Any, ...]:
     """A quiet tick's record as the full tick's `_tel_parts` (the stages' named results),
-    made when its telemetry is read."""
+    made when its telemetry is read (``r``: `quiet_estimate`'s floats, the robot's first)."""
     from controller.footsteps import Phase
 
     (
@@ -363,9 +414,8 @@ def quiet_parts(
         lx, ly, yaw_l, rx, ry, yaw_r,
         p0, p1, p2, r00, r01, r02, r10, r11, r12, r20, r21, r22,
         b0, b1, b2, b3, b4, b5,
-    ) = tf  # fmt: skip
-    pdx, pdy, zrx, zry, crx, cry, gx, gy, vrx, vry = rest[:10]
-    f_des, f_opt, t_ssp_opt, step_found, step_time, f_fix, adj_limits = rest[10:]
+        fx, fy, xix, xiy, mid_yaw, _, _, _, pdx, pdy, zrx, zry, crx, cry, gx, gy, vrx, vry,
+    ) = r  # fmt: skip
     feet = Feet({"l": (lx, ly), "r": (rx, ry)}, {"l": yaw_l, "r": yaw_r}, mid_yaw)
     est = Estimate(
         cx, cy, xix, xiy, np.array((xix, xiy)), fx, fy, vx, vy, feet, (p0, p1, p2),
