@@ -23,6 +23,7 @@ from collections.abc import Callable
 from typing import Any, TypeVar
 
 import numba
+import numba.extending
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -54,6 +55,41 @@ def entry_point(kernel: F, *example_args: Any) -> F:
     sig = tuple(typeof(a, Purpose.argument) for a in example_args)
     kernel.compile(sig)  # type: ignore[attr-defined]
     return kernel.overloads[sig].entry_point  # type: ignore[attr-defined, no-any-return]
+
+
+def monotonic_ns() -> int:
+    """The monotonic clock [ns] (`time.perf_counter_ns`'s, CLOCK_MONOTONIC), callable from
+    compiled code too (there: one clock_gettime call, no Python): for a kernel that times a
+    part of its own work."""
+    return time.perf_counter_ns()
+
+
+@numba.extending.intrinsic  # type: ignore[misc]
+def _clock_gettime_monotonic_ns(typingctx: Any) -> Any:
+    from llvmlite import ir
+    from numba.core import cgutils
+
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+        i64, i32 = ir.IntType(64), ir.IntType(32)
+        timespec = ir.LiteralStructType([i64, i64])  # (tv_sec, tv_nsec), 64-bit Linux
+        fn = cgutils.get_or_insert_function(
+            builder.module, ir.FunctionType(i32, [i32, timespec.as_pointer()]), "clock_gettime"
+        )
+        ts = cgutils.alloca_once(builder, timespec)
+        builder.call(fn, [ir.Constant(i32, _CLOCK_MONOTONIC), ts])
+        sec = builder.load(cgutils.gep_inbounds(builder, ts, 0, 0))
+        nsec = builder.load(cgutils.gep_inbounds(builder, ts, 0, 1))
+        return builder.add(builder.mul(sec, ir.Constant(i64, 1_000_000_000)), nsec)
+
+    return numba.types.int64(), codegen
+
+
+_CLOCK_MONOTONIC = 1  # Linux's clock id; perf_counter's clock there
+
+
+@numba.extending.overload(monotonic_ns)  # type: ignore[misc]
+def _monotonic_ns_compiled() -> Any:
+    return lambda: _clock_gettime_monotonic_ns()  # type: ignore[call-arg]
 
 
 def on_warm_up(fn: Callable[[], None]) -> Callable[[], None]:

@@ -184,3 +184,92 @@ def test_quiet_body_is_its_python_and_the_stages_wrappers(walkers):
             ):
                 assert a.tobytes() == b.tobytes()
             assert math.isfinite(float(np.abs(tau).sum()))
+
+
+def test_the_quiet_tick_call_is_its_python_on_a_pushed_walk_and_on_wild_states():
+    """`quiet_whole_body` (the quiet tick's one call) against its Python reference on every
+    quiet tick of Fig. 3(a) at 2 kHz with the DSP scaler: on the tick's own inputs and on the
+    same inputs with the CoM velocity filter and the CoM reference thrown off by up to
+    1 m/s and 0.3 m, and with a NaN CP (where the closed form refuses). Each run
+    starts from copies of the same arrays; the same return, the same floats in every output
+    and state array (the stepping tick's own time aside), in all three stepping modes (none,
+    built, latched) and through refusals."""
+    from app.core.session import scenario_pushes
+    from controller.walking.quiet_kernels import (
+        CAP_STEP_MODE,
+        RES_STEP_TIME,
+        quiet_whole_body,
+    )
+
+    config = SessionConfig(
+        scenario="paper-fig3a", method="proposed", dsp_scaler=True, wholebody_hz=2000
+    )
+    session = Session(config)
+    for p in scenario_pushes(config.scenario, session.config):
+        session.add_push(p)
+    quiet = session.walker.quiet
+    compiled_call = quiet._kernel
+    rng = np.random.default_rng(43)
+    seen = {"modes": set(), "refused": 0, "calls": 0}
+
+    def run(fn, args):  # noqa: ANN001, ANN202
+        copies = [a.copy() if isinstance(a, np.ndarray) else a for a in args]
+        ok = fn(*copies)
+        return ok, [a for a in copies if isinstance(a, np.ndarray)]
+
+    def shadow(*args):  # noqa: ANN002, ANN202
+        args = list(args)
+        cap = args[9]
+        seen["modes"].add(float(cap[CAP_STEP_MODE]))
+        wild = list(args)
+        wild[11:15] = (
+            args[11] + rng.uniform(-1.0, 1.0), args[12] + rng.uniform(-1.0, 1.0),
+            args[13] + rng.uniform(-0.3, 0.3), args[14] + rng.uniform(-0.3, 0.3),
+        )  # fmt: skip
+        broken = list(args)  # a CP of NaN (a state no walk reaches): no optimum at all
+        broken[11] = math.nan
+        for case in (args, wild, broken):
+            ok_c, out_c = run(compiled_call, case)
+            ok_p, out_p = run(quiet_whole_body, case)
+            assert ok_c == ok_p
+            seen["refused"] += not ok_c
+            seen["calls"] += 1
+            for a, b in zip(out_c, out_p, strict=True):
+                if a.shape == (RES_FLOATS,):
+                    a, b = np.delete(a, RES_STEP_TIME), np.delete(b, RES_STEP_TIME)
+                assert a.tobytes() == b.tobytes()
+        return compiled_call(*args)
+
+    quiet._kernel = shadow
+    while session.time_s < 6.0 and not session.sim.fallen:
+        session.tick()
+    assert not session.sim.fallen
+    assert seen["modes"] == {0.0, 1.0, 2.0}
+    assert seen["calls"] > 10_000 and seen["refused"] > 0
+
+
+def test_the_kernels_clock_is_perf_counters_clock():
+    """`controller.jit.monotonic_ns` in compiled code reads the clock `time.perf_counter_ns`
+    reads (a compiled call's reading lies between two Python readings around it), and it
+    times work: a longer loop takes longer."""
+    import time
+
+    import numba
+
+    from controller.jit import monotonic_ns
+
+    @numba.njit
+    def timed(n: int) -> tuple[int, int, float]:
+        t0 = monotonic_ns()
+        acc = 0.0
+        for i in range(n):
+            acc += math.sqrt(i + acc)
+        return t0, monotonic_ns() - t0, acc
+
+    timed(10)
+    before = time.perf_counter_ns()
+    t0, short_ns, _ = timed(1_000)
+    after = time.perf_counter_ns()
+    assert before <= t0 <= after
+    _, long_ns, _ = timed(1_000_000)
+    assert 0 <= short_ns < long_ns

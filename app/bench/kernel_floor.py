@@ -18,8 +18,9 @@ import mujoco
 
 # (label, owner in the session, attribute holding the compiled call)
 KERNELS = (
-    ("quiet tick: robot update, estimate, balance", "quiet", "_estimate"),
-    ("quiet tick: legs, contact, servo", "quiet", "_body"),
+    # a quiet tick's one call (controller/walking/quiet_kernels.py); the rows below it are
+    # the same kernels called by the full ticks
+    ("quiet tick (robot update to servo, one call)", "quiet", "_kernel"),
     ("kinematics + tick floats (Robot.update)", "robot", "_update_kernel"),
     ("leg targets", "legs", "_kernel"),
     ("contact feed-forward", "contact", "_kernel"),

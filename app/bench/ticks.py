@@ -171,7 +171,7 @@ STAGES = (
     # the whole-body ticks where nothing but the state moves run the stages above in flat
     # floats (controller/walking/quiet_tick.py): not through their rows, but this one (its
     # servo call is in the servo's row)
-    ("quiet whole-body tick (estimate to contact)", "quiet", "tick"),
+    ("quiet whole-body tick (estimate to servo)", "quiet", "tick"),
     ("physics (Sim.step: mj_step + contacts)", "sim", "step"),
 )
 

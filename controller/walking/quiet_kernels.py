@@ -24,7 +24,7 @@ import math
 
 import numpy as np
 
-from controller.jit import compiled
+from controller.jit import compiled, monotonic_ns
 from controller.robot import (
     TICK_COM,
     TICK_FLOATS,
@@ -48,6 +48,7 @@ from controller.walking.leg_targets import (
     leg_targets_compiled,
 )
 from controller.walking.servo import servo_torque_compiled
+from controller.walking.stepping_tick import stepping_tick_compiled
 
 # `cap`, what a full tick leaves for the quiet ticks after it (`QuietTick.capture`): the CoM
 # velocity filter's α, the estimate's ω [1/s], the support (0: the feet's mean heading, 1: the
@@ -56,7 +57,15 @@ from controller.walking.servo import servo_torque_compiled
 # balance's ω [1/s], the whole-body period [s].
 CAP_ALPHA, CAP_OMEGA_EST, CAP_SUPPORT, CAP_T0, CAP_TS = 0, 1, 2, 3, 4
 CAP_ZMP_DES, CAP_ZMP_REF, CAP_CP_REF, CAP_OMEGA_BAL, CAP_DT = 5, 9, 13, 17, 18
-CAP_FLOATS = 19
+# ... and for :func:`quiet_whole_body`: the phase's start and duration [s]; the stepping tick's
+# mode (0: none, 1: built this tick, 2: the problem latched at the freeze), the latched
+# problem's frame (cos, sin), the step's inputs (support xy, planned landing xy, ΔF₁, predicted
+# and reference CP at the SSP's end, lift-off xy [m]), the nominal SSP [s]; the swing (0 left,
+# 1 right, -1 none), its lift-off (x, y [m], yaw [rad]) and the landing's planned yaw [rad].
+CAP_PHASE_START, CAP_T_SSP, CAP_STEP_MODE, CAP_FIX_COS, CAP_FIX_SIN = 19, 20, 21, 22, 23
+CAP_STEP_INPUTS, CAP_T_NOM, CAP_SWING, CAP_LIFTOFF, CAP_TARGET_YAW = 24, 36, 37, 38, 41
+CAP_FLOATS = 42
+STEP_NONE, STEP_BUILD, STEP_LATCHED = 0.0, 1.0, 2.0
 # `res`, what :func:`quiet_estimate` gives: the robot's TICK_FLOATS first, then these (the
 # filtered CoM velocity, the CP, the feet's mean heading, the support frame's yaw, cos and
 # sin, the desired ZMP, the ZMP and CP references, the CoM reference and its velocity).
@@ -64,7 +73,9 @@ CAP_FLOATS = 19
     RES_VCOM_F, RES_CP, RES_MID_YAW, RES_YAW, RES_COS, RES_SIN,
     RES_ZMP_DES, RES_ZMP_REF, RES_CP_REF, RES_COM_REF, RES_VCOM_REF,
 ) = (TICK_FLOATS + i for i in (0, 2, 4, 5, 6, 7, 8, 10, 12, 14, 16))  # fmt: skip
-RES_FLOATS = TICK_FLOATS + 18
+# ... and :func:`quiet_whole_body`'s stepping tick's time [s] (0.0 when it did not run).
+RES_STEP_TIME = TICK_FLOATS + 18
+RES_FLOATS = TICK_FLOATS + 19
 
 
 def quiet_estimate(
@@ -193,3 +204,110 @@ def quiet_body(
 
 
 quiet_body_compiled = compiled(quiet_body)
+
+
+def quiet_whole_body(
+    qpos: np.ndarray,
+    qvel: np.ndarray,
+    q: np.ndarray,
+    v: np.ndarray,
+    ints: np.ndarray,
+    floats: np.ndarray,
+    out: np.ndarray,
+    at: np.ndarray,
+    e: np.ndarray,
+    cap: np.ndarray,
+    t: float,
+    vcom_f_x: float,
+    vcom_f_y: float,
+    com_ref_x: float,
+    com_ref_y: float,
+    f_des_x: float,
+    f_des_y: float,
+    contact_l: bool,
+    contact_r: bool,
+    refresh: bool,
+    step_consts: np.ndarray,
+    step_weights: tuple[float, float, float, float, float, float, float],
+    problem: np.ndarray,
+    step_out: np.ndarray,
+    latched: np.ndarray,
+    leg_inputs: np.ndarray,
+    leg_consts: np.ndarray,
+    hold: np.ndarray,
+    q_stand: np.ndarray,
+    q_ref: np.ndarray,
+    qd_ref: np.ndarray,
+    contact_state: np.ndarray,
+    contact_consts: np.ndarray,
+    leg_momentum: np.ndarray,
+    sole_jac: np.ndarray,
+    com_jac: np.ndarray,
+    tau_ff: np.ndarray,
+    kp: np.ndarray,
+    kd: np.ndarray,
+    tau: np.ndarray,
+    res: np.ndarray,
+) -> bool:
+    """A whole quiet tick's compiled work in one call: :func:`quiet_estimate`, then the
+    stepping tick (`stepping_tick`, as `QuietTick` called it: built from the step's inputs in
+    the support frame, or on the ``latched`` problem in its own frame; timed into
+    ``res[RES_STEP_TIME]``), then :func:`quiet_body` with the swing's target: the stepping
+    tick's landing when it built the problem, else (``f_des_x``, ``f_des_y``), the
+    adjuster's. False when the closed form found no optimum (``step_out`` untouched, as
+    `stepping_tick` leaves it): nothing after the stepping tick was written, the caller
+    runs the full tick."""
+    quiet_estimate_compiled(
+        qpos, qvel, q, v, ints, floats, out, at, e, cap, t, vcom_f_x, vcom_f_y, com_ref_x,
+        com_ref_y, res,
+    )  # fmt: skip
+    t_sw = t - cap[CAP_PHASE_START]
+    t_ssp = cap[CAP_T_SSP]
+    mode = cap[CAP_STEP_MODE]
+    fdx, fdy = f_des_x, f_des_y
+    res[RES_STEP_TIME] = 0.0
+    if mode != STEP_NONE:
+        i = CAP_STEP_INPUTS
+        sx, sy = cap[i], cap[i + 1]
+        xix, xiy = res[RES_CP], res[RES_CP + 1]
+        t_nom = cap[CAP_T_NOM]
+        if mode == STEP_LATCHED:
+            for j in range(problem.shape[0]):
+                problem[j] = latched[j]
+            t0 = monotonic_ns()
+            ok = stepping_tick_compiled(
+                False, cap[CAP_FIX_COS], cap[CAP_FIX_SIN], sx, sy, 0.0, 0.0, 0.0, 0.0, 0.0,
+                0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, xix, xiy, t_sw, t_nom, step_consts,
+                step_weights, problem, step_out,
+            )  # fmt: skip
+        else:
+            sw = TICK_SOLE_L if cap[CAP_SWING] == 0.0 else TICK_SOLE_R
+            t0 = monotonic_ns()
+            ok = stepping_tick_compiled(
+                True, res[RES_COS], res[RES_SIN], sx, sy, cap[i + 2], cap[i + 3], cap[i + 4],
+                cap[i + 5], cap[i + 6], cap[i + 7], cap[i + 8], cap[i + 9], e[sw], e[sw + 1],
+                cap[i + 10], cap[i + 11], t_sw / t_ssp, xix, xiy, t_sw, t_nom, step_consts,
+                step_weights, problem, step_out,
+            )  # fmt: skip
+        res[RES_STEP_TIME] = (monotonic_ns() - t0) * 1e-9
+        if not ok:
+            return False
+        if mode == STEP_BUILD:
+            fdx, fdy = step_out[0], step_out[1]
+    swing = int(cap[CAP_SWING])
+    if swing >= 0:
+        o = CAP_LIFTOFF
+        ox, oy, oyaw, leg_t_sw, leg_t_ssp = cap[o], cap[o + 1], cap[o + 2], t_sw, t_ssp
+    else:
+        ox = oy = oyaw = fdx = fdy = leg_t_sw = 0.0
+        leg_t_ssp = 1.0
+    quiet_body_compiled(
+        e, res, swing, contact_l, contact_r, refresh, ox, oy, oyaw, fdx, fdy, leg_t_sw,
+        leg_t_ssp, cap[CAP_TARGET_YAW], leg_inputs, leg_consts, hold, q_stand, q_ref, qd_ref,
+        contact_state, contact_consts, leg_momentum, sole_jac, com_jac, tau_ff, kp, kd, qpos,
+        qvel, tau,
+    )  # fmt: skip
+    return True
+
+
+quiet_whole_body_compiled = compiled(quiet_whole_body)

@@ -24,7 +24,6 @@ summary and telemetry bit for bit.
 from __future__ import annotations
 
 import math
-import time
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any, NamedTuple
 
@@ -40,19 +39,30 @@ from controller.walking.quiet_kernels import (
     CAP_ALPHA,
     CAP_CP_REF,
     CAP_DT,
+    CAP_FIX_COS,
+    CAP_FIX_SIN,
     CAP_FLOATS,
+    CAP_LIFTOFF,
     CAP_OMEGA_BAL,
     CAP_OMEGA_EST,
+    CAP_PHASE_START,
+    CAP_STEP_INPUTS,
+    CAP_STEP_MODE,
     CAP_SUPPORT,
+    CAP_SWING,
     CAP_T0,
+    CAP_T_NOM,
+    CAP_T_SSP,
+    CAP_TARGET_YAW,
     CAP_TS,
     CAP_ZMP_DES,
     RES_FLOATS,
-    quiet_body_compiled,
-    quiet_estimate_compiled,
+    STEP_BUILD,
+    STEP_LATCHED,
+    STEP_NONE,
+    quiet_whole_body_compiled,
 )
 from controller.walking.step_adjustment import (
-    _NO_BUILD,
     _ZERO2,
     Adjustment,
     problem_from_floats,
@@ -100,7 +110,7 @@ class QuietTick:
         cfg = ctrl.config
         self._dt = cfg.dt_s * cfg.wholebody_every_ticks
         self.ticks = 0  # quiet ticks run (tests and benchmarks read it)
-        # The two compiled calls' arrays (controller/walking/quiet_kernels.py): the stages'
+        # The compiled call's arrays (controller/walking/quiet_kernels.py): the stages'
         # own, which their updates read and write as well.
         robot, legs, contact = ctrl.robot, ctrl.legs, ctrl.contact
         kin = robot.kin
@@ -122,17 +132,20 @@ class QuietTick:
         self._cap[CAP_OMEGA_BAL] = ctrl.balance.omega
         self._cap[CAP_DT] = self._dt
         self._res = np.zeros(RES_FLOATS)
-        # their machine code for these arrays (the state's in any layout, as `Robot.update`)
+        # its machine code for these arrays (the state's in any layout, as `Robot.update`)
         any_q, any_v = np.zeros((robot.model.nq, 2))[:, 0], np.zeros((robot.model.nv, 2))[:, 0]
-        self._estimate: Callable[..., None] = entry_point(
-            quiet_estimate_compiled, any_q, any_v, *self._robot_arrays, self._cap,
-            *(0.0,) * 5, self._res,
-        )  # fmt: skip
+        adjuster = ctrl.adjuster
+        if adjuster._tick_kernel is not None:  # the closed form's constants and weights
+            self._step_args = (adjuster._tick_consts, adjuster._tick_weights)
+        else:  # (never read: no quiet tick runs the stepping tick then)
+            self._step_args = (np.zeros(11), (0.0,) * 7)
+        self._step_arrays = (adjuster._problem_buf, adjuster._tick_out)
         out = np.empty(nj)
-        self._body: Callable[..., None] = entry_point(
-            quiet_body_compiled, robot.tick_buffer, self._res, -1, True, True, True,
-            *(0.0,) * 8, *self._leg_arrays, out, out, *self._contact_arrays, out,
-            *self._servo_gains, any_q, any_v, out,
+        self._kernel: Callable[..., bool] = entry_point(
+            quiet_whole_body_compiled, any_q, any_v, *self._robot_arrays, self._cap,
+            *(0.0,) * 7, True, True, True, *self._step_args, *self._step_arrays,
+            np.zeros(len(adjuster._problem_buf)), *self._leg_arrays, out, out,
+            *self._contact_arrays, out, *self._servo_gains, out, self._res,
         )  # fmt: skip
 
     # -- the full tick's part --------------------------------------------------------------------
@@ -216,6 +229,19 @@ class QuietTick:
         cap[CAP_SUPPORT] = 0.0 if step is None else 1.0 if step.support == "L" else 2.0
         cap[CAP_T0] = plan.t0_s
         cap[CAP_ZMP_DES : CAP_CP_REF + 4] = plan.first[0] + plan.first[1] + plan.first[2]
+        cap[CAP_PHASE_START], cap[CAP_T_SSP] = memo[4], memo[5]
+        cap[CAP_STEP_MODE] = STEP_NONE if not stepping else STEP_LATCHED if frozen else STEP_BUILD
+        if stepping:
+            if frozen:
+                assert adjuster._fix_problem is not None
+                fr = adjuster._fix_problem.frame
+                cap[CAP_FIX_COS], cap[CAP_FIX_SIN] = fr.c, fr.s
+            cap[CAP_STEP_INPUTS : CAP_STEP_INPUTS + 12] = step_inputs
+            cap[CAP_T_NOM] = adjuster._step0.t_ssp_s
+        q = self._quiet
+        cap[CAP_SWING] = q.swing
+        cap[CAP_LIFTOFF : CAP_LIFTOFF + 3] = (*q.liftoff_xy, q.liftoff_yaw_rad)
+        cap[CAP_TARGET_YAW] = q.target_yaw_rad
 
     # -- the quiet tick ------------------------------------------------------------------------
     def tick(self, meas: Measurement, n: int) -> Command | None:
@@ -241,70 +267,52 @@ class QuietTick:
         est_stage, bal_stage, adjuster = ctrl.estimator, ctrl.balance, ctrl.adjuster
         robot = ctrl.robot
         dt = self._dt
-        # Stages 1 and 2, the estimate and balance between solves (Estimator.update,
-        # Balance.update), compiled: into ``res``, the robot's floats first.
+        swing_side = q.swing_side
+        f_des = adjuster._f_des
+        fdx, fdy = f_des.tolist() if swing_side is not None else (0.0, 0.0)  # type: ignore[union-attr]
+        legs = ctrl.legs
+        refresh = n % cfg.velocity_ff_every_ticks == 0 or swing_side != legs._ff_swing_side
+        qd_ref = legs._qd_ref.copy() if refresh else legs._qd_ref
+        nj = self._n_joints
+        q_ref, tau_ff, tau = np.empty(nj), np.empty(nj), np.empty(nj)
+        # The stages in one compiled call (quiet_kernels.quiet_whole_body): the estimate,
+        # balance between solves, the stepping tick (the only part that can refuse: a problem
+        # the closed form cannot solve goes to the full tick, nothing written but the robot's
+        # update, which the full tick does again), the leg targets, the contact feed-forward
+        # and the joint servo; their floats into ``res``, the robot's first.
         res = self._res
-        self._estimate(
+        ok = self._kernel(
             meas.qpos, meas.qvel, *self._robot_arrays, self._cap, t, *est_stage._v_com_f,
-            *bal_stage._c_ref, res,
+            *bal_stage._c_ref, fdx, fdy, meas.contact_left, meas.contact_right, refresh,
+            *self._step_args, *self._step_arrays, adjuster._fix_floats, *self._leg_arrays,
+            q_ref, qd_ref, *self._contact_arrays, tau_ff, *self._servo_gains, tau, res,
         )  # fmt: skip
         robot.updated()
+        if not ok:
+            return None
         r = res.tolist()
-        (
-            _, _, _, _, _, _,
-            lx, ly, _, rx, ry, _,
-            _, _, _, _, _, _, _, _, _, _, _, _,
-            _, _, _, _, _, _,
-            fx, fy, xix, xiy, mid_yaw, yaw, fc, fs, pdx, pdy, _, _, crx, cry, gx, gy, _, _,
-        ) = r  # fmt: skip
+        fx, fy, xix, xiy, _, yaw, fc, fs, _, _, _, _, crx, cry, gx, gy, _, _, step_time = r[30:]
         frame = SupportFrame.from_parts(yaw, fc, fs)
-        # Stage 3, step adjustment (StepAdjuster.update, an SSP before its freeze or a double
-        # support after its touchdown): the stepping tick first, as the only part that can
-        # refuse (a problem the closed form cannot solve goes to the full tick, with nothing
-        # written yet but the robot's update, which the full tick does again)
-        swing_side = q.swing_side
+        # Stage 3's Python: the stepping tick's answer kept, the step re-timed, the DSP
+        # scaler's step (StepAdjuster.update, an SSP before its freeze or a double support
+        # after its touchdown)
         f_opt = None
         t_ssp_opt = None
-        step_found, step_time = True, 0.0
+        step_found = True
         limits: tuple[str, ...] = ()
         problem = None
         retimed = False
         t_ssp = q.phase_duration_s
-        kernel = adjuster._tick_kernel
-        if q.stepping and kernel is not None:
-            sx, sy, llx, lly, d1x, d1y, cpx, cpy, cfx, cfy, ox, oy = q.step_inputs
-            swx, swy = (lx, ly) if swing_side == "l" else (rx, ry)
-            buf, out = adjuster._problem_buf, adjuster._tick_out
+        if q.stepping:
             fixed = adjuster._fix_problem
-            if frozen:  # the latched problem, in its frame (StepAdjuster._stepping_qp)
-                assert fixed is not None
-                fr = fixed.frame
-                buf[:] = adjuster._fix_floats
-                t0 = time.perf_counter()
-                ok = kernel(
-                    False, fr.c, fr.s, sx, sy, *_NO_BUILD, xix, xiy, t_sw,
-                    adjuster._step0.t_ssp_s, adjuster._tick_consts, adjuster._tick_weights,
-                    buf, out,
-                )  # fmt: skip
-            else:
-                t0 = time.perf_counter()
-                ok = kernel(
-                    True, fc, fs, sx, sy, llx, lly, d1x, d1y, cpx, cpy, cfx, cfy,
-                    swx, swy, ox, oy, t_sw / t_ssp,
-                    xix, xiy, t_sw, adjuster._step0.t_ssp_s, adjuster._tick_consts,
-                    adjuster._tick_weights, buf, out,
-                )  # fmt: skip
-            step_time = time.perf_counter() - t0
-            if not ok:
-                return None
             # the problem as floats, a SteppingProblem only when read (~1.5 µs a tick)
-            problem = fixed if frozen else (frame, buf.tolist())
-            ux, uy, t_opt, _, bits, as_posed = out.tolist()
+            problem = fixed if frozen else (frame, adjuster._problem_buf.tolist())
+            ux, uy, t_opt, _, bits, as_posed = adjuster._tick_out.tolist()
             t_ssp_opt = t_opt
             f_opt = np.array((ux, uy))
             step_found = as_posed != 0.0
             limits = limit_names(int(bits))
-        # From here the tick is the quiet one: the stages' state is written.
+        # The stages' state the kernel did not write.
         est_stage._v_com_f = (fx, fy)
         bal_stage._c_ref = (gx, gy)
         if t >= est_stage._next_zmp_meas_s:  # telemetry only (Estimator.update)
@@ -316,8 +324,7 @@ class QuietTick:
             else:
                 adjuster._last_problem_floats = problem  # type: ignore[assignment]
                 adjuster._last_problem = None
-            if not frozen:
-                adjuster._f_des = f_opt
+                adjuster._f_des = f_des = f_opt
                 revision = ctrl.schedule.revision
                 adjuster._retime(q.k, t_opt, t_sw, t_ssp, dt)
                 retimed = ctrl.schedule.revision != revision
@@ -325,28 +332,6 @@ class QuietTick:
             adjuster._scaler_tick(dt, frozen, f_opt, frame, q.step, t, t_sw)
         else:
             adjuster.scaler.update(dt, False, _ZERO2, _ZERO2)
-        f_des = adjuster._f_des
-        # Stages 4-6, leg targets (LegTargets.update_floats, no stance hold to take), contact
-        # feed-forward and the joint servo, compiled
-        if swing_side is not None:
-            assert f_des is not None
-            (ox, oy), oyaw = q.liftoff_xy, q.liftoff_yaw_rad
-            fdx, fdy = f_des.tolist()
-            leg_t_sw, leg_t_ssp = t_sw, t_ssp
-        else:
-            ox = oy = oyaw = fdx = fdy = leg_t_sw = 0.0
-            leg_t_ssp = 1.0
-        legs = ctrl.legs
-        refresh = n % cfg.velocity_ff_every_ticks == 0 or swing_side != legs._ff_swing_side
-        qd_ref = legs._qd_ref.copy() if refresh else legs._qd_ref
-        nj = self._n_joints
-        q_ref, tau_ff, tau = np.empty(nj), np.empty(nj), np.empty(nj)
-        self._body(
-            robot.tick_buffer, res, q.swing, meas.contact_left, meas.contact_right, refresh,
-            ox, oy, oyaw, fdx, fdy, leg_t_sw, leg_t_ssp, q.target_yaw_rad, *self._leg_arrays,
-            q_ref, qd_ref, *self._contact_arrays, tau_ff, *self._servo_gains, meas.qpos,
-            meas.qvel, tau,
-        )  # fmt: skip
         legs._ff_swing_side = swing_side
         legs._qd_ref = qd_ref
         ctrl.servo._held = (t, q_ref, qd_ref, tau_ff)
@@ -414,7 +399,7 @@ def quiet_parts(
         lx, ly, yaw_l, rx, ry, yaw_r,
         p0, p1, p2, r00, r01, r02, r10, r11, r12, r20, r21, r22,
         b0, b1, b2, b3, b4, b5,
-        fx, fy, xix, xiy, mid_yaw, _, _, _, pdx, pdy, zrx, zry, crx, cry, gx, gy, vrx, vry,
+        fx, fy, xix, xiy, mid_yaw, _, _, _, pdx, pdy, zrx, zry, crx, cry, gx, gy, vrx, vry, _,
     ) = r  # fmt: skip
     feet = Feet({"l": (lx, ly), "r": (rx, ry)}, {"l": yaw_l, "r": yaw_r}, mid_yaw)
     est = Estimate(
