@@ -98,3 +98,57 @@ def test_quiet_ticks_are_the_full_ticks_bit_for_bit(case: str) -> None:
     wholebody_ticks = ticks // full.walker.config.wholebody_every_ticks
     walking = wholebody_ticks * (quiet.time_s - 2.0) / quiet.time_s  # after the 2 s stand
     assert counter.ticks > 0.6 * walking, (counter.ticks, walking)
+
+
+def test_an_mpc_tick_the_quiet_path_solved_and_gave_up_is_not_solved_again():
+    """On an MPC tick the quiet path solves the MPC first and may still hand the tick to the
+    full path (the capture on the new plan or the stepping tick refuses); the full tick then
+    keeps that plan (`WalkingController._solved_tick`) -- a second solve would start from
+    the first one's warm start. Forced here on every other MPC tick of Fig. 3(a) at 2 kHz with
+    the DSP scaler: still the full-tick session's state, summary and telemetry bit for bit,
+    and the MPC solved exactly once per MPC tick in both."""
+    from controller.walking.balance import Balance
+    from controller.walking.quiet_tick import QuietTick
+
+    config = SessionConfig(
+        scenario="paper-fig3a", method="proposed", dsp_scaler=True, wholebody_hz=2000
+    )
+    quiet, full = Session(config), Session(config)
+    for s in (quiet, full):
+        for p in scenario_pushes(config.scenario, s.config):
+            s.add_push(p)
+    assert full.walker is not None and quiet.walker is not None
+    full.walker.quiet = None
+    path = quiet.walker.quiet
+    assert path is not None
+    given_up = {"n": 0}
+    capture = QuietTick.capture
+
+    def capture_then_give_up(self: QuietTick, t: float, phase: Any, swing: str | None) -> None:
+        capture(self, t, phase, swing)
+        if self.ctrl._solved_tick == self.ctrl.ticks - 1 and self._quiet is not None:
+            mpc_tick = (self.ctrl.ticks - 1) // self.ctrl.config.mpc_every_ticks
+            if mpc_tick % 2 == 0:  # every other MPC tick
+                self._quiet = None
+                given_up["n"] += 1
+
+    path.capture = capture_then_give_up.__get__(path)  # type: ignore[method-assign]
+    solves = {id(quiet): 0, id(full): 0}
+    for s in (quiet, full):
+        balance = s.walker.balance
+        solve = Balance._solve.__get__(balance)
+
+        def counted(*args: Any, _solve: Any = solve, _key: int = id(s)) -> Any:
+            solves[_key] += 1
+            return _solve(*args)
+
+        balance._solve = counted  # type: ignore[method-assign]
+    differ: dict[str, int] = {}
+    while quiet.time_s < 6.0:
+        quiet.tick()
+        full.tick()
+        for d in _differences(quiet, full):
+            differ[d] = differ.get(d, 0) + 1
+    assert differ == {}
+    assert given_up["n"] > 50
+    assert solves[id(quiet)] == solves[id(full)] == quiet.walker.ticks // 40 + 1

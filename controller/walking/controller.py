@@ -88,6 +88,7 @@ class WalkingController:
         # The whole-body ticks where nothing but the state moves, in flat floats
         # (controller/walking/quiet_tick.py); None: every tick the full one (the reference).
         self.quiet: QuietTick | None = QuietTick(self)
+        self._solved_tick = -1  # the last tick whose MPC solve the quiet path ran
 
     # -- what others read ----------------------------------------------------------------------
     @property
@@ -255,7 +256,8 @@ class WalkingController:
             frame,
             est.feet,
             self.adjuster.liftoff,  # as the last tick left it
-            n % cfg.mpc_every_ticks == 0,
+            # (unless the quiet path solved this tick already and then gave it to this one)
+            n % cfg.mpc_every_ticks == 0 and self._solved_tick != n,
             dt,
         )
         adj = self.adjuster.update(meas, est, phase, step, frame, bal, dt)

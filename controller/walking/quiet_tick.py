@@ -2,23 +2,23 @@
 nothing but the state moves.
 
 Most whole-body ticks at 2 kHz change nothing but numbers: the same phase of the same step,
-the same MPC plan (it is re-solved every 40 ticks), a schedule no one re-timed, no touchdown,
-no freeze. On those ticks `WalkingController.tick` spends ~60 µs of Python between the
-compiled kernels on the stages' named results (the estimate, the balance references, the
-adjustment, the phase, the support frame, ...) that the next stage unpacks again. A quiet
-tick does the same operations, in the same order, in two compiled calls on the stages' own
-arrays (controller/walking/quiet_kernels.py: the robot's update, the estimate and the balance
-in one; the legs, the contact feed-forward and the servo in the other) with the stepping tick
-and the schedule's and scaler's Python between them, and makes the named results only if
-someone reads the telemetry.
+a schedule no one re-timed, no touchdown, no freeze. On those ticks `WalkingController.tick`
+spent ~60 µs of Python between the compiled kernels on the stages' named results (the
+estimate, the balance references, the adjustment, the phase, the support frame, ...) that the
+next stage unpacks again. A quiet tick does the same operations, in the same order, in one
+compiled call on the stages' own arrays (controller/walking/quiet_kernels.py: the robot's
+update, the estimate, the balance between solves, the stepping tick, the legs, the contact
+feed-forward, the servo), then the schedule's and the DSP scaler's Python, and makes the named
+results only if someone reads the telemetry. On the MPC's tick (every 40th) it solves the MPC
+first, as `Balance.update` does, and captures the new plan.
 
-What makes a tick quiet is kept by the last full tick (`QuietTick.capture`): the phase's time
-interval, the schedule's revision and the MPC plan it ran on, and what it read from them (the
-step's support and landing, the lift-off, the landing yaw, the plan at the SSP's end). Any
-change of those, an MPC / planner tick, the freeze window (the stepping problem latches, the
-DSP scaler's error runs), a touchdown, a late landing: a full tick. The full tick stays the
-reference: tests/test_quiet_tick.py runs walks both ways and compares every tick's state,
-summary and telemetry bit for bit.
+What makes a tick quiet is kept by the last full tick or MPC solve (`QuietTick.capture`): the
+phase's time interval, the schedule's revision and the MPC plan, and what it read from them
+(the step's support and landing, the lift-off, the landing yaw, the plan at the SSP's end).
+Any change of those (a planner's re-plan, a re-timed step), the freeze (the stepping problem
+latches, the DSP scaler's error runs), a touchdown, a late landing: a full tick. The full
+tick stays the reference: tests/test_quiet_tick.py runs walks both ways and compares every
+tick's state, summary and telemetry bit for bit.
 """
 
 from __future__ import annotations
@@ -29,12 +29,13 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
-from controller.frames import SupportFrame
+from controller.footsteps import Phase
+from controller.frames import SupportFrame, mean_yaw
 from controller.jit import entry_point
 from controller.telemetry import TickSummary
 from controller.types import Command, Measurement
 from controller.walking.balance import BalanceRef, MpcPlan
-from controller.walking.estimate import Estimate, Feet, measured_zmp
+from controller.walking.estimate import Estimate, Feet, measured_zmp, support_frame
 from controller.walking.quiet_kernels import (
     CAP_ALPHA,
     CAP_CP_REF,
@@ -243,6 +244,36 @@ class QuietTick:
         cap[CAP_LIFTOFF : CAP_LIFTOFF + 3] = (*q.liftoff_xy, q.liftoff_yaw_rad)
         cap[CAP_TARGET_YAW] = q.target_yaw_rad
 
+    def _new_plan(self, meas: Measurement, n: int, q: _Quiet, t_sw: float) -> _Quiet | None:
+        """An MPC tick that is otherwise quiet: the estimate's CP and feet (as
+        `Estimator.update` makes them, nothing written but the robot's update), the MPC solve
+        on them (`Balance._solve`, as `Balance.update` calls it), and the quiet tick captured
+        again on the new plan. The solve is said to the controller (``_solved_tick``): if
+        this tick still goes to the full path (the capture or the stepping tick refuses), it
+        keeps this plan and does not solve again (a second solve would start from the first
+        one's warm start)."""
+        ctrl = self.ctrl
+        est_stage, robot = ctrl.estimator, ctrl.robot
+        robot.update(meas.qpos, meas.qvel)
+        cx, cy, _, vx, vy, _, lx, ly, yaw_l, rx, ry, yaw_r = robot.tick_floats[:12]
+        feet = Feet(
+            {"l": (lx, ly), "r": (rx, ry)}, {"l": yaw_l, "r": yaw_r}, mean_yaw(yaw_l, yaw_r)
+        )
+        a = est_stage._alpha_lpf
+        fx, fy = est_stage._v_com_f
+        fx += a * (vx - fx)
+        fy += a * (vy - fy)
+        xi = np.array((cx + fx / est_stage.omega, cy + fy / est_stage.omega))
+        phase = Phase(q.k, q.phase, t_sw, q.phase_duration_s)
+        t = meas.time_s
+        bal_stage = ctrl.balance
+        bal_stage._plan = bal_stage._solve(
+            t, xi, phase, support_frame(q.step, feet), feet, ctrl.adjuster.liftoff
+        )
+        ctrl._solved_tick = n
+        self.capture(t, phase, q.swing_side)
+        return self._quiet
+
     # -- the quiet tick ------------------------------------------------------------------------
     def tick(self, meas: Measurement, n: int) -> Command | None:
         """The whole-body tick ``n`` if it is quiet (its command), else None (nothing
@@ -253,7 +284,6 @@ class QuietTick:
         t = meas.time_s
         if (
             q is None
-            or n % cfg.mpc_every_ticks == 0
             or not q.t_from_s <= t < q.t_until_s
             or ctrl.schedule.revision != q.revision
             or ctrl.balance._plan is not q.plan
@@ -264,6 +294,10 @@ class QuietTick:
         frozen = t_sw >= q.t_freeze_s
         if frozen != q.frozen:
             return None  # the freeze: F_fix and the problem latch in a full tick
+        if n % cfg.mpc_every_ticks == 0:  # the MPC's tick: a new plan first
+            q = self._new_plan(meas, n, q, t_sw)
+            if q is None:
+                return None
         est_stage, bal_stage, adjuster = ctrl.estimator, ctrl.balance, ctrl.adjuster
         robot = ctrl.robot
         dt = self._dt
@@ -365,8 +399,6 @@ class QuietTick:
         ctrl._telemetry = None
         self.ticks += 1
         if retimed:
-            from controller.footsteps import Phase
-
             self.capture(t, Phase(q.k, q.phase, t_sw, t_ssp), swing_side)
         return Command(torque=tau)
 
@@ -392,8 +424,6 @@ def quiet_parts(
 ) -> tuple[Any, ...]:
     """A quiet tick's record as the full tick's `_tel_parts` (the stages' named results),
     made when its telemetry is read (``r``: `quiet_estimate`'s floats, the robot's first)."""
-    from controller.footsteps import Phase
-
     (
         cx, cy, _, vx, vy, _,
         lx, ly, yaw_l, rx, ry, yaw_r,
