@@ -162,15 +162,16 @@ def bench_walking(seconds: float, wholebody_hz: float) -> dict[str, np.ndarray]:
 STAGES = (
     ("measurement read-out (Sim.measure)", "sim", "measure"),
     ("estimate", "estimator", "update"),
-    ("balance (incl. its MPC solves)", "balance", "update"),
+    ("MPC set-up and solve (Balance._solve, 50 Hz)", "balance", "_solve"),
+    ("balance between solves", "balance", "update"),
     ("step adjustment (incl. stepping QP)", "adjuster", "update"),
     ("leg targets (swing, pelvis servo, IK)", "legs", "update"),
     ("contact feed-forward", "contact", "update"),
     ("joint servo, whole-body tick", "servo", "track"),
     ("joint servo, held reference", "servo", "hold"),
-    # the whole-body ticks where nothing but the state moves run the stages above in flat
-    # floats (controller/walking/quiet_tick.py): not through their rows, but this one (its
-    # servo call is in the servo's row)
+    # the whole-body ticks where nothing but the state moves run the stages above in one
+    # compiled call (controller/walking/quiet_tick.py): not through their rows, but this one
+    # (its MPC solves, on the MPC's ticks, are in the MPC's row)
     ("quiet whole-body tick (estimate to servo)", "quiet", "tick"),
     ("physics (Sim.step: mj_step + contacts)", "sim", "step"),
 )
