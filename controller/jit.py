@@ -18,6 +18,7 @@ process that ticks in real time or forks (the lab loop, sweep workers, forked tr
 from __future__ import annotations
 
 import logging
+import sys
 import time
 from collections.abc import Callable
 from typing import Any, TypeVar
@@ -59,9 +60,15 @@ def entry_point(kernel: F, *example_args: Any) -> F:
 
 def monotonic_ns() -> int:
     """The monotonic clock [ns] (`time.perf_counter_ns`'s, CLOCK_MONOTONIC), callable from
-    compiled code too (there: one clock_gettime call, no Python): for a kernel that times a
-    part of its own work."""
+    compiled code too (there: one clock_gettime call, no Python; on a platform other than
+    64-bit Linux compiled code reads 0, no time): for a kernel that times its own work."""
     return time.perf_counter_ns()
+
+
+# clock_gettime's clock and struct timespec (tv_sec, tv_nsec: two 64-bit integers) as 64-bit
+# Linux lays them out; elsewhere the compiled clock is not built.
+_CLOCK_GETTIME = sys.platform == "linux" and sys.maxsize > 2**32
+_CLOCK_MONOTONIC = getattr(time, "CLOCK_MONOTONIC", 1)
 
 
 @numba.extending.intrinsic  # type: ignore[misc]
@@ -71,25 +78,28 @@ def _clock_gettime_monotonic_ns(typingctx: Any) -> Any:
 
     def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
         i64, i32 = ir.IntType(64), ir.IntType(32)
-        timespec = ir.LiteralStructType([i64, i64])  # (tv_sec, tv_nsec), 64-bit Linux
+        timespec = ir.LiteralStructType([i64, i64])
         fn = cgutils.get_or_insert_function(
             builder.module, ir.FunctionType(i32, [i32, timespec.as_pointer()]), "clock_gettime"
         )
         ts = cgutils.alloca_once(builder, timespec)
-        builder.call(fn, [ir.Constant(i32, _CLOCK_MONOTONIC), ts])
+        rc = builder.call(fn, [ir.Constant(i32, _CLOCK_MONOTONIC), ts])
         sec = builder.load(cgutils.gep_inbounds(builder, ts, 0, 0))
         nsec = builder.load(cgutils.gep_inbounds(builder, ts, 0, 1))
-        return builder.add(builder.mul(sec, ir.Constant(i64, 1_000_000_000)), nsec)
+        ns = builder.add(builder.mul(sec, ir.Constant(i64, 1_000_000_000)), nsec)
+        # (clock_gettime fails only for a bad clock id: 0, never uninitialised memory)
+        return builder.select(
+            builder.icmp_signed("==", rc, ir.Constant(i32, 0)), ns, ir.Constant(i64, 0)
+        )
 
     return numba.types.int64(), codegen
 
 
-_CLOCK_MONOTONIC = 1  # Linux's clock id; perf_counter's clock there
-
-
 @numba.extending.overload(monotonic_ns)  # type: ignore[misc]
 def _monotonic_ns_compiled() -> Any:
-    return lambda: _clock_gettime_monotonic_ns()  # type: ignore[call-arg]
+    if _CLOCK_GETTIME:
+        return lambda: _clock_gettime_monotonic_ns()  # type: ignore[call-arg]
+    return lambda: 0
 
 
 def on_warm_up(fn: Callable[[], None]) -> Callable[[], None]:

@@ -24,6 +24,7 @@ from controller.walking.quiet_kernels import (
     quiet_estimate,
     quiet_estimate_compiled,
 )
+from controller.walking.stepping_tick import OUT_FLOATS
 
 N = 300
 
@@ -98,15 +99,24 @@ def test_quiet_estimate_is_its_python_and_the_stages_arithmetic(walkers):
         yaw = (mid, yaw_l, yaw_r)[int(cap[2])]
         frame = SupportFrame(yaw)
         frac = min(1.0, max(0.0, (t - cap[3]) / cap[4]))
-        crx = cap[13] + frac * (cap[15] - cap[13])
-        gx = gx0 + cap[18] * cap[17] * (crx - gx0)
-        want = (fx, fy, cx + fx / omega, cy + fy / omega, mid, yaw, frame.c, frame.s)
-        assert [_bits(v) for v in r[TICK_FLOATS : TICK_FLOATS + 8]] == [_bits(v) for v in want]
-        pdy = cap[6] + frac * (cap[8] - cap[6])
-        assert _bits(r[TICK_FLOATS + 9]) == _bits(pdy)
-        assert _bits(r[TICK_FLOATS + 12]) == _bits(crx)
-        assert _bits(r[TICK_FLOATS + 14]) == _bits(gx)
-        assert _bits(r[TICK_FLOATS + 16]) == _bits(cap[17] * (crx - gx))
+        # Balance.update's interpolation of the plan's first interval and the CoM reference
+        (p0x, p0y, p1x, p1y), (z0x, z0y, z1x, z1y), (r0x, r0y, r1x, r1y) = (
+            cap[5:9].tolist(),
+            cap[9:13].tolist(),
+            cap[13:17].tolist(),
+        )
+        w, dt = cap[17], cap[18]
+        crx, cry = r0x + frac * (r1x - r0x), r0y + frac * (r1y - r0y)
+        gx, gy = gx0, gy0
+        gx += dt * w * (crx - gx)
+        gy += dt * w * (cry - gy)
+        want = (
+            fx, fy, cx + fx / omega, cy + fy / omega, mid, yaw, frame.c, frame.s,
+            p0x + frac * (p1x - p0x), p0y + frac * (p1y - p0y),
+            z0x + frac * (z1x - z0x), z0y + frac * (z1y - z0y),
+            crx, cry, gx, gy, w * (crx - gx), w * (cry - gy),
+        )  # fmt: skip
+        assert [_bits(v) for v in r[TICK_FLOATS:]] == [_bits(v) for v in want]
 
 
 def _body_inputs(rng: np.random.Generator) -> dict:
@@ -190,16 +200,13 @@ def test_the_quiet_tick_call_is_its_python_on_a_pushed_walk_and_on_wild_states()
     """`quiet_whole_body` (the quiet tick's one call) against its Python reference on every
     quiet tick of Fig. 3(a) at 2 kHz with the DSP scaler: on the tick's own inputs and on the
     same inputs with the CoM velocity filter and the CoM reference thrown off by up to
-    1 m/s and 0.3 m, and with a NaN CP (where the closed form refuses). Each run
+    1 m/s and 0.3 m (no refusal there: the relaxed solve answers), and with a NaN CP (where
+    the closed form refuses). Each run
     starts from copies of the same arrays; the same return, the same floats in every output
     and state array (the stepping tick's own time aside), in all three stepping modes (none,
     built, latched) and through refusals."""
     from app.core.session import scenario_pushes
-    from controller.walking.quiet_kernels import (
-        CAP_STEP_MODE,
-        RES_STEP_TIME,
-        quiet_whole_body,
-    )
+    from controller.walking.quiet_kernels import CAP_STEP_MODE, quiet_whole_body
 
     config = SessionConfig(
         scenario="paper-fig3a", method="proposed", dsp_scaler=True, wholebody_hz=2000
@@ -226,7 +233,7 @@ def test_the_quiet_tick_call_is_its_python_on_a_pushed_walk_and_on_wild_states()
             args[11] + rng.uniform(-1.0, 1.0), args[12] + rng.uniform(-1.0, 1.0),
             args[13] + rng.uniform(-0.3, 0.3), args[14] + rng.uniform(-0.3, 0.3),
         )  # fmt: skip
-        broken = list(args)  # a CP of NaN (a state no walk reaches): no optimum at all
+        broken = list(args)  # a NaN filtered CoM velocity, so a NaN CP: no optimum at all
         broken[11] = math.nan
         for case in (args, wild, broken):
             ok_c, out_c = run(compiled_call, case)
@@ -235,8 +242,8 @@ def test_the_quiet_tick_call_is_its_python_on_a_pushed_walk_and_on_wild_states()
             seen["refused"] += not ok_c
             seen["calls"] += 1
             for a, b in zip(out_c, out_p, strict=True):
-                if a.shape == (RES_FLOATS,):
-                    a, b = np.delete(a, RES_STEP_TIME), np.delete(b, RES_STEP_TIME)
+                if a.shape == (OUT_FLOATS,):  # the stepping tick's answer: its own time aside
+                    a, b = a[:-1], b[:-1]
                 assert a.tobytes() == b.tobytes()
         return compiled_call(*args)
 

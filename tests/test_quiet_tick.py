@@ -98,17 +98,20 @@ def test_quiet_ticks_are_the_full_ticks_bit_for_bit(case: str) -> None:
     wholebody_ticks = ticks // full.walker.config.wholebody_every_ticks
     walking = wholebody_ticks * (quiet.time_s - 2.0) / quiet.time_s  # after the 2 s stand
     assert counter.ticks > 0.6 * walking, (counter.ticks, walking)
+    # and the MPC's ticks too, most of them (solved by the quiet path)
+    mpc_ticks = ticks * (quiet.time_s - 2.0) / quiet.time_s / full.walker.config.mpc_every_ticks
+    assert counter.solves > 0.6 * mpc_ticks, (counter.solves, mpc_ticks)
 
 
 def test_an_mpc_tick_the_quiet_path_solved_and_gave_up_is_not_solved_again():
     """On an MPC tick the quiet path solves the MPC first and may still hand the tick to the
     full path (the capture on the new plan or the stepping tick refuses); the full tick then
     keeps that plan (`WalkingController._solved_tick`) -- a second solve would start from
-    the first one's warm start. Forced here on every other MPC tick of Fig. 3(a) at 2 kHz with
-    the DSP scaler: still the full-tick session's state, summary and telemetry bit for bit,
-    and the MPC solved exactly once per MPC tick in both."""
+    the first one's warm start. Forced here on Fig. 3(a) at 2 kHz with the DSP scaler: on
+    every third MPC tick the capture after the solve gives up, on the next one the compiled
+    call refuses after running. Still the full-tick session's state, summary and telemetry
+    bit for bit, and the MPC solved exactly once per MPC tick in both."""
     from controller.walking.balance import Balance
-    from controller.walking.quiet_tick import QuietTick
 
     config = SessionConfig(
         scenario="paper-fig3a", method="proposed", dsp_scaler=True, wholebody_hz=2000
@@ -121,18 +124,38 @@ def test_an_mpc_tick_the_quiet_path_solved_and_gave_up_is_not_solved_again():
     full.walker.quiet = None
     path = quiet.walker.quiet
     assert path is not None
-    given_up = {"n": 0}
-    capture = QuietTick.capture
+    every = quiet.walker.config.mpc_every_ticks
+    forced = {"capture": 0, "kernel": 0}
+    new_plan, kernel = path._new_plan, path._kernel
 
-    def capture_then_give_up(self: QuietTick, t: float, phase: Any, swing: str | None) -> None:
-        capture(self, t, phase, swing)
-        if self.ctrl._solved_tick == self.ctrl.ticks - 1 and self._quiet is not None:
-            mpc_tick = (self.ctrl.ticks - 1) // self.ctrl.config.mpc_every_ticks
-            if mpc_tick % 2 == 0:  # every other MPC tick
-                self._quiet = None
-                given_up["n"] += 1
+    def new_plan_then_give_up(meas: Any, n: int, q: Any, t_sw: float) -> Any:
+        got = new_plan(meas, n, q, t_sw)
+        if got is not None and (n // every) % 3 == 0:
+            forced["capture"] += 1
+            path._quiet = None  # (as a capture that refuses leaves it)
+            return None
+        return got
 
-    path.capture = capture_then_give_up.__get__(path)  # type: ignore[method-assign]
+    walker = quiet.walker
+    # what the call writes after its stepping tick (a refusal there writes none of it) and the
+    # stepping tick's answer (untouched by a refusal)
+    written = (walker.legs._inputs, walker.legs._hold, walker.contact._state,
+               walker.adjuster._tick_out)  # fmt: skip
+
+    def kernel_then_refuse(*args: Any) -> bool:
+        n = walker.ticks - 1
+        if n % every != 0 or (n // every) % 3 != 1:
+            return kernel(*args)
+        before = [a.copy() for a in written]
+        if kernel(*args):  # (run, then undone: as the stepping tick's refusal leaves it)
+            for a, b in zip(written, before, strict=True):
+                a[:] = b
+            forced["kernel"] += 1
+            return False
+        return False
+
+    path._new_plan = new_plan_then_give_up  # type: ignore[method-assign]
+    path._kernel = kernel_then_refuse
     solves = {id(quiet): 0, id(full): 0}
     for s in (quiet, full):
         balance = s.walker.balance
@@ -150,5 +173,5 @@ def test_an_mpc_tick_the_quiet_path_solved_and_gave_up_is_not_solved_again():
         for d in _differences(quiet, full):
             differ[d] = differ.get(d, 0) + 1
     assert differ == {}
-    assert given_up["n"] > 50
-    assert solves[id(quiet)] == solves[id(full)] == quiet.walker.ticks // 40 + 1
+    assert forced["capture"] > 20 and forced["kernel"] > 20, forced
+    assert solves[id(quiet)] == solves[id(full)] == quiet.walker.ticks // every + 1

@@ -79,16 +79,12 @@ class Estimator:
         self._next_zmp_meas_s = 0.0
         self._zmp_meas = np.full(2, np.nan)
 
-    def update(self, meas: Measurement) -> Estimate:
-        robot = self.robot
-        robot.update(meas.qpos, meas.qvel)
-        # All the floats this stage reads, from one list (Robot.tick_floats' layout).
-        (
-            cx, cy, _, vx, vy, _,
-            lx, ly, yaw_l, rx, ry, yaw_r,
-            p0, p1, p2, r00, r01, r02, r10, r11, r12, r20, r21, r22,
-            b0, b1, b2, b3, b4, b5,
-        ) = robot.tick_floats  # fmt: skip
+    def cp_preview(self, f: list[float]) -> tuple[Feet, float, float, float, float]:
+        """From the robot's floats ``f`` (`Robot.tick_floats`): the feet, the CoM velocity
+        filtered one step on from the filter's state (x, y) [m/s] and the CP (x, y) [m], as
+        :meth:`update` makes them, with nothing written (the quiet tick's MPC solve reads
+        them before its compiled call does the same arithmetic)."""
+        cx, cy, _, vx, vy, _, lx, ly, yaw_l, rx, ry, yaw_r = f[:12]
         feet = Feet(
             {"l": (lx, ly), "r": (rx, ry)}, {"l": yaw_l, "r": yaw_r}, mean_yaw(yaw_l, yaw_r)
         )
@@ -97,8 +93,21 @@ class Estimator:
         fx, fy = self._v_com_f
         fx += a * (vx - fx)
         fy += a * (vy - fy)
+        return feet, fx, fy, cx + fx / self.omega, cy + fy / self.omega
+
+    def update(self, meas: Measurement) -> Estimate:
+        robot = self.robot
+        robot.update(meas.qpos, meas.qvel)
+        # All the floats this stage reads, from one list (Robot.tick_floats' layout).
+        f = robot.tick_floats
+        (
+            cx, cy, _, vx, vy, _,
+            _, _, _, _, _, _,
+            p0, p1, p2, r00, r01, r02, r10, r11, r12, r20, r21, r22,
+            b0, b1, b2, b3, b4, b5,
+        ) = f  # fmt: skip
+        feet, fx, fy, xix, xiy = self.cp_preview(f)
         self._v_com_f = (fx, fy)
-        xix, xiy = cx + fx / self.omega, cy + fy / self.omega
         t = meas.time_s
         if t >= self._next_zmp_meas_s:  # telemetry only: 200 Hz is plenty
             self._next_zmp_meas_s = t + self.config.zmp_measure_period_s

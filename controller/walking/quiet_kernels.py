@@ -1,21 +1,22 @@
-"""The quiet whole-body tick's two compiled calls (controller/walking/quiet_tick.py).
+"""The quiet whole-body tick's compiled call (controller/walking/quiet_tick.py).
 
-A quiet tick ran six compiled kernels from Python (the robot's update, the stepping tick, the
-legs, the contact feed-forward, the servo) with ~25 µs of Python around them at 2 kHz: the
-estimate's and the balance's float arithmetic, the leg inputs' packing, three wrappers, the
-robot's floats read back as a list. Here the same operations, in the same order, run in two
-calls on the stages' own arrays:
+A quiet tick ran six compiled calls from Python (the robot's update, the stepping tick, the
+legs, the contact feed-forward, the servo, the leg inputs' packing) with ~25 µs of Python
+around them at 2 kHz: the estimate's and the balance's float arithmetic, three wrappers, the
+robot's floats read back as a list. :func:`quiet_whole_body` does the same operations, in the
+same order, in one call on the stages' own arrays:
 
 - :func:`quiet_estimate`: the robot's update, then the estimate (the CoM velocity filter and
   the CP), the support frame's yaw and its cos / sin, and the balance between MPC solves (the
   plan's first interval interpolated, the CoM reference's step), into one float array;
-- the stepping tick stays a call of its own between the two (its solve time is the one the
-  telemetry reports, timed from Python);
+- the stepping QP's single-support tick (`stepping_tick`, which times itself), built in the
+  support frame or on the problem latched at the freeze;
 - :func:`quiet_body`: the leg targets, the contact feed-forward and the joint servo.
 
 Each is its own Python reference (compiled from the same source, `controller.jit`): the
-callees are the stages' compiled kernels, the glue is plain floats. tests/test_quiet_tick.py
-runs walks with the quiet path against the full one, bit for bit, on every tick.
+callees are the stages' compiled kernels, the glue is plain floats. tests/test_quiet_kernels.py
+compares each with its Python and with the stages' own code; tests/test_quiet_tick.py runs
+walks with the quiet path against the full one, bit for bit, on every tick.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ import math
 
 import numpy as np
 
-from controller.jit import compiled, monotonic_ns
+from controller.jit import compiled
 from controller.robot import (
     TICK_COM,
     TICK_FLOATS,
@@ -73,9 +74,8 @@ STEP_NONE, STEP_BUILD, STEP_LATCHED = 0.0, 1.0, 2.0
     RES_VCOM_F, RES_CP, RES_MID_YAW, RES_YAW, RES_COS, RES_SIN,
     RES_ZMP_DES, RES_ZMP_REF, RES_CP_REF, RES_COM_REF, RES_VCOM_REF,
 ) = (TICK_FLOATS + i for i in (0, 2, 4, 5, 6, 7, 8, 10, 12, 14, 16))  # fmt: skip
-# ... and :func:`quiet_whole_body`'s stepping tick's time [s] (0.0 when it did not run).
-RES_STEP_TIME = TICK_FLOATS + 18
-RES_FLOATS = TICK_FLOATS + 19
+RES_FLOATS = TICK_FLOATS + 18
+assert RES_VCOM_REF + 2 == RES_FLOATS
 
 
 def quiet_estimate(
@@ -131,12 +131,14 @@ def quiet_estimate(
     w, dt = cap[CAP_OMEGA_BAL], cap[CAP_DT]
     gx = com_ref_x + dt * w * (crx - com_ref_x)
     gy = com_ref_y + dt * w * (cry - com_ref_y)
-    o = TICK_FLOATS
-    res[o], res[o + 1], res[o + 2], res[o + 3] = fx, fy, xix, xiy
-    res[o + 4], res[o + 5], res[o + 6], res[o + 7] = mid_yaw, yaw, math.cos(yaw), math.sin(yaw)
-    res[o + 8], res[o + 9], res[o + 10], res[o + 11] = pdx, pdy, zrx, zry
-    res[o + 12], res[o + 13], res[o + 14], res[o + 15] = crx, cry, gx, gy
-    res[o + 16], res[o + 17] = w * (crx - gx), w * (cry - gy)
+    res[RES_VCOM_F], res[RES_VCOM_F + 1], res[RES_CP], res[RES_CP + 1] = fx, fy, xix, xiy
+    res[RES_MID_YAW], res[RES_YAW] = mid_yaw, yaw
+    res[RES_COS], res[RES_SIN] = math.cos(yaw), math.sin(yaw)
+    res[RES_ZMP_DES], res[RES_ZMP_DES + 1] = pdx, pdy
+    res[RES_ZMP_REF], res[RES_ZMP_REF + 1] = zrx, zry
+    res[RES_CP_REF], res[RES_CP_REF + 1] = crx, cry
+    res[RES_COM_REF], res[RES_COM_REF + 1] = gx, gy
+    res[RES_VCOM_REF], res[RES_VCOM_REF + 1] = w * (crx - gx), w * (cry - gy)
 
 
 quiet_estimate_compiled = compiled(quiet_estimate)
@@ -250,13 +252,12 @@ def quiet_whole_body(
     res: np.ndarray,
 ) -> bool:
     """A whole quiet tick's compiled work in one call: :func:`quiet_estimate`, then the
-    stepping tick (`stepping_tick`, as `QuietTick` called it: built from the step's inputs in
-    the support frame, or on the ``latched`` problem in its own frame; timed into
-    ``res[RES_STEP_TIME]``), then :func:`quiet_body` with the swing's target: the stepping
-    tick's landing when it built the problem, else (``f_des_x``, ``f_des_y``), the
-    adjuster's. False when the closed form found no optimum (``step_out`` untouched, as
-    `stepping_tick` leaves it): nothing after the stepping tick was written, the caller
-    runs the full tick."""
+    stepping tick (`stepping_tick`, as `StepAdjuster._stepping_qp` calls it: built from the
+    step's inputs in the support frame, or on the ``latched`` problem in its own frame), then
+    :func:`quiet_body` with the swing's target: the stepping tick's landing when it built the
+    problem, else (``f_des_x``, ``f_des_y``), the adjuster's. False when the closed form found
+    no optimum (``step_out`` untouched, as `stepping_tick` leaves it): nothing after the
+    stepping tick was written, the caller runs the full tick."""
     quiet_estimate_compiled(
         qpos, qvel, q, v, ints, floats, out, at, e, cap, t, vcom_f_x, vcom_f_y, com_ref_x,
         com_ref_y, res,
@@ -265,7 +266,6 @@ def quiet_whole_body(
     t_ssp = cap[CAP_T_SSP]
     mode = cap[CAP_STEP_MODE]
     fdx, fdy = f_des_x, f_des_y
-    res[RES_STEP_TIME] = 0.0
     if mode != STEP_NONE:
         i = CAP_STEP_INPUTS
         sx, sy = cap[i], cap[i + 1]
@@ -274,7 +274,6 @@ def quiet_whole_body(
         if mode == STEP_LATCHED:
             for j in range(problem.shape[0]):
                 problem[j] = latched[j]
-            t0 = monotonic_ns()
             ok = stepping_tick_compiled(
                 False, cap[CAP_FIX_COS], cap[CAP_FIX_SIN], sx, sy, 0.0, 0.0, 0.0, 0.0, 0.0,
                 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, xix, xiy, t_sw, t_nom, step_consts,
@@ -282,14 +281,12 @@ def quiet_whole_body(
             )  # fmt: skip
         else:
             sw = TICK_SOLE_L if cap[CAP_SWING] == 0.0 else TICK_SOLE_R
-            t0 = monotonic_ns()
             ok = stepping_tick_compiled(
                 True, res[RES_COS], res[RES_SIN], sx, sy, cap[i + 2], cap[i + 3], cap[i + 4],
                 cap[i + 5], cap[i + 6], cap[i + 7], cap[i + 8], cap[i + 9], e[sw], e[sw + 1],
                 cap[i + 10], cap[i + 11], t_sw / t_ssp, xix, xiy, t_sw, t_nom, step_consts,
                 step_weights, problem, step_out,
             )  # fmt: skip
-        res[RES_STEP_TIME] = (monotonic_ns() - t0) * 1e-9
         if not ok:
             return False
         if mode == STEP_BUILD:

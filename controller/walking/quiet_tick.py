@@ -30,8 +30,9 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 import numpy as np
 
 from controller.footsteps import Phase
-from controller.frames import SupportFrame, mean_yaw
+from controller.frames import SupportFrame
 from controller.jit import entry_point
+from controller.robot import TICK_FLOATS
 from controller.telemetry import TickSummary
 from controller.types import Command, Measurement
 from controller.walking.balance import BalanceRef, MpcPlan
@@ -57,7 +58,16 @@ from controller.walking.quiet_kernels import (
     CAP_TARGET_YAW,
     CAP_TS,
     CAP_ZMP_DES,
+    RES_COM_REF,
+    RES_CP,
+    RES_CP_REF,
     RES_FLOATS,
+    RES_MID_YAW,
+    RES_SIN,
+    RES_VCOM_F,
+    RES_VCOM_REF,
+    RES_YAW,
+    RES_ZMP_DES,
     STEP_BUILD,
     STEP_LATCHED,
     STEP_NONE,
@@ -75,7 +85,8 @@ if TYPE_CHECKING:
 
 
 class _Quiet(NamedTuple):
-    """What a full tick left for the quiet ticks after it (`QuietTick.capture`)."""
+    """What a full tick left for the quiet ticks after it (`QuietTick.capture`); the floats
+    the compiled call reads are in `QuietTick._cap` (quiet_kernels.CAP_*)."""
 
     revision: int  # the schedule's
     plan: MpcPlan  # the MPC plan (identity)
@@ -90,15 +101,8 @@ class _Quiet(NamedTuple):
     t_freeze_s: float  # time in the SSP from which the problem latches [s]
     frozen: bool  # captured after the freeze: the quiet ticks are the frozen ones
     step: Any  # the current Step (None outside the schedule)
-    # the stepping tick's per-step inputs: support xy, landing xy, ΔF₁, predicted / reference
-    # CP at the SSP's end, the lift-off xy
-    step_inputs: tuple[float, ...]
     liftoff: Any  # Liftoff | None
-    liftoff_xy: tuple[float, float]
-    liftoff_yaw_rad: float
-    target_yaw_rad: float
     support_xy: tuple[float, float] | None  # for the telemetry, in single support
-    swing: int  # the kernels' swing: 0 left, 1 right, -1 none
 
 
 class QuietTick:
@@ -111,6 +115,7 @@ class QuietTick:
         cfg = ctrl.config
         self._dt = cfg.dt_s * cfg.wholebody_every_ticks
         self.ticks = 0  # quiet ticks run (tests and benchmarks read it)
+        self.solves = 0  # MPC solves run by the quiet path (`_new_plan`)
         # The compiled call's arrays (controller/walking/quiet_kernels.py): the stages'
         # own, which their updates read and write as well.
         robot, legs, contact = ctrl.robot, ctrl.legs, ctrl.contact
@@ -175,7 +180,6 @@ class QuietTick:
         if phase.name == "dsp_out" and adjuster._landed_step != k:
             return  # (the touchdown is a full tick's)
         stepping = False
-        step_inputs: tuple[float, ...] = ()
         lift = adjuster.liftoff
         t_freeze = math.inf
         plan = ctrl.balance._plan
@@ -183,6 +187,7 @@ class QuietTick:
         if plan is None:
             return
         frozen = False
+        cap = self._cap
         if swing_side is not None:
             if step is None or lift is None or lift.k != k or adjuster._f_des is None:
                 return
@@ -197,13 +202,33 @@ class QuietTick:
                 if adjuster._tick_kernel is None or (frozen and adjuster._fix_problem is None):
                     return
                 stepping = True
-                (d1x, d1y), (cpx, cpy), (crx, cry) = adjuster._plan_at_ssp_end(
-                    plan, sched.t_ssp_end_s(k)
-                )
-                sx, sy = step.support_xy
-                lx, ly = sched.landing_xy(k)
-                ox, oy = lift.xy.tolist()
-                step_inputs = (sx, sy, lx, ly, d1x, d1y, cpx, cpy, crx, cry, ox, oy)
+                # the stepping tick's inputs (StepAdjuster._stepping_qp's): the support foot;
+                # to build the problem, the planned landing, the plan's ΔF₁ and predicted /
+                # reference CP at the SSP's end and the lift-off; once latched, its frame
+                i = CAP_STEP_INPUTS
+                cap[i : i + 2] = step.support_xy
+                if frozen:
+                    assert adjuster._fix_problem is not None
+                    fr = adjuster._fix_problem.frame
+                    cap[CAP_FIX_COS], cap[CAP_FIX_SIN] = fr.c, fr.s
+                else:
+                    (d1x, d1y), (cpx, cpy), (crx, cry) = adjuster._plan_at_ssp_end(
+                        plan, sched.t_ssp_end_s(k)
+                    )
+                    cap[i + 2 : i + 12] = (*sched.landing_xy(k), d1x, d1y, cpx, cpy, crx, cry,
+                                           *lift.xy.tolist())  # fmt: skip
+                cap[CAP_T_NOM] = adjuster._step0.t_ssp_s
+            cap[CAP_LIFTOFF : CAP_LIFTOFF + 3] = (*lift.xy.tolist(), lift.yaw_rad)
+            cap[CAP_TARGET_YAW] = sched.landing_yaw_rad(k)
+        else:  # (the legs' inputs then hold zeros there, as `WalkingController.tick` gives)
+            cap[CAP_LIFTOFF : CAP_LIFTOFF + 3] = 0.0
+            cap[CAP_TARGET_YAW] = 0.0
+        cap[CAP_SWING] = -1.0 if swing_side is None else 0.0 if swing_side == "l" else 1.0
+        cap[CAP_STEP_MODE] = STEP_NONE if not stepping else STEP_LATCHED if frozen else STEP_BUILD
+        cap[CAP_SUPPORT] = 0.0 if step is None else 1.0 if step.support == "L" else 2.0
+        cap[CAP_T0] = plan.t0_s
+        cap[CAP_ZMP_DES : CAP_CP_REF + 4] = plan.first[0] + plan.first[1] + plan.first[2]
+        cap[CAP_PHASE_START], cap[CAP_T_SSP] = memo[4], memo[5]
         self._quiet = _Quiet(
             sched.revision,
             plan,
@@ -218,52 +243,23 @@ class QuietTick:
             t_freeze,
             frozen,
             step,
-            step_inputs,
             lift,
-            (0.0, 0.0) if lift is None else tuple(lift.xy.tolist()),
-            0.0 if lift is None else lift.yaw_rad,
-            float(sched.landing_yaw_rad(k)) if swing_side is not None else 0.0,
             support_xy,
-            -1 if swing_side is None else 0 if swing_side == "l" else 1,
         )
-        cap = self._cap
-        cap[CAP_SUPPORT] = 0.0 if step is None else 1.0 if step.support == "L" else 2.0
-        cap[CAP_T0] = plan.t0_s
-        cap[CAP_ZMP_DES : CAP_CP_REF + 4] = plan.first[0] + plan.first[1] + plan.first[2]
-        cap[CAP_PHASE_START], cap[CAP_T_SSP] = memo[4], memo[5]
-        cap[CAP_STEP_MODE] = STEP_NONE if not stepping else STEP_LATCHED if frozen else STEP_BUILD
-        if stepping:
-            if frozen:
-                assert adjuster._fix_problem is not None
-                fr = adjuster._fix_problem.frame
-                cap[CAP_FIX_COS], cap[CAP_FIX_SIN] = fr.c, fr.s
-            cap[CAP_STEP_INPUTS : CAP_STEP_INPUTS + 12] = step_inputs
-            cap[CAP_T_NOM] = adjuster._step0.t_ssp_s
-        q = self._quiet
-        cap[CAP_SWING] = q.swing
-        cap[CAP_LIFTOFF : CAP_LIFTOFF + 3] = (*q.liftoff_xy, q.liftoff_yaw_rad)
-        cap[CAP_TARGET_YAW] = q.target_yaw_rad
 
     def _new_plan(self, meas: Measurement, n: int, q: _Quiet, t_sw: float) -> _Quiet | None:
-        """An MPC tick that is otherwise quiet: the estimate's CP and feet (as
-        `Estimator.update` makes them, nothing written but the robot's update), the MPC solve
+        """An MPC tick that is otherwise quiet: the estimate's CP and feet
+        (`Estimator.cp_preview`, nothing written but the robot's update), the MPC solve
         on them (`Balance._solve`, as `Balance.update` calls it), and the quiet tick captured
         again on the new plan. The solve is said to the controller (``_solved_tick``): if
         this tick still goes to the full path (the capture or the stepping tick refuses), it
         keeps this plan and does not solve again (a second solve would start from the first
         one's warm start)."""
         ctrl = self.ctrl
-        est_stage, robot = ctrl.estimator, ctrl.robot
+        robot = ctrl.robot
         robot.update(meas.qpos, meas.qvel)
-        cx, cy, _, vx, vy, _, lx, ly, yaw_l, rx, ry, yaw_r = robot.tick_floats[:12]
-        feet = Feet(
-            {"l": (lx, ly), "r": (rx, ry)}, {"l": yaw_l, "r": yaw_r}, mean_yaw(yaw_l, yaw_r)
-        )
-        a = est_stage._alpha_lpf
-        fx, fy = est_stage._v_com_f
-        fx += a * (vx - fx)
-        fy += a * (vy - fy)
-        xi = np.array((cx + fx / est_stage.omega, cy + fy / est_stage.omega))
+        feet, _, _, xix, xiy = ctrl.estimator.cp_preview(robot.tick_floats)
+        xi = np.array((xix, xiy))
         phase = Phase(q.k, q.phase, t_sw, q.phase_duration_s)
         t = meas.time_s
         bal_stage = ctrl.balance
@@ -271,6 +267,7 @@ class QuietTick:
             t, xi, phase, support_frame(q.step, feet), feet, ctrl.adjuster.liftoff
         )
         ctrl._solved_tick = n
+        self.solves += 1
         self.capture(t, phase, q.swing_side)
         return self._quiet
 
@@ -311,9 +308,10 @@ class QuietTick:
         q_ref, tau_ff, tau = np.empty(nj), np.empty(nj), np.empty(nj)
         # The stages in one compiled call (quiet_kernels.quiet_whole_body): the estimate,
         # balance between solves, the stepping tick (the only part that can refuse: a problem
-        # the closed form cannot solve goes to the full tick, nothing written but the robot's
-        # update, which the full tick does again), the leg targets, the contact feed-forward
-        # and the joint servo; their floats into ``res``, the robot's first.
+        # the closed form cannot solve goes to the full tick with no stage's state written but
+        # the robot's update, which the full tick does again, and on the MPC's tick the plan
+        # `_new_plan` solved, which the full tick keeps), the leg targets, the contact
+        # feed-forward and the joint servo; their floats into ``res``, the robot's first.
         res = self._res
         ok = self._kernel(
             meas.qpos, meas.qvel, *self._robot_arrays, self._cap, t, *est_stage._v_com_f,
@@ -325,14 +323,16 @@ class QuietTick:
         if not ok:
             return None
         r = res.tolist()
-        fx, fy, xix, xiy, _, yaw, fc, fs, _, _, _, _, crx, cry, gx, gy, _, _, step_time = r[30:]
+        fx, fy, xix, xiy = r[RES_VCOM_F : RES_CP + 2]
+        yaw, fc, fs = r[RES_YAW : RES_SIN + 1]
+        crx, cry, gx, gy = r[RES_CP_REF : RES_COM_REF + 2]
         frame = SupportFrame.from_parts(yaw, fc, fs)
         # Stage 3's Python: the stepping tick's answer kept, the step re-timed, the DSP
         # scaler's step (StepAdjuster.update, an SSP before its freeze or a double support
         # after its touchdown)
         f_opt = None
         t_ssp_opt = None
-        step_found = True
+        step_found, step_time = True, 0.0
         limits: tuple[str, ...] = ()
         problem = None
         retimed = False
@@ -341,7 +341,7 @@ class QuietTick:
             fixed = adjuster._fix_problem
             # the problem as floats, a SteppingProblem only when read (~1.5 µs a tick)
             problem = fixed if frozen else (frame, adjuster._problem_buf.tolist())
-            ux, uy, t_opt, _, bits, as_posed = adjuster._tick_out.tolist()
+            ux, uy, t_opt, _, bits, as_posed, step_time = adjuster._tick_out.tolist()
             t_ssp_opt = t_opt
             f_opt = np.array((ux, uy))
             step_found = as_posed != 0.0
@@ -429,8 +429,9 @@ def quiet_parts(
         lx, ly, yaw_l, rx, ry, yaw_r,
         p0, p1, p2, r00, r01, r02, r10, r11, r12, r20, r21, r22,
         b0, b1, b2, b3, b4, b5,
-        fx, fy, xix, xiy, mid_yaw, _, _, _, pdx, pdy, zrx, zry, crx, cry, gx, gy, vrx, vry, _,
-    ) = r  # fmt: skip
+    ) = r[:TICK_FLOATS]  # fmt: skip
+    fx, fy, xix, xiy, mid_yaw = r[RES_VCOM_F : RES_MID_YAW + 1]
+    pdx, pdy, zrx, zry, crx, cry, gx, gy, vrx, vry = r[RES_ZMP_DES : RES_VCOM_REF + 2]
     feet = Feet({"l": (lx, ly), "r": (rx, ry)}, {"l": yaw_l, "r": yaw_r}, mid_yaw)
     est = Estimate(
         cx, cy, xix, xiy, np.array((xix, xiy)), fx, fy, vx, vy, feet, (p0, p1, p2),

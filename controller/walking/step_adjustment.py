@@ -9,7 +9,6 @@ support (`set_next_dsp`). Which stepping QP and scaler run is the method's
 
 from __future__ import annotations
 
-import time
 from typing import NamedTuple
 
 import numpy as np
@@ -339,8 +338,8 @@ class StepAdjuster:
         and the bounds the solution sits on. One compiled call
         (controller/walking/stepping_tick.py) when the closed form finds an optimum;
         :meth:`_stepping_qp_reference` otherwise, and with the piqp backend. Its solve time
-        is the compiled call's (the problem, the solve and its bounds; the Python one's is
-        `solve_xy`'s alone)."""
+        is the compiled call's own (the problem, the solve and its bounds, timed inside it;
+        the Python one's is `solve_xy`'s alone)."""
         lift = self.liftoff
         latched = frozen and self._fix_problem is not None
         k = step.index
@@ -361,7 +360,6 @@ class StepAdjuster:
             assert self._fix_problem is not None
             solve_frame = self._fix_problem.frame
             buf[:] = self._fix_floats
-            t0 = time.perf_counter()
             ok = self._tick_kernel(
                 False, solve_frame.c, solve_frame.s, sx, sy, *_NO_BUILD,
                 xi_x, xi_y, t_sw, self._step0.t_ssp_s, self._tick_consts,
@@ -374,14 +372,12 @@ class StepAdjuster:
             (d1x, d1y), (cpx, cpy), (crx, cry) = self._plan_at_ssp_end(plan, sched.t_ssp_end_s(k))
             fx, fy = feet.xy[swing_side]
             ox, oy = lift.xy.tolist()
-            t0 = time.perf_counter()
             ok = self._tick_kernel(
                 True, frame.c, frame.s, sx, sy, lx, ly, d1x, d1y, cpx, cpy, crx, cry,
                 fx, fy, ox, oy, phase.t_in_phase_s / phase.duration_s,
                 xi_x, xi_y, t_sw, self._step0.t_ssp_s, self._tick_consts,
                 self._tick_weights, buf, self._tick_out,
             )  # fmt: skip
-        solve_time = time.perf_counter() - t0
         if not ok:
             return self._stepping_qp_reference(
                 step, xi, t_sw, plan, swing_side, frozen, frame, feet, phase
@@ -395,7 +391,7 @@ class StepAdjuster:
                 self._fix_problem = problem
                 self._fix_floats = buf.copy()
         self.last_problem = problem
-        ux, uy, t_ssp, _, bits, as_posed = self._tick_out.tolist()
+        ux, uy, t_ssp, _, bits, as_posed, solve_time = self._tick_out.tolist()
         return (
             np.array((ux, uy)),
             t_ssp,

@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 from numba.extending import register_jitable
 
-from controller.jit import compiled
+from controller.jit import compiled, monotonic_ns
 from controller.stepping import solve_common_case
 from controller.walking.landing import MIN_BOX_WIDTH_M
 from controller.walking.limits import AT_BOUND_M, AT_BOUND_S
@@ -27,8 +27,10 @@ from controller.walking.limits import AT_BOUND_M, AT_BOUND_S
 # each, in the frame given by `frame_c` / `frame_s`.
 PROBLEM_FLOATS = 12
 # `out`: the landing U in world (x, y) [m], T_ssp [s], tau, the limit bits (below), 1.0
-# when eq. 7 was solved as posed (0.0: only without b's box, "stepping_relaxed").
-OUT_FLOATS = 6
+# when eq. 7 was solved as posed (0.0: only without b's box, "stepping_relaxed"), and the
+# call's own time [s] (the problem, the solve and its bounds, on perf_counter's clock: what
+# the telemetry reports as the stepping QP's solve time, whoever calls the kernel).
+OUT_FLOATS = 7
 
 # The bounds a solution sits on, in the order `StepAdjuster._limits` names them.
 LIMIT_BITS = (
@@ -112,6 +114,7 @@ def stepping_tick(
     comes from the MPC (`MethodSpec.footstep_from_mpc`), U's and b's half-widths (x, y), the
     leg reach [m], ω, T_ssp's range [s], tau's range. False (``out`` untouched) where the
     closed form gives no optimum even without b's box: the caller takes the Python path."""
+    t_start_ns = monotonic_ns()
     c, s = frame_c, frame_s
     u0x, u0y = c * support_x + s * support_y, -s * support_x + c * support_y
     if build:
@@ -198,6 +201,7 @@ def stepping_tick(
     out[1] = s * step_x + c * step_y
     out[2], out[3], out[4] = t_ssp, tau, float(bits)
     out[5] = 0.0 if relaxed else 1.0
+    out[6] = (monotonic_ns() - t_start_ns) * 1e-9
     return True
 
 
