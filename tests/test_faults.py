@@ -400,6 +400,12 @@ def test_push_flood_is_refused_with_429_beyond_the_rate_and_the_loop_runs_on(tmp
     try:
         from app.bench.soak_user import ApiClient
 
+        # The what-if worker warms up (a second process, ~1 core for a few seconds) just after
+        # the server is up: measure both windows after it, so they compare the flood only.
+        deadline = time.monotonic() + 60.0
+        while not call(base, "GET", "/api/state")[1]["whatif"]["worker"]["ready"]:
+            assert time.monotonic() < deadline, "the what-if worker never got ready"
+            time.sleep(0.2)
         _, sb, _ = call(base, "GET", "/api/state")
         wb = time.monotonic()
         time.sleep(3.0)
