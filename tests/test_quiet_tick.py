@@ -72,15 +72,22 @@ def _differences(quiet: Session, full: Session) -> list[str]:
     return out
 
 
-@pytest.mark.parametrize("case", list(CASES), ids=list(CASES))
-def test_quiet_ticks_are_the_full_ticks_bit_for_bit(case: str) -> None:
-    config = SessionConfig(**CASES[case])
+def _quiet_and_full(config: SessionConfig) -> tuple[Session, Session]:
+    """Two sessions of ``config`` with its scenario's pushes: the quiet path on in the first,
+    every tick the full one in the second (the reference)."""
     quiet, full = Session(config), Session(config)
     for s in (quiet, full):
         for p in scenario_pushes(config.scenario, s.config):
             s.add_push(p)
     assert full.walker is not None and quiet.walker is not None
     full.walker.quiet = None
+    return quiet, full
+
+
+@pytest.mark.parametrize("case", list(CASES), ids=list(CASES))
+def test_quiet_ticks_are_the_full_ticks_bit_for_bit(case: str) -> None:
+    config = SessionConfig(**CASES[case])
+    quiet, full = _quiet_and_full(config)
     counter = quiet.walker.quiet
     assert counter is not None
     differ: dict[str, int] = {}
@@ -116,12 +123,7 @@ def test_an_mpc_tick_the_quiet_path_solved_and_gave_up_is_not_solved_again():
     config = SessionConfig(
         scenario="paper-fig3a", method="proposed", dsp_scaler=True, wholebody_hz=2000
     )
-    quiet, full = Session(config), Session(config)
-    for s in (quiet, full):
-        for p in scenario_pushes(config.scenario, s.config):
-            s.add_push(p)
-    assert full.walker is not None and quiet.walker is not None
-    full.walker.quiet = None
+    quiet, full = _quiet_and_full(config)
     path = quiet.walker.quiet
     assert path is not None
     every = quiet.walker.config.mpc_every_ticks
